@@ -1,0 +1,105 @@
+"""The design parameters of a dielectric-elastomer lens and their validation.
+
+Dimensionless form (see ``shared/MODEL.md``): lengths over the reference lens radius ``A``,
+stresses over the shear modulus ``mu``, voltage ``phi = Phi / (H sqrt(mu/eps))``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: Breakdown strength of the paper, 200 MV/m, over its fitted sqrt(mu/eps) = 2.84e7 V/m.
+DEFAULT_BREAKDOWN_FIELD = 200e6 / 2.84e7
+#: The paper's representative Gent limit (Sec. V).
+DEFAULT_JLIM = 120.0
+
+
+def prestretch_invariant(prestretch: float) -> float:
+    """Gent invariant ``I = 2 l^2 + l^-4 - 3`` of the equibiaxial prestretch (eq 16)."""
+    return 2.0 * prestretch**2 + prestretch**-4 - 3.0
+
+
+def _require_finite(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if math.isnan(value):
+        raise ValueError(f"{name} must be a finite number, got nan")
+    return value
+
+
+@dataclass(frozen=True)
+class Design:
+    """One lens design.
+
+    Parameters
+    ----------
+    prestretch:
+        ``b/B``, the equibiaxial prestretch of the membrane; valid range ``(1, inf)``.
+    volume:
+        ``v/a^3``, the liquid volume of ONE cap over the cube of the prestretched lens radius
+        ``a = (b/B) A``; valid range ``(0, inf)``.
+    size:
+        ``B/A``, outer radius of the actuator over the lens radius; valid range ``(1, inf)``.
+    jlim:
+        Gent limit ``J_lim`` (eq 16); ``inf`` gives the neo-Hookean model. Must exceed the
+        invariant of the prestretch, ``2 (b/B)^2 + (b/B)^-4 - 3``.
+    breakdown_field:
+        Electrical breakdown strength over ``sqrt(mu/eps)``; valid range ``(0, inf)``.
+        Default: 200 MV/m / 2.84e7 V/m = 7.042 (paper, Sec. V).
+    """
+
+    prestretch: float
+    volume: float
+    size: float
+    jlim: float = DEFAULT_JLIM
+    breakdown_field: float = DEFAULT_BREAKDOWN_FIELD
+
+    def __post_init__(self) -> None:
+        prestretch = _require_finite("prestretch", self.prestretch)
+        volume = _require_finite("volume", self.volume)
+        size = _require_finite("size", self.size)
+        jlim = _require_finite("jlim", self.jlim)
+        breakdown = _require_finite("breakdown_field", self.breakdown_field)
+        if not (1.0 < prestretch < math.inf):
+            raise ValueError(f"prestretch (b/B) must be in (1, inf), got {prestretch}")
+        if not (0.0 < volume < math.inf):
+            raise ValueError(f"volume (v/a^3) must be in (0, inf), got {volume}")
+        if not (1.0 < size < math.inf):
+            raise ValueError(f"size (B/A) must be in (1, inf), got {size}")
+        invariant = prestretch_invariant(prestretch)
+        if not (jlim > invariant):
+            raise ValueError(
+                f"jlim must be in ({invariant:.6g}, inf] for prestretch {prestretch} "
+                f"(the prestretched state has Gent invariant I = {invariant:.6g}), got {jlim}"
+            )
+        if not (0.0 < breakdown < math.inf):
+            raise ValueError(f"breakdown_field must be in (0, inf), got {breakdown}")
+        for name, value in (
+            ("prestretch", prestretch),
+            ("volume", volume),
+            ("size", size),
+            ("jlim", jlim),
+            ("breakdown_field", breakdown),
+        ):
+            object.__setattr__(self, name, value)
+
+    @property
+    def inverse_jlim(self) -> float:
+        """``1/J_lim``, the form the kernels take (0 for neo-Hookean)."""
+        return 0.0 if math.isinf(self.jlim) else 1.0 / self.jlim
+
+    @property
+    def cap_volume(self) -> float:
+        """Volume of one cap over ``A^3``: ``(v/a^3) (b/B)^3``."""
+        return self.volume * self.prestretch**3
+
+
+def check_voltage(phi: float) -> float:
+    """Validate a dimensionless voltage ``phi = Phi/(H sqrt(mu/eps))``; valid range ``[0, inf)``."""
+    phi = _require_finite("voltage", phi)
+    if not (0.0 <= phi < math.inf):
+        raise ValueError(f"voltage (phi) must be in [0, inf), got {phi}")
+    return phi
