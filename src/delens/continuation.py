@@ -373,44 +373,47 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
 
 
 @jit
-def equilibrium_kernel(design, target_voltage, steps, actuator_steps, grading, tolerance, max_iterations, out, x):
-    """The equilibrium at ``target_voltage`` by continuation from the rest state; fills ``out``
-    (layout ``E_*``, with the actuator scan from ``E_SCAN``) and the unknowns ``x``.
-    """
-    out[:] = math.nan
-    work = make_workspace(actuator_steps)
-    stats = np.zeros(5)
-    scan = np.empty(SCAN_FIELDS)
-    code = solve_rest(x, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
+def continue_to(x, voltage, target_voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats):
+    """Continue the solution ``x`` at ``voltage`` to ``target_voltage`` (secant predictor,
+    step halving on failure, growth after easy steps). Returns ``(status, steps taken)``."""
     scale = voltage_scale(design)
-    voltage = 0.0
-    previous_voltage = -1.0
+    previous_voltage = math.nan
     x_previous = x.copy()
     x_trial = np.empty(3)
-    step = min(scale / 8.0, target_voltage)
-    continuation_steps = 0
-    while code == status.CONVERGED and voltage < target_voltage:
-        trial_voltage = min(voltage + step, target_voltage)
+    direction = 1.0 if target_voltage >= voltage else -1.0
+    step = min(scale / 8.0, abs(target_voltage - voltage))
+    taken = 0
+    while direction * (target_voltage - voltage) > 0.0:
+        trial_voltage = voltage + direction * step
+        if direction * (trial_voltage - target_voltage) > 0.0:
+            trial_voltage = target_voltage
         for i in range(3):
-            if previous_voltage >= 0.0:
+            if math.isfinite(previous_voltage):
                 slope = (x[i] - x_previous[i]) / (voltage - previous_voltage)
                 x_trial[i] = x[i] + slope * (trial_voltage - voltage)
             else:
                 x_trial[i] = x[i]
         iterations_before = stats[0]
-        trial_code = newton(x_trial, trial_voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
-        if trial_code != status.CONVERGED:
+        code = newton(x_trial, trial_voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
+        if code != status.CONVERGED:
             step *= 0.5
             if step < 1e-9 * scale:
-                code = trial_code
+                return code, taken
             continue
-        continuation_steps += 1
+        taken += 1
         x_previous[:] = x
         previous_voltage = voltage
         x[:] = x_trial
         voltage = trial_voltage
         if stats[0] - iterations_before <= 3:
             step = min(1.5 * step, 0.5 * scale)
+    return status.CONVERGED, taken
+
+
+@jit
+def _fill_equilibrium(code, x, voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats, taken, out):
+    scan = np.empty(SCAN_FIELDS)
+    out[:] = math.nan
     if code == status.CONVERGED:
         # A final solve from the converged point fills the error estimate and determinant.
         code = newton(x, voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
@@ -420,7 +423,7 @@ def equilibrium_kernel(design, target_voltage, steps, actuator_steps, grading, t
     out[E_ITERATIONS] = stats[0]
     out[E_LENS_SHOTS] = stats[1]
     out[E_ACTUATOR_SHOTS] = stats[2]
-    out[E_STEPS] = continuation_steps
+    out[E_STEPS] = taken
     if code != status.CONVERGED:
         return
     out[E_APEX] = x[0]
@@ -431,3 +434,39 @@ def equilibrium_kernel(design, target_voltage, steps, actuator_steps, grading, t
     out[E_ERROR_ESTIMATE] = stats[4]
     out[E_DETERMINANT] = stats[3]
     out[E_SCAN:E_SCAN + SCAN_FIELDS] = scan
+
+
+@jit
+def equilibrium_kernel(design, target_voltage, steps, actuator_steps, grading, tolerance, max_iterations, out, x):
+    """The equilibrium at ``target_voltage`` by continuation from the rest state; fills ``out``
+    (layout ``E_*``, with the actuator scan from ``E_SCAN``) and the unknowns ``x``.
+    """
+    work = make_workspace(actuator_steps)
+    stats = np.zeros(5)
+    code = solve_rest(x, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
+    taken = 0
+    if code == status.CONVERGED:
+        code, taken = continue_to(x, 0.0, target_voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
+    _fill_equilibrium(code, x, target_voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats, taken, out)
+
+
+@jit
+def curve_kernel(design, voltages, steps, actuator_steps, grading, tolerance, max_iterations, out, unknowns):
+    """Equilibria along increasing ``voltages`` by one continuation from the rest state.
+
+    ``out[j]`` gets the ``E_*`` layout at ``voltages[j]``, ``unknowns[j]`` the solution x.
+    After a failed voltage the rest of the curve is left with that status.
+    """
+    work = make_workspace(actuator_steps)
+    stats = np.zeros(5)
+    x = np.empty(3)
+    code = solve_rest(x, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
+    voltage = 0.0
+    for j in range(voltages.shape[0]):
+        taken = 0
+        if code == status.CONVERGED:
+            code, taken = continue_to(x, voltage, voltages[j], design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats)
+            voltage = voltages[j]
+        _fill_equilibrium(code, x, voltages[j], design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats, taken, out[j])
+        unknowns[j, :] = x
+        code = int(out[j, E_STATUS])

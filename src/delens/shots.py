@@ -1,10 +1,7 @@
 """Single shots: the lens from the apex to its edge, the actuator from the frame to the lens.
 
-The lens mesh is graded towards the apex: the series of :func:`delens.lens.apex_series` is
-evaluated at ``R0 = h / 2^m`` and ``m`` doubling steps (each as long as its start radius) reach
-``R = h``; uniform steps of ``h = 1/N`` follow. Every step then has ``|h_step| / R <= 1``, which
-keeps the 1/R terms of eqs (17), (18) from spoiling the order (MODEL.md: a naive start collapses
-it to about 2), and the series error O(R0^4) is below roundoff for the default ``m``.
+The lens mesh is graded towards the apex (:func:`lens_mesh`), which keeps the 1/R terms of
+eqs (17), (18) from spoiling the order of the integrator.
 """
 
 from __future__ import annotations
@@ -14,35 +11,68 @@ import math
 from delens import status
 from delens.actuator import field_slope, hoop_stress_slope
 from delens.material import actuator_stresses, jit
-from delens.rk45 import ACTUATOR, LENS, MAX_STATE, integrate, rhs, rk_step
+from delens.rk45 import ACTUATOR, LENS, MAX_STATE, STAGES, integrate, rhs, rk_step
 from delens.lens import apex_series
+
+
+@jit
+def lens_mesh(steps, grading):
+    """The lens mesh: ``(graded nodes M, junction radius R_g, uniform step h)``.
+
+    Nodes ``R_k = R_g (k/M)^grading`` for ``k = 1..M`` (the series of
+    :func:`delens.lens.apex_series` gives the state at ``R_1``), then ``steps - M`` uniform
+    steps of ``h = (1 - R_g)/(steps - M)`` to ``R = 1``. ``R_g`` makes the step continuous at
+    the junction. ``grading = 1`` is the uniform mesh ``R_k = k/steps`` with a series start at
+    the first step, the start whose order collapses to 2.
+    """
+    graded = max(1, steps // 4)
+    junction = graded / (grading * (steps - graded) + graded)
+    return graded, junction, (1.0 - junction) / (steps - graded)
 
 
 @jit
 def lens_nodes(steps, grading):
     """Number of mesh nodes of a lens shot (rows of its profile)."""
-    return grading + steps
+    return steps
 
 
 @jit
 def lens_shot(apex_stretch, pressure, inverse_jlim, steps, grading, k, y_stage, y, nodes):
     """Integrate the lens from the apex to ``R = 1``; ``y`` ends as ``(l1, r, theta, z, V)``.
 
-    Returns ``(status, summed local error estimate)``.
+    Near the apex the 1/R terms of eqs (17), (18) make every step with ``h ~ R`` lose order
+    (a regular singular point: explicit RK drops to order 2 whatever the start). The mesh is
+    therefore graded, ``R ~ s^grading`` with uniform ``s``; with ``grading > 5/2`` the sum of
+    the apex errors is O(h^5). Returns ``(status, summed local error estimate)``.
     """
-    h = 1.0 / steps
-    radius = h * 0.5**grading
+    graded, junction, h = lens_mesh(steps, grading)
+    record = nodes.shape[0] > 0
+    radius = junction * (1.0 / graded) ** grading
     q = apex_series(radius, apex_stretch, pressure, inverse_jlim, y)
     if not (q > 0.0):
         return status.GENT_LIMIT, math.inf
+    code = rhs(LENS, radius, y, pressure, inverse_jlim, k[0])
+    if code != status.CONVERGED:
+        return code, math.inf
+    if record:
+        for i in range(MAX_STATE):
+            nodes[0, i] = y[i]
+        nodes[0, MAX_STATE] = radius
     total = 0.0
-    for j in range(grading):
-        code, error = integrate(LENS, radius, radius, 1, y, pressure, inverse_jlim, k, y_stage, nodes, j)
+    for node in range(2, graded + 1):
+        next_radius = junction * (node / graded) ** grading
+        code, error = rk_step(LENS, radius, next_radius - radius, y, pressure, inverse_jlim, k, y_stage, y)
         if code != status.CONVERGED:
             return code, math.inf
         total += error
-        radius = h * 0.5 ** (grading - j - 1)
-    code, error = integrate(LENS, h, h, steps - 1, y, pressure, inverse_jlim, k, y_stage, nodes, grading)
+        radius = next_radius
+        for i in range(MAX_STATE):
+            k[0, i] = k[STAGES - 1, i]
+        if record:
+            for i in range(MAX_STATE):
+                nodes[node - 1, i] = y[i]
+            nodes[node - 1, MAX_STATE] = radius
+    code, error = integrate(LENS, junction, h, steps - graded, y, pressure, inverse_jlim, k, y_stage, nodes, graded - 1)
     return code, total + error
 
 

@@ -1,0 +1,1 @@
+"""Subcommands of the ``delens`` command line (see :mod:`delens.cli`)."""
