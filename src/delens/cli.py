@@ -13,23 +13,32 @@ import sys
 #: subcommand -> (module, one-line help)
 COMMANDS = {
     "tables": ("delens.commands.tables", "compute Tables I/II of the paper beside the published values"),
+    "sweep": ("delens.commands.sweep", "run a scene file (sweeps/*.toml) over its grid, writing Parquet"),
+    "converge": ("delens.commands.converge", "work-precision study: error against run time"),
+    "bench": ("delens.commands.bench", "benchmarks against the scipy baseline, with speed ratios"),
+    "figure": ("delens.commands.figure", "regenerate a figure of the paper from its scene"),
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
+    """The parser; only the ``selected`` subcommand's module is imported (the others may be
+    slow to import, and a broken one must not break the rest)."""
     parser = argparse.ArgumentParser(prog="delens", description="Deformable lenses actuated by dielectric elastomers")
     parser.add_argument("--version", action="version", version=f"delens {importlib.import_module('delens').__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module_name, help_text) in COMMANDS.items():
         command = sub.add_parser(name, help=help_text, description=help_text)
-        module = importlib.import_module(module_name)
-        module.add_arguments(command)
-        command.set_defaults(_module=module)
+        if name == selected:
+            module = importlib.import_module(module_name)
+            module.add_arguments(command)
+            command.set_defaults(_module=module)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    selected = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(selected if selected in COMMANDS else None)
     args = parser.parse_args(argv)
     try:
         return int(args._module.run(args) or 0)
