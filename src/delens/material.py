@@ -35,10 +35,9 @@ def gent_energy(l1, l2, inverse_jlim):
     invariant = gent_invariant(l1, l2)
     if inverse_jlim == 0.0:
         return 0.5 * invariant
-    q = 1.0 - invariant * inverse_jlim
-    if q <= 0.0:
+    if invariant * inverse_jlim >= 1.0:
         return math.inf
-    return -0.5 * math.log(q) / inverse_jlim
+    return -0.5 * math.log1p(-invariant * inverse_jlim) / inverse_jlim
 
 
 @jit

@@ -1,0 +1,61 @@
+"""Gent stresses (eq 16) and the ideal-dielectric Maxwell terms (eq 11) against finite differences."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from delens.material import actuator_energy, actuator_stresses, gent_energy, gent_stresses
+
+stretch = st.floats(0.5, 5.0)
+
+
+def _central(f, x, h=1e-6):
+    return (f(x + h) - f(x - h)) / (2 * h)
+
+
+@settings(max_examples=60, deadline=None)
+@given(l1=stretch, l2=stretch, phi=st.floats(0.0, 0.5))
+def test_stresses_are_energy_derivatives(l1, l2, phi):
+    inverse_jlim = 1.0 / 120.0
+    if gent_stresses(l1, l2, inverse_jlim)[5] < 0.2:  # stay clear of the lock-up
+        return
+    s1, s2, s11, s12, s22, _ = actuator_stresses(l1, l2, phi, inverse_jlim)
+    scale = 1.0 + abs(s1) + abs(s2)
+    assert s1 == pytest.approx(_central(lambda x: actuator_energy(x, l2, phi, inverse_jlim), l1), abs=1e-6 * scale)
+    assert s2 == pytest.approx(_central(lambda x: actuator_energy(l1, x, phi, inverse_jlim), l2), abs=1e-6 * scale)
+    d_scale = 1.0 + abs(s11) + abs(s12) + abs(s22)
+    assert s11 == pytest.approx(_central(lambda x: actuator_stresses(x, l2, phi, inverse_jlim)[0], l1), abs=1e-6 * d_scale)
+    assert s12 == pytest.approx(_central(lambda x: actuator_stresses(l1, x, phi, inverse_jlim)[0], l2), abs=1e-6 * d_scale)
+    assert s12 == pytest.approx(_central(lambda x: actuator_stresses(x, l2, phi, inverse_jlim)[1], l1), abs=1e-6 * d_scale)
+    assert s22 == pytest.approx(_central(lambda x: actuator_stresses(l1, x, phi, inverse_jlim)[1], l2), abs=1e-6 * d_scale)
+
+
+def test_large_jlim_agrees_with_neo_hookean():
+    for l1, l2 in ((1.0, 1.0), (2.0, 3.0), (4.0, 4.0), (0.7, 1.9)):
+        gent = np.array(gent_stresses(l1, l2, 1e-12)[:5])
+        neo = np.array(gent_stresses(l1, l2, 0.0)[:5])
+        np.testing.assert_allclose(gent, neo, rtol=1e-9, atol=1e-10)
+        invariant = l1**2 + l2**2 + 1 / (l1 * l2) ** 2 - 3
+        assert gent_energy(l1, l2, 0.0) == pytest.approx(0.5 * invariant, rel=1e-15)
+        assert gent_energy(l1, l2, 1e-12) == pytest.approx(0.5 * invariant, rel=1e-9)
+
+
+def test_neo_hookean_closed_form():
+    s1, s2, *_ = gent_stresses(2.0, 3.0, 0.0)
+    assert s1 == pytest.approx(2.0 - 1.0 / (8.0 * 9.0))
+    assert s2 == pytest.approx(3.0 - 1.0 / (4.0 * 27.0))
+
+
+def test_true_stress_is_gent_minus_field_squared():
+    """eq 11 with eq 14: true stress l1 s1 = l1 dW/dl1 - (phi l1 l2)^2."""
+    l1, l2, phi = 3.0, 4.0, 0.3
+    gent = gent_stresses(l1, l2, 1 / 120)[0]
+    actuated = actuator_stresses(l1, l2, phi, 1 / 120)[0]
+    assert l1 * actuated == pytest.approx(l1 * gent - (phi * l1 * l2) ** 2, rel=1e-14)
+
+
+def test_gent_limit_is_flagged():
+    assert gent_stresses(8.0, 8.0, 1 / 120)[5] < 0.0
+    assert math.isinf(gent_energy(8.0, 8.0, 1 / 120))
