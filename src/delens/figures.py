@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 #: Parameter columns of a design and their axis labels.
 PARAMETERS = {
@@ -77,13 +78,26 @@ def _single_design(frame: pd.DataFrame, name: str) -> pd.DataFrame:
     return frame
 
 
+def _states(frame: pd.DataFrame):
+    """``(voltage, status, rows)`` of each profile state by increasing voltage; states without a
+    voltage (a fraction of a phi_fail not found) come last with voltage NaN."""
+    known = frame[np.isfinite(frame.voltage)]
+    for voltage, group in known.groupby("voltage", sort=True):
+        yield float(voltage), str(group.status.iloc[0]), group.sort_values("R")
+    unknown = frame[~np.isfinite(frame.voltage)]
+    if len(unknown):
+        by = "point" if "point" in unknown else "status"
+        for _, group in unknown.groupby(by, sort=True):
+            yield math.nan, str(group.status.iloc[0]), group
+
+
 def _voltage_colors(voltages):
     cmap = matplotlib.colormaps["viridis"]
     n = max(len(voltages) - 1, 1)
     return {v: cmap(0.9 * i / n) for i, v in enumerate(voltages)}
 
 
-def _failure_tag(voltage: float, table_row: pd.Series | None, tol: float = 5e-4) -> str:
+def _failure_tag(voltage: float, table_row: pd.Series | None, tol: float = 1e-9) -> str:
     """'LT'/'EB' when ``voltage`` is the design's loss-of-tension/breakdown voltage (within tol)."""
     if table_row is None:
         return ""
@@ -129,7 +143,7 @@ def physical_scales(prestretch: float, size: float, *, outer_diameter_mm: float 
 
 
 def fig2(table: pd.DataFrame, curves: pd.DataFrame, *, outer_diameter_mm: float = 5.25, thickness_mm: float = 1.0,
-         field_scale: float = 2.84e7, **_options) -> Figure:
+         field_scale: float = 2.84e7, tension_loss: str = "anywhere", **_options) -> Figure:
     """Fig. 2: lens diameter against voltage in physical units, LT (dot) and EB (cross) marked;
     beyond the first failure (flat membrane in compression, not valid) dashed grey."""
     _require(table, "table", ("prestretch", "size", "volume", "mode", "voltage", "lens_radius_over_a", "lt_voltage", "eb_voltage"))
@@ -177,7 +191,7 @@ def fig2(table: pd.DataFrame, curves: pd.DataFrame, *, outer_diameter_mm: float 
         f"outer DIAMETER: outer radius B = {scale['outer_radius_mm']:.4g} mm, A = B/(B/A) = "
         f"{scale['reference_lens_radius_mm']:.3f} mm, a = (b/B) A = {a_mm:.2f} mm, v = (v/a³) a³ = {row.volume * a_mm**3:.1f} mm³, "
         f"computed rest diameter {rest:.2f} mm. Read as a radius it would give a = {2 * a_mm:.1f} mm, contradicting the paper's "
-        f"a_rest = 3.8 mm and v = 8.5 mm³ (v/a³ = 0.16 needs a ≈ 3.8 mm). Loss of tension read 'anywhere' in the actuator. "
+        f"a_rest = 3.8 mm and v = 8.5 mm³ (v/a³ = 0.16 needs a ≈ 3.8 mm). Loss of tension read '{tension_loss}'. "
         f"The experimental points of the paper's Fig. 2 (from its Ref. 1) are not available to us and are not shown."))
     return figure
 
@@ -220,7 +234,7 @@ def cap_deviation(lens_profiles: pd.DataFrame) -> pd.DataFrame:
     _require(lens_profiles, "lens_profiles", ("design_id", "voltage", "R", "r", "z", "theta", "status"))
     keys = [c for c in ("design_id", *PARAMETERS, "voltage") if c in lens_profiles.columns]
     rows = []
-    for key, group in lens_profiles.groupby(keys, sort=True):
+    for key, group in lens_profiles.groupby(keys, sort=True, dropna=False):
         record = dict(zip(keys, key))
         status = group.status.iloc[0]
         shape = lens_shape(group) if status in SOLVED else dict(rho=math.nan, z0=math.nan, r=None, z=None)
@@ -233,11 +247,13 @@ def cap_deviation(lens_profiles: pd.DataFrame) -> pd.DataFrame:
             record.update(status=status, apex_height_over_A=shape["z0"], apex_rho_over_A=shape["rho"],
                           edge_r_over_A=r[-1], max_deviation_over_A=deviation[j],
                           relative_deviation=deviation[j] / shape["z0"], deviation_r_over_r_edge=r[inside][j] / r[-1],
+                          edge_deviation_over_z0=(z[-1] - cap[-1]) / shape["z0"] if inside[-1] else math.nan,
                           cap_covers_lens=bool(inside.all()))
         else:
             record.update(status=status if status not in SOLVED else "non_finite", apex_height_over_A=math.nan,
                           apex_rho_over_A=math.nan, edge_r_over_A=math.nan, max_deviation_over_A=math.nan,
-                          relative_deviation=math.nan, deviation_r_over_r_edge=math.nan, cap_covers_lens=False)
+                          relative_deviation=math.nan, deviation_r_over_r_edge=math.nan, edge_deviation_over_z0=math.nan,
+                          cap_covers_lens=False)
         rows.append(record)
     return pd.DataFrame(rows)
 
@@ -266,14 +282,12 @@ def fig3(lens_profiles: pd.DataFrame, table: pd.DataFrame | None = None, **_opti
     profiles = _single_design(lens_profiles, "lens_profiles")
     row = None if table is None or len(table) == 0 else _one(_single_design(table, "table"), "table")
     a = float(profiles.prestretch.iloc[0])
-    voltages = sorted(profiles.voltage.unique())
-    colors = _voltage_colors(voltages)
+    states = list(_states(profiles))
+    colors = _voltage_colors([v for v, _s, _g in states])
     figure = _figure(PAGE_WIDTH, 6.2)
     ax, low = figure.subplots(2, 1, sharex=True, height_ratios=(2.2, 1.0))
     unsolved = []
-    for voltage in voltages:
-        group = profiles[profiles.voltage == voltage]
-        status = group.status.iloc[0]
+    for voltage, status, group in states:
         if status not in SOLVED:
             unsolved.append(f"φ = {voltage:.3g}: {status}")
             continue
@@ -344,14 +358,25 @@ def fig_cap_deviation(lens_profiles: pd.DataFrame, table: pd.DataFrame | None = 
     ax.set_ylim(0.0, None)
     ax.grid(alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
-    for mode in ("LT", "EB"):
-        handles.append(Line2D([], [], color="k", marker=MODE_MARKERS[mode], ls="none", mew=2))
-        labels.append(f"{MODE_NAMES[mode]} ({mode})")
+    modes = set(table["mode"].astype(str)) if table is not None and len(table) and "mode" in table else set()
+    for mode in ("LT", "EB", "EMI"):
+        if mode in modes:
+            handles.append(Line2D([], [], color="k", marker=MODE_MARKERS[mode], ls="none", mew=2))
+            labels.append(f"first failure: {MODE_NAMES[mode]} ({mode})")
     ax.legend(handles, labels, fontsize=8)
+    ax.set_title("Deviation of the computed lens from a spherical cap", fontsize=10)
     fixed = _fixed_text(deviation.iloc[0], varied)
-    _caption(figure, (f"Beyond the paper: deviation of the computed lens profile from the spherical cap of the same apex "
-                      f"radius of curvature through the apex, largest over the lens, relative to the apex height z₀ above "
-                      f"the lens edge; voltages up to each design's first failure. {fixed}"))
+    solved = deviation[np.isfinite(deviation.relative_deviation)]
+    at_edge = int((solved.deviation_r_over_r_edge == 1.0).sum())
+    below = int((solved.edge_deviation_over_z0 < 0).sum())
+    text = (f"Beyond the paper: largest |z − z_cap| over the lens, relative to the apex height z₀ above the lens edge, where "
+            f"z_cap is the sphere of the computed apex radius of curvature through the apex; voltages from 0 to each "
+            f"design's first failure. {fixed} The largest deviation is at the lens edge in {at_edge} of {len(solved)} "
+            f"states; at the edge the computed lens lies below the cap (z < z_cap) in {below} of {len(solved)}.")
+    unsolved = deviation[~np.isfinite(deviation.relative_deviation)]
+    if len(unsolved):
+        text += f" Not solved: {len(unsolved)} state(s) ({', '.join(sorted(unsolved.status.astype(str).unique()))})."
+    _caption(figure, text)
     return figure
 
 
@@ -362,14 +387,12 @@ def fig_cap_deviation(lens_profiles: pd.DataFrame, table: pd.DataFrame | None = 
 def _distributions(frame: pd.DataFrame, table: pd.DataFrame | None, panels, shape, size, title: str, extra=None) -> Figure:
     frame = _single_design(frame, "profiles")
     row = None if table is None or len(table) == 0 else _one(_single_design(table, "table"), "table")
-    voltages = sorted(frame.voltage.unique())
-    colors = _voltage_colors(voltages)
+    states = list(_states(frame))
+    colors = _voltage_colors([v for v, _s, _g in states])
     figure = _figure(*size)
     axes = figure.subplots(*shape, squeeze=False).ravel()
     unsolved = []
-    for voltage in voltages:
-        group = frame[frame.voltage == voltage].sort_values("R")
-        status = group.status.iloc[0]
+    for voltage, status, group in states:
         if status not in SOLVED:
             unsolved.append(f"φ = {voltage:.3g}: {status}")
             continue
@@ -380,6 +403,7 @@ def _distributions(frame: pd.DataFrame, table: pd.DataFrame | None, panels, shap
     for k, (ax, (column, label)) in enumerate(zip(axes, panels)):
         ax.set_title(f"({'abcdefgh'[k]}) {label}", fontsize=9, loc="left")
         ax.set_xlabel("R / A")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, steps=[1, 2, 2.5, 5, 10]))
         ax.set_ylabel(column_label(column))
         ax.grid(alpha=0.3)
         if extra:
@@ -468,11 +492,14 @@ def _fixed_text(row: pd.Series, varied: list[str]) -> str:
     return ", ".join(f"{PARAMETERS[p]} = {row[p]:g}" for p in fixed) + ("." if fixed else "")
 
 
-def fig6(curves: pd.DataFrame, table: pd.DataFrame | None = None, *, panel: str | None = None, **_options) -> Figure:
-    """Fig. 6: rho/a against phi for designs differing in one parameter, each curve ending at its
-    first failure with the mode marked (LT dot, EB cross)."""
+def fig6(curves: pd.DataFrame, table: pd.DataFrame | None = None, *, panel: str | None = None, vary: str | None = None,
+         tension_loss: str | None = None, **_options) -> Figure:
+    """Fig. 6: rho/a against phi for designs differing in one parameter (``vary``, else found
+    from the data), each curve ending at its first failure with the mode marked (LT dot, EB cross)."""
     _require(curves, "curves", ("design_id", "voltage", "rho_over_a", "status", "failure_mode", "failure_voltage"))
-    varied = _varied(curves)
+    if vary is not None and vary not in PARAMETERS:
+        raise ValueError(f"vary must be one of {sorted(PARAMETERS)}, got {vary!r}")
+    varied = [vary] if vary else _varied(curves)
     figure = _figure(PAGE_WIDTH, 4.6)
     ax = figure.add_subplot()
     designs = sorted(curves.design_id.unique())
@@ -516,11 +543,11 @@ def fig6(curves: pd.DataFrame, table: pd.DataFrame | None = None, *, panel: str 
     if panel:
         title = f"({panel}) {title}"
     ax.set_title(title, fontsize=10)
-    text = (f"Fig. 6{panel or ''} (regenerated). Apex radius of curvature over the prestretched lens radius a against the "
+    text = (f"Fig. 6{f'({panel})' if panel else ''} (regenerated). Apex radius of curvature over the prestretched lens radius a against the "
             f"voltage; {_fixed_text(first, varied)} Each curve ends at the design's first failure.")
-    tension = table.iloc[0].get("tension_loss") if table is not None and len(table) else None
-    if tension:
-        text += f" Loss of tension read '{tension}'."
+    if tension_loss:
+        text += f" Loss of tension read '{tension_loss}' (in the actuator)." if tension_loss == "anywhere" else \
+            f" Loss of tension read '{tension_loss}' (at the frame only)."
     if notes:
         text += " " + "; ".join(notes) + "."
     _caption(figure, text)
