@@ -26,13 +26,13 @@ LENS = PARAMETERS + ["voltage", "R", "l1", "l2", "theta", "r", "z", "s1", "s2", 
 ACTUATOR = PARAMETERS + ["voltage", "R", "l1", "l2", "r", "s1", "s2", "e", "status"]
 EXPECTED = {
     "fig2": {"table": TABLE, "curves": CURVES},
-    "fig3": {"table": TABLE, "lens_profiles": LENS},
-    "fig4": {"table": TABLE, "lens_profiles": LENS},
-    "fig5": {"table": TABLE, "actuator_profiles": ACTUATOR},
-    "fig6a": {"table": TABLE, "curves": CURVES},
-    "fig6b": {"table": TABLE, "curves": CURVES},
-    "fig6c": {"table": TABLE, "curves": CURVES},
-    "fig_cap_deviation": {"table": TABLE, "lens_profiles": LENS, "deviation": ["design_id", "voltage", "relative_deviation"]},
+    "fig3": {"table": TABLE, "lens_profiles": LENS, "actuator_profiles": ACTUATOR},
+    "fig4": {"table": TABLE, "lens_profiles": LENS, "actuator_profiles": ACTUATOR},
+    "fig5": {"table": TABLE, "lens_profiles": LENS, "actuator_profiles": ACTUATOR},
+    "fig6a": {"curves": CURVES},
+    "fig6b": {"curves": CURVES},
+    "fig6c": {"curves": CURVES},
+    "fig_cap_deviation": {"table": TABLE, "lens_profiles": LENS, "actuator_profiles": ACTUATOR, "deviation": ["design_id", "voltage", "relative_deviation"]},
 }
 
 
@@ -66,6 +66,7 @@ def test_scene_writes_data_and_png(made, name):
         if "status" in frame:
             assert set(frame.status) <= set(ALL_NAMES)
     assert result["bad_rows"] == 0, f"{name}: rows without a solution"
+    assert written == {f"{name}_{k}.parquet" for k in EXPECTED[name]}
 
 
 def test_failure_profiles_are_added_at_the_computed_failure_voltages(made):
