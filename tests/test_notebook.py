@@ -1,0 +1,60 @@
+"""results/analysis.ipynb runs (nbclient) on the committed table and a small grid; the
+committed results/tables.parquet is what sweeps/tables.toml computes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from delens.sweep import read_metadata, read_output, run_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results"
+
+SMALL_GRID = {
+    "scene": {"name": "grid_small"},
+    "grid": {"prestretch": {"linspace": [2.0, 6.0, 4]}, "volume": {"geomspace": [0.05, 0.3, 3]}, "size": [2.0, 3.0]},
+    "outputs": {"table": True},
+}
+
+
+def test_committed_tables_match_the_scene(tmp_path):
+    committed = RESULTS / "tables.parquet"
+    assert read_metadata(committed)["scene_text"] == (ROOT / "sweeps" / "tables.toml").read_text(), (
+        "results/tables.parquet is stale: rerun `delens sweep sweeps/tables.toml`"
+    )
+    fresh = read_output(run_scene(ROOT / "sweeps" / "tables.toml", tmp_path / "tables.parquet", progress=False)["table"])
+    old = read_output(committed)
+    assert len(old) == 15 and (old.status == "converged").all()
+    pd.testing.assert_frame_equal(old[["design_id", "status", "mode"]], fresh[["design_id", "status", "mode"]])
+    for column in ("voltage", "rho0_over_a", "rho_min_over_a", "rho_min_over_rho0"):
+        assert np.allclose(old[column], fresh[column], rtol=1e-8, atol=0), (
+            f"results/tables.parquet {column} differs from a fresh run: rerun `delens sweep sweeps/tables.toml`"
+        )
+
+
+def test_analysis_notebook_executes(tmp_path, monkeypatch):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    grid = tmp_path / "grid_small.parquet"
+    run_scene(SMALL_GRID, grid, progress=False, layout="dataset")
+    monkeypatch.setenv("DELENS_ANALYSIS_GRID", str(grid))
+    monkeypatch.delenv("MPLBACKEND", raising=False)  # the inline backend puts the figure in the outputs
+    notebook = nbformat.read(RESULTS / "analysis.ipynb", as_version=4)
+    nbclient.NotebookClient(notebook, timeout=120, kernel_name="python3",
+                            resources={"metadata": {"path": str(RESULTS)}}).execute()
+    text = "\n".join(
+        output.get("text", "") + str(output.get("data", {}).get("text/plain", ""))
+        for cell in notebook.cells if cell.cell_type == "code" for output in cell.get("outputs", [])
+    )
+    assert "median |computed/published - 1|" in text and "published" in text
+    displayed = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.get("outputs", [])
+                 if o.get("output_type") == "display_data" and "text/html" in o.get("data", {})]
+    assert len(displayed) == 2, "Tables I and II pivots"
+    assert "24 designs from" in text and "grid_small" in text
+    images = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.get("outputs", [])
+              if "image/png" in o.get("data", {})]
+    assert len(images) == 1
