@@ -96,7 +96,7 @@ def test_thermodynamic_consistency_dG_dV_equals_pressure(voltage):
     g_down, _ = _free_energy(down, voltage)
     _, pressure = _free_energy(BASE, voltage)
     dV = 2 * (up.cap_volume - down.cap_volume)
-    assert (g_up - g_down) / dV == pytest.approx(pressure, rel=2e-5)
+    assert (g_up - g_down) / dV == pytest.approx(pressure, rel=1e-6)  # measured 2e-8 to 9e-8
 
 
 def test_base_case_loss_of_tension_threshold_is_near_the_paper():

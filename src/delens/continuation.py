@@ -37,6 +37,8 @@ from delens.shooting import (
 from delens.shots import lens_shot, scan_actuator, actuator_shot
 
 MODE_NONE, MODE_LT, MODE_EB, MODE_EMI = -1, 0, 1, 2
+#: A continuation that needs more accepted steps than this is reported as not converging.
+MAX_CONTINUATION_STEPS = 2000
 
 # Layout of the failure kernel's output vector.
 (
@@ -45,8 +47,9 @@ MODE_NONE, MODE_LT, MODE_EB, MODE_EMI = -1, 0, 1, 2
     F_APEX, F_PRESSURE, F_FRAME, F_RHO, F_EDGE,
     F_LT_VOLTAGE, F_LT_RADIUS, F_EB_VOLTAGE, F_EB_RADIUS,
     F_ITERATIONS, F_LENS_SHOTS, F_ACTUATOR_SHOTS, F_STEPS, F_ERROR_ESTIMATE, F_REST_STATUS,
-) = range(24)
-FAILURE_FIELDS = 24
+    F_END_STATUS, F_END_VOLTAGE,
+) = range(26)
+FAILURE_FIELDS = 26
 
 # Layout of the equilibrium kernel's output vector.
 (
@@ -323,6 +326,9 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
         if trial_voltage > 50.0 * scale:
             final_code = status.NO_FAILURE
             break
+        if continuation_steps >= MAX_CONTINUATION_STEPS:
+            final_code = status.NO_CONVERGENCE
+            break
         x_previous[:] = x
         previous_voltage = voltage
         previous_margins[:] = margins
@@ -337,11 +343,13 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
                 slope = (margins[condition] - previous_margins[condition]) / (voltage - previous_voltage)
                 distance = -margins[condition] / slope
                 if distance < step:
-                    step = 1.02 * distance + 1e-6 * scale
+                    step = max(1.02 * distance + 1e-6 * scale, 1e-3 * scale)
     out[F_ITERATIONS] = stats[0]
     out[F_LENS_SHOTS] = stats[1]
     out[F_ACTUATOR_SHOTS] = stats[2]
     out[F_STEPS] = continuation_steps
+    out[F_END_STATUS] = final_code
+    out[F_END_VOLTAGE] = voltage
     if found[0]:
         out[F_LT_VOLTAGE] = found_voltage[0]
         out[F_LT_RADIUS] = found_radius[0]

@@ -17,7 +17,7 @@ from delens import status as status_codes
 from delens.continuation import (
     E_APEX, E_DETERMINANT, E_EDGE, E_ERROR_ESTIMATE, E_FRAME, E_ITERATIONS, E_PRESSURE, E_RHO,
     E_SCAN, E_STATUS, EQUILIBRIUM_FIELDS, curve_kernel, F_ACTUATOR_SHOTS, F_APEX, F_EB_RADIUS, F_EB_VOLTAGE,
-    F_EDGE, F_ERROR_ESTIMATE, F_FRAME, F_ITERATIONS, F_LENS_SHOTS, F_LT_RADIUS, F_LT_VOLTAGE,
+    F_EDGE, F_END_STATUS, F_END_VOLTAGE, F_ERROR_ESTIMATE, F_FRAME, F_ITERATIONS, F_LENS_SHOTS, F_LT_RADIUS, F_LT_VOLTAGE,
     F_MODE, F_PRESSURE, F_RADIUS, F_REST_EDGE, F_REST_RHO, F_RHO, F_STATUS, F_STEPS, F_VOLTAGE,
     FAILURE_FIELDS, MODE_EB, MODE_EMI, MODE_LT, equilibrium_kernel, failure_kernel,
 )
@@ -127,8 +127,9 @@ class FailureLimit:
     ``mode`` is "LT" (loss of tension), "EB" (electrical breakdown), "EMI" (the continuation
     met an electromechanical instability first) or "none"; ``voltage`` the failure voltage
     phi; ``radius`` the R/A where it happens. ``lt_voltage``/``eb_voltage`` are each
-    condition's voltage where computed (NaN if not reached). ``status`` is "converged" or the
-    named reason.
+    condition's voltage where computed (NaN if not reached: then ``continuation_end`` names why
+    the voltage ramp stopped, at ``continuation_end_voltage``; "converged" there means it stopped
+    because the failure was found). ``status`` is "converged" or the named reason.
     """
 
     design: Design
@@ -154,6 +155,8 @@ class FailureLimit:
     actuator_shots: int
     continuation_steps: int
     error_estimate: float
+    continuation_end: str
+    continuation_end_voltage: float
 
 
 def _settings(settings: Settings | None) -> Settings:
@@ -286,6 +289,8 @@ def failure_from_vector(design: Design, tension_loss: str, out: np.ndarray) -> F
         actuator_shots=int(out[F_ACTUATOR_SHOTS]) if math.isfinite(out[F_ACTUATOR_SHOTS]) else 0,
         continuation_steps=int(out[F_STEPS]) if math.isfinite(out[F_STEPS]) else 0,
         error_estimate=out[F_ERROR_ESTIMATE],
+        continuation_end=status_codes.name(out[F_END_STATUS]) if math.isfinite(out[F_END_STATUS]) else "not_started",
+        continuation_end_voltage=out[F_END_VOLTAGE],
     )
 
 

@@ -1,0 +1,124 @@
+"""The public API: names, statuses, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+import delens
+from delens.cli import main
+from delens.design import prestretch_invariant
+from delens.status import ALL_NAMES
+
+BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
+
+
+@pytest.mark.parametrize(
+    "kwargs, parameter",
+    [
+        (dict(prestretch=1.0, volume=0.16, size=2.76), "prestretch"),
+        (dict(prestretch=0.5, volume=0.16, size=2.76), "prestretch"),
+        (dict(prestretch=4.0, volume=0.0, size=2.76), "volume"),
+        (dict(prestretch=4.0, volume=-0.1, size=2.76), "volume"),
+        (dict(prestretch=4.0, volume=0.16, size=1.0), "size"),
+        (dict(prestretch=4.0, volume=0.16, size=2.76, jlim=29.0), "jlim"),
+        (dict(prestretch=4.0, volume=0.16, size=2.76, breakdown_field=0.0), "breakdown_field"),
+        (dict(prestretch=math.nan, volume=0.16, size=2.76), "prestretch"),
+        (dict(prestretch=4.0, volume=math.inf, size=2.76), "volume"),
+        (dict(prestretch="four", volume=0.16, size=2.76), "prestretch"),
+    ],
+)
+def test_bad_design_names_the_parameter_and_range(kwargs, parameter):
+    with pytest.raises(ValueError, match=parameter) as error:
+        delens.Design(**kwargs)
+    assert "(" in str(error.value) or "number" in str(error.value)
+
+
+def test_jlim_message_gives_the_invariant_of_the_prestretch():
+    with pytest.raises(ValueError, match=f"{prestretch_invariant(4.0):.6g}"):
+        delens.Design(prestretch=4.0, volume=0.16, size=2.76, jlim=20.0)
+
+
+@pytest.mark.parametrize("voltage", [-0.1, math.nan, math.inf])
+def test_bad_voltage(voltage):
+    with pytest.raises(ValueError, match="voltage"):
+        delens.equilibrium(BASE, voltage)
+
+
+def test_bad_settings_and_readings():
+    with pytest.raises(ValueError, match="steps"):
+        delens.Settings(steps=2)
+    with pytest.raises(ValueError, match="grading"):
+        delens.Settings(grading=0.5)
+    with pytest.raises(ValueError, match="tension_loss"):
+        delens.failure_limit(BASE, tension_loss="inner_edge")
+    with pytest.raises(ValueError, match="design"):
+        delens.rest_state((4.0, 0.16, 2.76))
+
+
+def test_results_carry_the_documented_fields():
+    rest = delens.rest_state(BASE)
+    for name in ("rho_over_a", "lens_radius_over_a", "pressure", "apex_stretch", "status"):
+        assert hasattr(rest, name)
+    assert rest.status == "converged" and rest.error_estimate > 0.0
+    state = delens.equilibrium(BASE, 0.2, profiles=True)
+    assert state.status == "converged"
+    assert set(state.lens_profile) == {"R", "l1", "l2", "theta", "r", "z", "s1", "s2"}
+    assert set(state.actuator_profile) == {"R", "l1", "l2", "r", "s1", "s2", "e"}
+    failure = delens.failure_limit(BASE)
+    for name in ("mode", "voltage", "radius", "rho0_over_a", "rho_min_over_a", "rho_min_over_rho0", "status"):
+        assert hasattr(failure, name)
+    assert failure.rho_min_over_rho0 == pytest.approx(failure.rho_min_over_a / failure.rho0_over_a)
+    assert failure.rho0_over_a == pytest.approx(rest.rho_over_a, rel=1e-12)
+
+
+def test_state_beyond_loss_of_tension_is_solved_but_flagged():
+    state = delens.equilibrium(BASE, 0.3)
+    assert state.status == "loss_of_tension" and state.solved
+    assert state.min_hoop_stress < 0.0 and math.isfinite(state.rho_over_a)
+
+
+def test_characteristic_curve_equals_single_equilibria():
+    voltages = [0.0, 0.1, 0.2]
+    curve = delens.characteristic_curve(BASE, voltages)
+    for state, voltage in zip(curve, voltages):
+        single = delens.equilibrium(BASE, voltage)
+        assert state.rho_over_a == pytest.approx(single.rho_over_a, rel=1e-10)
+    with pytest.raises(ValueError, match="non-decreasing"):
+        delens.characteristic_curve(BASE, [0.2, 0.1])
+
+
+@pytest.mark.parametrize(
+    "design",
+    [
+        delens.Design(prestretch=4.0, volume=0.16, size=2.76, jlim=1.05 * prestretch_invariant(4.0)),
+        delens.Design(prestretch=4.0, volume=0.005, size=2.76),
+        delens.Design(prestretch=4.0, volume=3.0, size=2.76),  # more than a hemisphere
+        delens.Design(prestretch=4.0, volume=0.16, size=1.2),
+        delens.Design(prestretch=4.0, volume=0.16, size=10.0),
+        delens.Design(prestretch=4.0, volume=0.16, size=2.76, jlim=math.inf),
+    ],
+    ids=["gent-lockup", "tiny-volume", "over-hemisphere", "narrow-actuator", "wide-actuator", "neo-hookean"],
+)
+def test_extreme_designs_end_with_a_named_status_and_no_silent_nan(design):
+    failure = delens.failure_limit(design, both_modes=True)
+    assert failure.status in ALL_NAMES
+    assert failure.continuation_end in ALL_NAMES
+    if failure.status == "converged":
+        assert failure.mode in ("LT", "EB")
+        for value in (failure.voltage, failure.rho0_over_a, failure.rho_min_over_a, failure.radius):
+            assert np.isfinite(value)
+        # A missing voltage of the other mode is explained by how the ramp ended.
+        if not np.isfinite(failure.eb_voltage) or not np.isfinite(failure.lt_voltage):
+            assert failure.continuation_end != "converged"
+
+
+def test_cli_tables_prints_both_tables(capsys):
+    assert main(["tables", "--tension-loss", "outer_edge"]) == 0
+    out = capsys.readouterr().out
+    assert "Table I" in out and "Table II" in out and "all 15 cells converged" in out
+
+
+def test_cli_reports_bad_input_without_traceback(capsys):
+    assert main(["tables", "--steps", "1"]) == 2
+    assert "steps must be in" in capsys.readouterr().err
