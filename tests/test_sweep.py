@@ -214,12 +214,18 @@ def test_bad_arguments(tmp_path):
     assert (tmp_path / "mine" / "notes.txt").exists()
 
 
-def test_resume_refuses_a_different_scene(tmp_path):
+def test_resume_refuses_a_different_scene_or_code(tmp_path, monkeypatch):
     out = tmp_path / "r.parquet"
     run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6)
     other = dict(MIXED, solver={"steps": 16})
     with pytest.raises(ValueError, match="different sweep"):
         run_scene(other, out, progress=False, layout="dataset", chunk_size=6, resume=True)
+    with pytest.raises(ValueError, match="different sweep"):
+        run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=4, resume=True)
+    monkeypatch.setattr(sweep, "code_fingerprint", lambda: "edited solver")
+    with pytest.raises(ValueError, match="solver code differs"):
+        run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6, resume=True)
+    monkeypatch.undo()
     report = execute_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6, resume=True)
     assert report.computed == 0 and report.resumed == 24
 

@@ -31,6 +31,8 @@ description in the file metadata) says why.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import math
 import os
@@ -359,6 +361,25 @@ def _chunk_name(chunk: int) -> str:
     return f"chunk-{chunk:05d}.parquet"
 
 
+#: The modules whose code the results depend on (their hash guards a resume, see :func:`code_fingerprint`).
+SOLVER_MODULES = (
+    "actuator", "batch", "continuation", "design", "lens", "material", "profiles", "rk45", "scene", "shooting",
+    "shots", "solver", "status", "sweep", "tableau",
+)
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """SHA-256 over the source of :data:`SOLVER_MODULES`: a resumed sweep must not mix chunks
+    computed by different solver code (the version number does not change with every edit)."""
+    digest = hashlib.sha256()
+    package = Path(__file__).resolve().parent
+    for name in SOLVER_MODULES:
+        digest.update(name.encode())
+        digest.update((package / f"{name}.py").read_bytes())
+    return digest.hexdigest()
+
+
 def machine() -> dict:
     return {
         "platform": platform.platform(), "machine": platform.machine(), "processor": platform.processor(),
@@ -393,6 +414,7 @@ def _metadata(scene: Scene, output: str, extra: dict) -> dict[bytes, bytes]:
         "scene_path": str(scene.path) if scene.path else None,
         "scene_text": scene.text,
         "scene_fingerprint": scene.fingerprint(),
+        "code_fingerprint": code_fingerprint(),
         "settings": asdict(scene.settings),
         "failure": {"tension_loss": scene.tension_loss, "both_modes": scene.both_modes},
         "machine": machine(),
@@ -471,11 +493,12 @@ def _prepare(directories: dict[str, Path], manifest: dict, resume: bool) -> set[
                 raise ValueError(f"out: refusing to overwrite {directory}: not a delens sweep output")
         if resume and manifest_path.exists():
             previous = json.loads(manifest_path.read_text())
-            for key in ("fingerprint", "chunk_size", "designs"):
+            for key, what in (("fingerprint", "scene"), ("code", "solver code"), ("chunk_size", "chunk size"),
+                              ("designs", "number of designs")):
                 if previous.get(key) != manifest[key]:
                     raise ValueError(
-                        f"resume: {directory} was written by a different sweep ({key} {previous.get(key)!r} != "
-                        f"{manifest[key]!r}); rerun without --resume"
+                        f"resume: {directory} was written by a different sweep (its {what} differs: "
+                        f"{previous.get(key)!r} != {manifest[key]!r}); rerun without --resume"
                     )
             finished = {int(p.name[6:11]) for p in directory.glob("chunk-*.parquet")}
         else:
@@ -525,7 +548,8 @@ def execute_scene(scene, out=None, workers: int = 1, resume: bool = False, progr
         directories = dict(paths)
     chunks = [(c, s, min(s + chunk_size, designs)) for c, s in enumerate(range(0, designs, chunk_size))]
     manifest = {
-        "fingerprint": scene.fingerprint(), "chunk_size": chunk_size, "designs": designs, "chunks": len(chunks),
+        "fingerprint": scene.fingerprint(), "code": code_fingerprint(), "chunk_size": chunk_size, "designs": designs,
+        "chunks": len(chunks),
         "outputs": list(paths), "layout": layout, "delens_version": delens.__version__, "scene_name": scene.name,
     }
     report = SweepReport(scene.name, paths, designs, 0, 0, {}, 0.0, workers, mechanism if workers > 1 else "serial", chunk_size)
@@ -535,7 +559,7 @@ def execute_scene(scene, out=None, workers: int = 1, resume: bool = False, progr
             previous = read_metadata(next(iter(paths.values())))
         except (OSError, KeyError, ValueError, pa.ArrowInvalid):
             previous = {}
-        if previous.get("scene_fingerprint") == manifest["fingerprint"]:
+        if previous.get("scene_fingerprint") == manifest["fingerprint"] and previous.get("code_fingerprint") == manifest["code"]:
             report.resumed = designs
             report.status_counts = previous.get("status_counts", {})
             report.notes.append("already complete")
