@@ -24,6 +24,9 @@ Workers. ``workers=1`` runs in this process. With more: ``mechanism="process"`` 
 ``ProcessPoolExecutor`` (spawn; each worker imports delens once and loads the numba on-disk
 cache, never compiling per task), ``"thread"`` Python threads over the GIL-free kernels,
 ``"prange"`` numba's ``prange`` over the designs of each chunk (:mod:`delens.batch`).
+``scheduler="tcp://HOST:PORT"`` or ``"local:N"``: the chunks as tasks on a Dask cluster
+(:mod:`delens.dask_backend`), written here like local ones. ``resume`` without a chunk size keeps
+the chunk size of the run it resumes, so local and Dask runs resume each other.
 
 Every row has a ``status``; a NaN appears only in a row whose status (or the column's
 description in the file metadata) says why.
@@ -511,6 +514,17 @@ def _prepare(directories: dict[str, Path], manifest: dict, resume: bool) -> set[
     return done or set()
 
 
+def _resumed_chunk_size(directories: dict[str, Path], scene: Scene, designs: int) -> int | None:
+    """The chunk size of an unfinished run of the same scene in ``directories`` (None if there is none)."""
+    try:
+        previous = json.loads((next(iter(directories.values())) / _MANIFEST).read_text())
+    except (OSError, ValueError):
+        return None
+    if previous.get("fingerprint") == scene.fingerprint() and previous.get("designs") == designs:
+        return int(previous["chunk_size"])
+    return None
+
+
 def _merge(directory: Path, output: str, path: Path, metadata: dict[bytes, bytes]) -> None:
     files = sorted(directory.glob("chunk-*.parquet"))
     table = pa.concat_tables([pq.read_table(f, schema=schema(output, chunk=True)) for f in files])
@@ -521,19 +535,28 @@ def _merge(directory: Path, output: str, path: Path, metadata: dict[bytes, bytes
 
 
 def execute_scene(scene, out=None, workers: int = 1, resume: bool = False, progress: bool = True, *,
-                  mechanism: str = "process", chunk_size: int | None = None, layout: str = "auto") -> SweepReport:
+                  mechanism: str = "process", chunk_size: int | None = None, layout: str = "auto",
+                  scheduler: str | None = None) -> SweepReport:
     """Run a scene (see :func:`run_scene`) and report what was done."""
     began = time.perf_counter()
     scene = as_scene(scene)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not (1 <= workers <= 256):
         raise ValueError(f"workers must be an integer in [1, 256], got {workers!r}")
     workers = int(workers)
-    if mechanism not in MECHANISMS:
+    if scheduler is not None:  # the Dask backend (delens.dask_backend); fails here if dask is missing
+        from delens import dask_backend
+
+        dask_backend.check_scheduler(scheduler)
+        mechanism = "dask"
+    elif mechanism not in MECHANISMS:
         raise ValueError(f"mechanism must be one of {MECHANISMS}, got {mechanism!r}")
     if layout not in ("auto", "file", "dataset"):
         raise ValueError(f"layout must be 'auto', 'file' or 'dataset', got {layout!r}")
     designs = scene.size
-    chunk_size = default_chunk_size(designs) if chunk_size is None else int(chunk_size)
+    chosen_chunk_size = chunk_size is not None
+    if not chosen_chunk_size:
+        chunk_size = dask_backend.chunk_size(designs) if mechanism == "dask" else default_chunk_size(designs)
+    chunk_size = int(chunk_size)
     if not (1 <= chunk_size <= 1_000_000):
         raise ValueError(f"chunk_size must be in [1, 1000000], got {chunk_size}")
     if layout == "auto":
@@ -546,13 +569,16 @@ def execute_scene(scene, out=None, workers: int = 1, resume: bool = False, progr
     else:
         work = None
         directories = dict(paths)
+    if resume and not chosen_chunk_size:  # a resume keeps the chunks of the run it resumes (any backend)
+        chunk_size = _resumed_chunk_size(directories, scene, designs) or chunk_size
     chunks = [(c, s, min(s + chunk_size, designs)) for c, s in enumerate(range(0, designs, chunk_size))]
     manifest = {
         "fingerprint": scene.fingerprint(), "code": code_fingerprint(), "chunk_size": chunk_size, "designs": designs,
         "chunks": len(chunks),
         "outputs": list(paths), "layout": layout, "delens_version": delens.__version__, "scene_name": scene.name,
     }
-    report = SweepReport(scene.name, paths, designs, 0, 0, {}, 0.0, workers, mechanism if workers > 1 else "serial", chunk_size)
+    report = SweepReport(scene.name, paths, designs, 0, 0, {}, 0.0, workers,
+                         mechanism if workers > 1 or mechanism == "dask" else "serial", chunk_size)
 
     if resume and layout == "file" and not work.exists() and all(p.is_file() for p in paths.values()):
         try:
@@ -591,7 +617,9 @@ def execute_scene(scene, out=None, workers: int = 1, resume: bool = False, progr
     bar = tqdm(total=designs, initial=report.resumed, unit="design", desc=scene.name, disable=not progress,
                dynamic_ncols=True, smoothing=0.1)
     try:
-        if workers == 1 or mechanism == "prange":
+        if mechanism == "dask":
+            report.workers = dask_backend.run_chunks(scene, pending, write, bar.update, scheduler)
+        elif workers == 1 or mechanism == "prange":
             if mechanism == "prange" and workers > 1:
                 import numba
 
@@ -654,7 +682,8 @@ def run_scene(scene_path_or_dict, out=None, workers: int = 1, resume: bool = Fal
     ``out``: the table path (default ``results/<name>.parquet``). ``workers``: processes (or
     threads, ``mechanism=...``). ``resume``: keep the finished chunks of a killed run.
     Options: ``mechanism`` ("process", "thread", "prange"), ``chunk_size``, ``layout``
-    ("auto", "file", "dataset").
+    ("auto", "file", "dataset"), ``scheduler`` (a Dask scheduler address or "local:N",
+    see :mod:`delens.dask_backend`).
     """
     return execute_scene(scene_path_or_dict, out, workers, resume, progress, **options).paths
 

@@ -1,4 +1,4 @@
-"""``delens sweep SCENE.toml [--out PATH] [--workers N] [--resume]``: run a scene into Parquet.
+"""``delens sweep SCENE.toml [--out PATH] [--workers N] [--resume] [--scheduler ADDRESS]``: run a scene into Parquet.
 
 A progress bar (points done, rate, ETA) on stderr while it runs; one summary line at the end
 (points, failures by status, wall time). Exit status 0 when the sweep completed (designs that
@@ -20,6 +20,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--chunk-size", type=int, default=None, help="designs per chunk (default: from the grid size)")
     parser.add_argument("--layout", choices=["auto", "file", "dataset"], default="auto",
                         help="one file per output, or a partitioned dataset directory (auto: dataset for large grids)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run the chunks on Dask: tcp://HOST:PORT of a running scheduler, a scheduler file "
+                             "PATH.json, or local:N (N local worker processes); needs pip install \"delens[dask]\"")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -27,6 +30,7 @@ def run(args) -> int:
     report = execute_scene(
         args.scene, out=args.out, workers=args.workers, resume=args.resume, progress=not args.no_progress,
         mechanism=args.mechanism, chunk_size=args.chunk_size, layout=args.layout,
+        scheduler=args.scheduler,
     )
     print(report.summary())
     for key, path in report.paths.items():
