@@ -13,7 +13,8 @@ dataset. ``ADDRESS`` is
 
 Across the wire go plain data only: the scene as canonical TOML text (built from
 :meth:`delens.scene.Scene.spec`, checked by its fingerprint on the worker), the delens version and
-the chunk indices; back come the chunk's Arrow tables and status counts. Jitted functions never
+solver-code fingerprint (:func:`delens.sweep.code_fingerprint`; a worker with other code refuses
+the task) and the chunk indices; back come the chunk's Arrow tables and status counts. Jitted functions never
 travel. Each worker loads the numba kernels once, when it joins: :class:`WarmUp` is a worker
 plugin that computes one design (numba loads the kernels from its on-disk cache, or compiles them
 once per worker if there is none), and the scheduler gives it to workers that join later too
@@ -143,32 +144,44 @@ def _toml(text: str) -> dict:
 _SCENES: dict[str, object] = {}
 
 
-def worker_scene(text: str, fingerprint: str, version: str):
-    """The scene of a task, parsed once per worker process and checked against the client's."""
-    if version != delens.__version__:
+def job(scene) -> dict:
+    """What every task of a sweep gets besides its chunk indices (plain data)."""
+    from delens.sweep import code_fingerprint
+
+    return {"scene": scene_text(scene), "fingerprint": scene.fingerprint(), "version": delens.__version__,
+            "code": code_fingerprint()}
+
+
+def worker_scene(job: dict):
+    """The scene of a task, parsed once per worker process, checked against the client's (scene,
+    delens version and solver code)."""
+    from delens.sweep import code_fingerprint
+
+    if job["version"] != delens.__version__ or job["code"] != code_fingerprint():
         raise RuntimeError(
-            f"delens {delens.__version__} on this worker, {version} on the client: install the same version everywhere"
+            f"this worker runs delens {delens.__version__} (solver code {code_fingerprint()[:12]}), the client "
+            f"{job['version']} ({job['code'][:12]}): install the same delens on the client and every worker"
         )
-    scene = _SCENES.get(fingerprint)
+    scene = _SCENES.get(job["fingerprint"])
     if scene is None:
         from delens.scene import parse_scene
 
-        scene = parse_scene(_toml(text), text=text)
-        if scene.fingerprint() != fingerprint:
+        scene = parse_scene(_toml(job["scene"]), text=job["scene"])
+        if scene.fingerprint() != job["fingerprint"]:
             raise RuntimeError(f"scene {scene.name}: parsed on the worker to a different scene (fingerprint mismatch)")
         _SCENES.clear()  # one scene at a time is what a sweep needs
-        _SCENES[fingerprint] = scene
+        _SCENES[job["fingerprint"]] = scene
     return scene
 
 
-def compute_task(text: str, fingerprint: str, version: str, chunk: int, start: int, stop: int):
+def compute_task(job: dict, chunk: int, start: int, stop: int):
     """One Dask task: :func:`delens.sweep.compute_chunk` of designs ``start..stop-1``.
 
     Returns ``(chunk, (tables, status counts, seconds), worker address)``.
     """
     from delens.sweep import compute_chunk
 
-    scene = worker_scene(text, fingerprint, version)
+    scene = worker_scene(job)
     try:
         from distributed import get_worker
 
@@ -182,13 +195,13 @@ class WarmUp(_WorkerPlugin):
     """Worker plugin: parse the scene and compute one design when the worker joins, so the numba
     kernels are loaded (from the on-disk cache) once per worker process, never inside a task."""
 
-    def __init__(self, text: str, fingerprint: str, version: str):
-        self.text, self.fingerprint, self.version = text, fingerprint, version
+    def __init__(self, job: dict):
+        self.job = job
 
     def _warm(self) -> None:
         from delens.sweep import compute_chunk
 
-        compute_chunk(worker_scene(self.text, self.fingerprint, self.version), -1, 0, 1)
+        compute_chunk(worker_scene(self.job), -1, 0, 1)
 
     async def setup(self, worker) -> None:
         # In a thread: the worker's event loop keeps answering heartbeats while numba loads.
@@ -208,16 +221,25 @@ def worker_state() -> dict:
     return state
 
 
+def local_cluster_options(workers: int) -> dict:
+    """:class:`distributed.LocalCluster` options of ``local:N``: N processes of one thread, every
+    port (scheduler, workers, nannies, the scheduler's HTTP server) on 127.0.0.1, any free port,
+    no dashboard."""
+    return dict(
+        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
+        dashboard_address=None, worker_dashboard_address=None, silence_logs=logging.ERROR,
+        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+    )
+
+
 @contextmanager
 def connect(address):
     """A :class:`distributed.Client` for ``address`` (see :func:`parse_scheduler`), closed afterwards."""
     kind, value = parse_scheduler(address)
     distributed = require_distributed()
     if kind == "local":
-        with distributed.LocalCluster(
-            n_workers=value, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
-            dashboard_address=None, worker_dashboard_address=None, silence_logs=logging.ERROR,
-        ) as cluster, distributed.Client(cluster, set_as_default=False) as client:
+        with distributed.LocalCluster(**local_cluster_options(value)) as cluster, \
+                distributed.Client(cluster, set_as_default=False) as client:
             yield client
         return
     options = {"scheduler_file": str(value)} if kind == "file" else {"address": value}
@@ -236,42 +258,48 @@ def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRI
     if not pending:
         return 0
     distributed = require_distributed()
-    text, fingerprint, version = scene_text(scene), scene.fingerprint(), delens.__version__
+    work = job(scene)
     token = uuid.uuid4().hex[:8]
     plugin = f"delens-warmup-{token}"
     workers: set[str] = set()
     with connect(scheduler) as client:
-        client.register_plugin(WarmUp(text, fingerprint, version), name=plugin)
         futures = {}
         try:
+            client.register_plugin(WarmUp(work), name=plugin)  # waits for the warm-up of every worker
             for chunk, start, stop in pending:
                 future = client.submit(
-                    compute_task, text, fingerprint, version, chunk, start, stop,
+                    compute_task, work, chunk, start, stop,
                     key=f"delens-chunk-{chunk:05d}-{token}", pure=False, retries=retries, priority=-chunk,
                 )
-                futures[future.key] = (future, stop - start)
+                futures[future.key] = (future, chunk, start, stop)
             written: set[int] = set()
-            for future in distributed.as_completed([f for f, _n in futures.values()], loop=client.loop):
-                chunk, result, address = future.result()
-                _future, size = futures.pop(future.key)
+            for future in distributed.as_completed([f[0] for f in futures.values()], loop=client.loop):
+                _future, chunk, start, stop = futures[future.key]
+                try:
+                    _chunk, result, address = future.result()
+                except Exception as error:
+                    error.add_note(f"delens: the Dask task of chunk {chunk} (designs {start}..{stop - 1}) failed; "
+                                   "the finished chunks are on disk: rerun with --resume")
+                    raise
+                del futures[future.key]
                 future.release()
                 if chunk in written:  # pragma: no cover - a key completes once; guard the counts anyway
                     continue
                 write(chunk, result)
                 written.add(chunk)
                 workers.add(address)
-                update(size)
+                update(stop - start)
         finally:
             if futures:  # interrupted or failed: drop what is left (finished chunks are on disk)
-                client.cancel([f for f, _n in futures.values()])
+                client.cancel([f[0] for f in futures.values()])
             try:
                 client.unregister_worker_plugin(plugin)
-            except Exception:  # noqa: BLE001 - the cluster may be going away; nothing to clean then
+            except Exception:  # noqa: BLE001 - the cluster may be going away, or the plugin never got there
                 pass
     return len(workers)
 
 
 __all__ = [
     "DaskUnavailable", "INSTALL", "MIN_CHUNK", "RETRIES", "WarmUp", "check_scheduler", "chunk_size", "compute_task",
-    "connect", "parse_scheduler", "require_distributed", "run_chunks", "scene_text", "worker_state",
+    "connect", "job", "local_cluster_options", "parse_scheduler", "require_distributed", "run_chunks", "scene_text", "worker_state",
 ]

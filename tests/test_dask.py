@@ -1,0 +1,248 @@
+"""The Dask backend on a LocalCluster of 2 worker processes on loopback (never any other address):
+rows equal to the local driver, warm-up once per worker, a worker killed mid-sweep, resume across
+backends (local <-> dask), and the error without dask installed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from delens import cli
+from delens.scene import parse_scene, to_toml
+from delens.sweep import execute_scene, read_output, run_scene
+
+distributed = pytest.importorskip("distributed")
+
+from delens import dask_backend  # noqa: E402  (after the importorskip)
+
+SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
+LOOPBACK = "tcp://127.0.0.1:"
+
+#: 288 designs with varied outcomes: jlim = 20 is below the Gent invariant of the larger
+#: prestretches (bad_input rows), high prestretches fail by breakdown, low ones by loss of tension.
+GRID = {
+    "scene": {"name": "daskgrid"},
+    "grid": {"prestretch": {"linspace": [2.0, 6.0, 6]}, "volume": [0.05, 0.16, 0.3],
+             "size": {"linspace": [1.6, 4.0, 8]}, "jlim": [20.0, 120.0]},
+    "outputs": {"table": True},
+}
+DESIGNS = 288
+
+
+def sorted_rows(path) -> pd.DataFrame:
+    return read_output(path).sort_values("design_id", kind="stable").reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """2 worker processes (nannies restart a killed one), one thread each, loopback only."""
+    with distributed.LocalCluster(**dask_backend.local_cluster_options(2)) as local:
+        assert local.scheduler_address.startswith(LOOPBACK)
+        yield local
+
+
+@pytest.fixture(scope="module")
+def client(cluster):
+    with distributed.Client(cluster, set_as_default=False) as connected:
+        connected.wait_for_workers(2)
+        assert all(address.startswith(LOOPBACK) for address in connected.scheduler_info()["workers"])
+        yield connected
+
+
+@pytest.fixture(scope="module")
+def scene_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scene") / "daskgrid.toml"
+    path.write_text(to_toml(GRID))
+    return path
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory, scene_file):
+    """The grid by the local driver, serial, in one process."""
+    out = tmp_path_factory.mktemp("reference") / "daskgrid.parquet"
+    frame = sorted_rows(run_scene(scene_file, out, progress=False)["table"])
+    assert len(frame) == DESIGNS and frame.design_id.tolist() == list(range(DESIGNS))
+    assert {"converged", "bad_input"} <= set(frame.status.astype(str)) and set(frame["mode"].astype(str)) >= {"LT", "EB"}
+    return frame
+
+
+def test_warm_up_once_per_worker_also_for_late_joiners(cluster, client):
+    scene = parse_scene(GRID)
+    fingerprint = scene.fingerprint()
+    plugin = dask_backend.WarmUp(dask_backend.job(scene))
+    client.register_plugin(plugin, name="test-warmup")
+    try:
+        states = client.run(dask_backend.worker_state)
+        assert len(states) == 2
+        for state in states.values():
+            assert state["scenes"] == [fingerprint] and state["failure_kernel_signatures"] >= 1
+        # a worker that joins later runs the plugin when it joins, before any task
+        cluster.scale(3)
+        client.wait_for_workers(3)
+        (late,) = set(client.scheduler_info()["workers"]) - set(states)
+        assert late.startswith(LOOPBACK)
+        state = client.run(dask_backend.worker_state, workers=[late])[late]
+        assert state["scenes"] == [fingerprint] and state["failure_kernel_signatures"] >= 1
+    finally:
+        client.unregister_worker_plugin("test-warmup")
+        cluster.scale(2)
+        deadline = time.monotonic() + 60
+        while len(client.scheduler_info()["workers"]) != 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    assert len(client.scheduler_info()["workers"]) == 2
+
+
+def test_tables_scene_on_local_2_equals_the_local_driver(tmp_path, capsys):
+    local = sorted_rows(run_scene(SWEEPS / "tables.toml", tmp_path / "local.parquet", progress=False)["table"])
+    out = tmp_path / "dask.parquet"
+    assert cli.main(["sweep", str(SWEEPS / "tables.toml"), "--out", str(out), "--scheduler", "local:2", "--no-progress"]) == 0
+    summary = capsys.readouterr().out
+    assert "tables: 15 points (15 computed)" in summary and "dask" in summary
+    pd.testing.assert_frame_equal(sorted_rows(out), local, check_exact=True)
+
+
+def test_grid_on_the_cluster_equals_the_local_driver(tmp_path, cluster, scene_file, reference):
+    out = tmp_path / "dask.parquet"
+    report = execute_scene(scene_file, out, progress=False, scheduler=cluster.scheduler_address)
+    assert report.mechanism == "dask" and report.computed == DESIGNS
+    assert report.chunk_size == dask_backend.chunk_size(DESIGNS) == dask_backend.MIN_CHUNK
+    assert report.workers == 2  # both workers computed chunks (5 tasks, at most 2 queued on a worker)
+    assert sum(report.status_counts.values()) == DESIGNS
+    pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
+    # and as a dataset with many small chunks
+    out = tmp_path / "chunks.parquet"
+    report = execute_scene(scene_file, out, progress=False, scheduler=cluster.scheduler_address, chunk_size=7, layout="dataset")
+    assert len(list(out.glob("chunk-*.parquet"))) == -(-DESIGNS // 7)
+    pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
+
+
+def _kill_after(command, chunks_dir: Path, chunks: int) -> int:
+    """Run ``command`` in its own session, SIGKILL it once ``chunks`` chunk files are on disk;
+    return how many there are after the kill."""
+    process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        while len(list(chunks_dir.glob("chunk-*.parquet"))) < chunks:
+            assert process.poll() is None, process.stderr.read().decode()
+            time.sleep(0.001)
+        os.killpg(process.pid, signal.SIGKILL)
+    finally:
+        process.wait()
+    assert process.returncode == -signal.SIGKILL
+    return len(list(chunks_dir.glob("chunk-*.parquet")))
+
+
+def test_local_run_killed_then_resumed_on_the_cluster(tmp_path, cluster, scene_file, reference):
+    out = tmp_path / "mixed.parquet"
+    partial = tmp_path / "mixed.partial" / "table"
+    command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
+    finished = _kill_after(command, partial, 3)  # the local default: 32 chunks of 9 designs
+    assert 3 <= finished < 32 and not out.exists()
+    # no chunk size given: the resume takes the killed run's (9), not the dask default (64)
+    report = execute_scene(scene_file, out, progress=False, resume=True, scheduler=cluster.scheduler_address)
+    assert report.chunk_size == 9 and report.mechanism == "dask"
+    assert report.resumed == 9 * finished and report.computed == DESIGNS - report.resumed
+    assert sum(report.status_counts.values()) == DESIGNS
+    rows = sorted_rows(out)
+    assert rows.design_id.is_unique
+    pd.testing.assert_frame_equal(rows, reference, check_exact=True)
+
+
+def test_cluster_run_killed_then_resumed_locally(tmp_path, cluster, scene_file, reference):
+    out = tmp_path / "mixed.parquet"
+    command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--no-progress",
+               "--scheduler", cluster.scheduler_address, "--chunk-size", "8", "--layout", "dataset"]
+    finished = _kill_after(command, out, 3)
+    assert 3 <= finished < 36 and not (out / "_common_metadata").exists()
+    report = execute_scene(scene_file, out, progress=False, resume=True, layout="dataset")
+    assert report.chunk_size == 8 and report.mechanism == "serial"
+    assert report.resumed == 8 * finished and report.computed == DESIGNS - report.resumed
+    assert sum(report.status_counts.values()) == DESIGNS
+    rows = sorted_rows(out)
+    assert rows.design_id.is_unique
+    pd.testing.assert_frame_equal(rows, reference, check_exact=True)
+
+
+def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, reference):
+    """SIGKILL one worker process (it is running a chunk) once the first chunk is on disk: the
+    scheduler reruns its chunk elsewhere, the nanny restarts it; no row lost, none twice."""
+    out = tmp_path / "fault.parquet"
+    pids = client.run(os.getpid)
+    victim, pid = sorted(pids.items())[0]
+    seen: dict = {}
+
+    def kill_after_first_chunk():
+        deadline = time.monotonic() + 120
+        while not list(out.glob("chunk-*.parquet")) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        seen["processing"] = list(client.processing(workers=[victim]).get(victim, ()))
+        os.kill(pid, signal.SIGKILL)
+        seen["chunks_at_kill"] = len(list(out.glob("chunk-*.parquet")))
+
+    killer = threading.Thread(target=kill_after_first_chunk, daemon=True)
+    killer.start()
+    report = execute_scene(scene_file, out, progress=False, scheduler=cluster.scheduler_address, chunk_size=8, layout="dataset")
+    killer.join(timeout=120)
+    assert "chunks_at_kill" in seen, "the worker was not killed"
+    assert seen["chunks_at_kill"] < 36, "the kill must land mid-sweep"
+    assert seen["processing"], "the killed worker was running a chunk"
+    assert victim not in client.scheduler_info()["workers"]  # its process is gone (the nanny starts a new one)
+    assert report.computed == DESIGNS and sum(report.status_counts.values()) == DESIGNS
+    assert len(list(out.glob("chunk-*.parquet"))) == 36
+    rows = sorted_rows(out)
+    assert rows.design_id.is_unique and len(rows) == DESIGNS
+    pd.testing.assert_frame_equal(rows, reference, check_exact=True)
+
+
+def test_without_dask_the_flag_says_what_to_install(tmp_path, monkeypatch, capsys):
+    tiny = {"scene": {"name": "tiny"}, "grid": {"prestretch": [4.0], "volume": [0.16], "size": [2.76]}}
+    monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` raises ImportError
+    with pytest.raises(ImportError, match=r'pip install "delens\[dask\]"'):
+        execute_scene(tiny, tmp_path / "x.parquet", progress=False, scheduler="local:2")
+    assert not (tmp_path / "x.partial").exists() and not (tmp_path / "x.parquet").exists()
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(to_toml(tiny))
+    assert cli.main(["sweep", str(scene), "--out", str(tmp_path / "y.parquet"), "--scheduler", "local:2", "--no-progress"]) == 2
+    assert 'pip install "delens[dask]"' in capsys.readouterr().err
+    # the local driver does not need dask
+    assert len(read_output(run_scene(tiny, tmp_path / "z.parquet", progress=False)["table"])) == 1
+
+
+@pytest.mark.parametrize("address", ["local:0", "local:x", "local:300", "8786", "http://127.0.0.1:8786",
+                                     "tcp://127.0.0.1:99999", "tcp://", "missing.json"])
+def test_bad_scheduler_addresses(tmp_path, address):
+    with pytest.raises(ValueError, match="scheduler"):
+        execute_scene(GRID, tmp_path / "x.parquet", progress=False, scheduler=address)
+    assert not (tmp_path / "x.partial").exists()
+
+
+def test_scheduler_forms_and_chunk_size():
+    assert dask_backend.parse_scheduler("local:2") == ("local", 2)
+    assert dask_backend.parse_scheduler("tcp://10.0.0.5:8786") == ("address", "tcp://10.0.0.5:8786")
+    assert dask_backend.parse_scheduler("tls://[::1]:8786") == ("address", "tls://[::1]:8786")
+    assert dask_backend.chunk_size(15) == 15 and dask_backend.chunk_size(288) == 64
+    assert dask_backend.chunk_size(16000) == 500 and dask_backend.chunk_size(10_000_000) == 512
+    scene = parse_scene(GRID)
+    assert parse_scene(dask_backend._toml(dask_backend.scene_text(scene))).fingerprint() == scene.fingerprint()
+
+
+def test_a_worker_with_other_solver_code_refuses(tmp_path, cluster, client, monkeypatch):
+    scene = parse_scene(GRID)
+    stale = dict(dask_backend.job(scene), code="0" * 64)
+    with pytest.raises(RuntimeError, match="install the same delens"):
+        dask_backend.compute_task(stale, 0, 0, 1)
+    monkeypatch.setattr(dask_backend, "job", lambda _scene: stale)
+    plugins = lambda: {n for names in client.run(lambda dask_worker: list(dask_worker.plugins)).values() for n in names}  # noqa: E731
+    before = plugins()
+    out = tmp_path / "stale.parquet"
+    with pytest.raises(RuntimeError, match="install the same delens"):  # from the warm-up, before any task
+        execute_scene(GRID, out, progress=False, scheduler=cluster.scheduler_address, layout="dataset")
+    assert not list(out.glob("chunk-*.parquet"))
+    assert plugins() == before  # the failed warm-up plugin was removed again
