@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM, Design
-from delens.solver import Settings, failure_limit
+from delens.solver import Settings, failure_limit, rest_state
 
 #: The quantities compared, as attributes of a FailureLimit / BaselineFailure.
 QUANTITIES = ("rho0_over_a", "voltage", "rho_min_over_a")
@@ -381,6 +381,46 @@ def observed_orders(errors: pd.DataFrame, floor: float = ORDER_FIT_FLOOR) -> pd.
     return pd.DataFrame(rows)
 
 
+def lens_shot_orders(design: Design | None = None, steps=(8, 16, 32, 64, 128, 256, 512), gradings=(1.0, 3.0),
+                     reference_steps: int = 16384) -> pd.DataFrame:
+    """Observed order of one lens shot alone (eqs 1, 2, 17, 18 from the apex to R = 1).
+
+    ``(l0, P)`` are the design's rest state; the error is the max-norm over the end state
+    ``(l1, r, theta, z, V)`` scaled by ``1 + |y|``, against the graded shot at
+    ``reference_steps``. Same layout as :func:`observed_orders` (solver ``lens_shot_g<grading>``).
+    This isolates the apex: ``grading = 1`` (uniform mesh, series start at the first node) gives
+    order 2 (MODEL.md), the graded mesh approaches 5 from below.
+    """
+    from delens.rk45 import MAX_STATE, STAGES
+    from delens.shots import lens_shot
+
+    design = Design(prestretch=4.0, volume=0.16, size=TABLE_SIZE) if design is None else design
+    state = rest_state(design)
+    if state.status != "converged":
+        raise ValueError(f"no rest state for {cell_label(design)}: {state.status}")
+    k = np.zeros((STAGES, MAX_STATE))
+    stage = np.zeros(MAX_STATE)
+    no_nodes = np.zeros((0, MAX_STATE + 1))
+
+    def shot(n, grading):
+        y = np.zeros(MAX_STATE)
+        lens_shot(state.apex_stretch, state.pressure, design.inverse_jlim, int(n), float(grading), k, stage, y, no_nodes)
+        return y
+
+    reference = shot(reference_steps, 3.0)
+    rows = []
+    for grading in gradings:
+        errors = [float(np.max(np.abs(shot(n, grading) - reference) / (1.0 + np.abs(reference)))) for n in steps]
+        base = dict(solver=f"lens_shot_g{grading:g}", cell=-1, cell_label=cell_label(design), quantity="lens_end_state",
+                    quantity_label="lens shot end state", prestretch=design.prestretch, volume=design.volume, size=design.size)
+        for i in range(len(steps) - 1):
+            ok = errors[i] > 1e-13 and errors[i + 1] > 1e-13
+            rows.append(dict(base, kind="local", steps_low=int(steps[i]), steps_high=int(steps[i + 1]), error_low=errors[i],
+                             error_high=errors[i + 1], order=math.log2(errors[i] / errors[i + 1]) if ok else math.nan,
+                             order_status="ok" if ok else "below_floor"))
+    return pd.DataFrame(rows)
+
+
 def order_summary(orders: pd.DataFrame) -> pd.DataFrame:
     """Median (and min, max) over cells of the local and fitted orders, per solver and quantity."""
     ok = orders[orders.order_status == "ok"]
@@ -617,6 +657,10 @@ def run_study(designs, *, steps=DEFAULT_STEPS, uniform_steps=None, rtols=DEFAULT
     refs = references(runs[runs.solver != SOLVER_BASELINE], base, designs, richardson_steps)
     errors = error_table(runs, refs)
     orders = observed_orders(errors)
+    try:
+        orders = pd.concat([orders, lens_shot_orders()], ignore_index=True)
+    except ValueError:  # pragma: no cover - the base cell's rest state always converges
+        pass
     return Study(designs, runs, refs, errors, orders)
 
 

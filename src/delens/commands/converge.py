@@ -57,12 +57,24 @@ def add_arguments(parser) -> None:
     parser.add_argument("--stability", action="store_true", help="run the stiff/extreme cases table instead")
 
 
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as handle:
+            for line in handle:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown cpu"
+
+
 def machine_line() -> str:
+    """Machine, versions and the load average (timings on a shared machine are noisy)."""
     import numba
     import scipy
 
     load = os.getloadavg()
-    return (f"machine: {platform.node()} {platform.machine()} {os.cpu_count()} cpus, {platform.processor() or platform.platform()}; "
+    return (f"machine: {cpu_model()}, {os.cpu_count()} cpus, {platform.system()} {platform.release()}; "
             f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}; "
             f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
@@ -143,6 +155,9 @@ def report(study: wp.Study) -> str:
             text = " ".join(f"{int(r.steps_low)}->{int(r.steps_high)}:{r['median']:.2f}" for _, r in local.iterrows())
             fit_text = f"fit {fit['median'].iloc[0]:.2f} [{fit['min'].iloc[0]:.2f}, {fit['max'].iloc[0]:.2f}]" if len(fit) else "fit n/a"
             lines.append(f"  {solver:13s} {wp.QUANTITY_LABELS[q]:10s} {fit_text}; local {text}")
+    for solver, group in orders[orders.solver.str.startswith("lens_shot")].groupby("solver"):
+        text = " ".join(f"{int(r.steps_low)}->{int(r.steps_high)}:{r.order:.2f}" for _, r in group.iterrows())
+        lines.append(f"  {solver:13s} lens shot alone ({group.cell_label.iloc[0]}, rest l0 and P): local {text}")
     for solver in (wp.SOLVER_GRADED, wp.SOLVER_UNIFORM):
         slope = wp.work_precision_slope(study.errors, solver)
         if math.isfinite(slope):
