@@ -147,3 +147,24 @@ def test_stability_runner_names_a_failure():
     assert summary.default_status.iloc[0] in set(ALL_NAMES) - {"converged"}
     assert errors.error.isna().all() and math.isnan(summary.voltage.iloc[0])
     assert "never" in stability.markdown_table(summary, settings)
+
+
+def test_choose_defaults_picks_the_cheapest_candidate_meeting_the_target(small_study):
+    reference = {(int(r.cell), r.quantity): float(r.reference) for _, r in small_study.references.iterrows()}
+    scan, choice = wp.choose_defaults([BASE], target=1e-6, margin=10.0, reference=reference, lens_candidates=(4, 16),
+                                      actuator_candidates=(4, 16), tolerances=(1e-12,), repeats=1)
+    assert len(scan) == 4 and choice["status"] == "ok"
+    meeting = scan[scan.meets_target]
+    assert choice["worst_error"] <= 1e-7
+    assert choice["rhs_evaluations"] == meeting.rhs_evaluations.min()
+    assert scan.loc[(scan.steps == 4) & (scan.actuator_steps == 4), "worst_error"].iloc[0] > choice["worst_error"]
+    with pytest.raises(ValueError, match="reference"):
+        wp.choose_defaults([BASE])
+
+
+def test_a_baseline_run_past_its_timeout_is_stopped_with_a_named_status():
+    with wp.BaselineRunner(timeout=0.2) as runner:
+        row = runner(BASE, 1e-10)
+    assert row["status"] == "timeout" and math.isnan(row["voltage"]) and "stopped" in row["detail"]
+    with pytest.raises(ValueError, match="timeout"):
+        wp.BaselineRunner(timeout=0.0)

@@ -20,13 +20,14 @@ import pandas as pd
 from delens.design import Design, prestretch_invariant
 from delens.solver import DEFAULT_SETTINGS, Settings, failure_limit
 from delens.workprecision import (
-    QUANTITIES, QUANTITY_LABELS, SOLVER_BASELINE, SOLVER_GRADED, error_table, references, run_baseline,
-    run_fixed_step,
+    SOLVER_BASELINE, SOLVER_GRADED, BaselineRunner, error_table, references, run_fixed_step,
 )
 
 STABILITY_STEPS = (4, 8, 16, 32, 64, 128, 256, 512, 1024)
 STABILITY_RTOL = 1e-12
 TARGET = 1e-6
+#: Wall seconds after which a baseline run is stopped (status "timeout").
+BASELINE_TIMEOUT = 600.0
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ def stability_cases() -> list[Case]:
 
 def run_stability(cases=None, *, steps=STABILITY_STEPS, rtol: float = STABILITY_RTOL, target: float = TARGET,
                   default_settings: Settings | None = None, baseline: bool = True, tension_loss: str = "anywhere",
-                  progress=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+                  baseline_timeout: float | None = BASELINE_TIMEOUT, progress=None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run every case; returns ``(summary, errors)``: one summary row per case, and the long
     error table (one row per solver, setting, case and quantity) as in the study."""
     cases = stability_cases() if cases is None else list(cases)
@@ -67,6 +68,7 @@ def run_stability(cases=None, *, steps=STABILITY_STEPS, rtol: float = STABILITY_
     failure_limit(cases[0].design)  # compile before timing
     designs = [c.design for c in cases]
     fixed_rows, base_rows, default_rows = [], [], []
+    runner = BaselineRunner(baseline_timeout if baseline else None)
     for cell, case in enumerate(cases):
         for n in steps:
             row = run_fixed_step(case.design, Settings(steps=n, actuator_steps=n, grading=default_settings.grading,
@@ -79,10 +81,11 @@ def run_stability(cases=None, *, steps=STABILITY_STEPS, rtol: float = STABILITY_
         default_rows.append(run_fixed_step(case.design, default_settings, cell=cell, tension_loss=tension_loss,
                                            repeats=5, solver="rk45_default"))
         if baseline:
-            row = run_baseline(case.design, rtol, cell=cell, tension_loss=tension_loss)
+            row = runner(case.design, rtol, cell=cell, tension_loss=tension_loss)
             base_rows.append(row)
             if progress:
                 progress(row)
+    runner.close()
     fixed = pd.DataFrame(fixed_rows)
     base = pd.DataFrame(base_rows) if base_rows else None
     refs = references(fixed, base, designs, richardson_steps=256)

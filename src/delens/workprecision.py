@@ -18,8 +18,8 @@ the Richardson reference (so that the baseline's tightest run is not measured ag
 Errors are relative, ``|f - f*| / |f*|``.
 
 Timings are wall-clock seconds per cell after compilation (best of a few repeats for the
-fixed-step solver, one run for the baseline), with the 1-minute load average beside them: on
-a shared machine they are noisy. RHS evaluations: exact for the baseline (its ``nfev``); for
+fixed-step solver, one run for the baseline), with the process CPU time and the 1-minute load
+average beside them: on a shared machine wall times are noisy (CPU time much less so). RHS evaluations: exact for the baseline (its ``nfev``); for
 the fixed-step solver counted from the Newton shots, ``lens_shots (6 (N - 1) + 2) +
 actuator_shots (6 M + 1)`` for ``N`` lens and ``M`` actuator steps (FSAL Dormand-Prince),
 which leaves out the shots of the failure scans (a lower bound, about 80 % of the total).
@@ -162,12 +162,19 @@ def fixed_step_rhs_evaluations(lens_shots: int, actuator_shots: int, steps: int,
     return int(lens_shots) * (6 * (int(steps) - 1) + 2) + int(actuator_shots) * (6 * int(actuator_steps) + 1)
 
 
-def _row(solver, setting_name, setting, design, cell, status, mode, values, wall_time, rhs, **extra) -> dict:
+def timed(function):
+    """``(result, wall seconds, CPU seconds of this process)`` of one call."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = function()
+    return result, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _row(solver, setting_name, setting, design, cell, status, mode, values, wall_time, rhs, cpu_time=math.nan, **extra) -> dict:
     row = dict(
         solver=solver, setting_name=setting_name, setting=float(setting), cell=int(cell), cell_label=cell_label(design),
         prestretch=design.prestretch, volume=design.volume, size=design.size, jlim=design.jlim,
         breakdown_field=design.breakdown_field, status=status, mode=mode if mode is not None else "none",
-        time_s=float(wall_time), rhs_evaluations=int(rhs), load=load_average(),
+        time_s=float(wall_time), cpu_s=float(cpu_time), rhs_evaluations=int(rhs), load=load_average(),
     )
     for q in QUANTITIES:
         row[q] = float(values.get(q, math.nan))
@@ -177,15 +184,14 @@ def _row(solver, setting_name, setting, design, cell, status, mode, values, wall
 
 def run_fixed_step(design: Design, settings: Settings, *, cell: int = 0, tension_loss: str = "anywhere",
                    repeats: int = 3, min_time: float = 0.02, solver: str | None = None) -> dict:
-    """One fixed-step failure-limit run; the time is the best of up to ``repeats`` calls
-    (fewer once ``min_time`` seconds are spent)."""
-    best = math.inf
+    """One fixed-step failure-limit run; wall and CPU times are the best of up to ``repeats``
+    calls (fewer once ``min_time`` seconds are spent)."""
+    best = best_cpu = math.inf
     spent = 0.0
     for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        result = failure_limit(design, tension_loss=tension_loss, settings=settings)
-        elapsed = time.perf_counter() - start
+        result, elapsed, cpu = timed(lambda: failure_limit(design, tension_loss=tension_loss, settings=settings))
         best = min(best, elapsed)
+        best_cpu = min(best_cpu, cpu)
         spent += elapsed
         if spent >= min_time:
             break
@@ -195,7 +201,7 @@ def run_fixed_step(design: Design, settings: Settings, *, cell: int = 0, tension
     return _row(
         solver, "steps", settings.steps, design, cell, result.status, result.mode, values, best,
         fixed_step_rhs_evaluations(result.lens_shots, result.actuator_shots, settings.steps, settings.actuator_steps),
-        steps=settings.steps, actuator_steps=settings.actuator_steps, grading=float(settings.grading),
+        cpu_time=best_cpu, steps=settings.steps, actuator_steps=settings.actuator_steps, grading=float(settings.grading),
         tolerance=float(settings.tolerance), rtol=math.nan, newton_iterations=result.newton_iterations,
     )
 
@@ -204,19 +210,59 @@ def run_baseline(design: Design, rtol: float, *, cell: int = 0, tension_loss: st
     """One scipy-baseline failure-limit run at relative tolerance ``rtol``."""
     from delens import baseline
 
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     try:
         result = baseline.failure_limit(design, tension_loss=tension_loss, rtol=rtol)
     except Exception as error:  # a crash of the baseline is a result of the study, named
-        elapsed = time.perf_counter() - start
+        elapsed = time.perf_counter() - wall
         return _row(SOLVER_BASELINE, "rtol", rtol, design, cell, f"exception:{type(error).__name__}", None, {}, elapsed, 0,
-                    steps=0, actuator_steps=0, grading=math.nan, tolerance=math.nan, rtol=float(rtol), newton_iterations=0,
+                    cpu_time=time.process_time() - cpu, steps=0, actuator_steps=0, grading=math.nan, tolerance=math.nan, rtol=float(rtol), newton_iterations=0,
                     detail=str(error)[:200])
-    elapsed = time.perf_counter() - start
+    elapsed, cpu = time.perf_counter() - wall, time.process_time() - cpu
     values = {q: getattr(result, q) for q in QUANTITIES} if result.status == "converged" else {}
     return _row(SOLVER_BASELINE, "rtol", rtol, design, cell, result.status, result.mode, values, elapsed, result.nfev,
-                steps=0, actuator_steps=0, grading=math.nan, tolerance=math.nan, rtol=float(rtol), newton_iterations=0,
+                cpu_time=cpu, steps=0, actuator_steps=0, grading=math.nan, tolerance=math.nan, rtol=float(rtol), newton_iterations=0,
                 detail=getattr(result, "detail", ""))
+
+
+class BaselineRunner:
+    """Runs baseline calls in a worker process, so that one stuck run is stopped after
+    ``timeout`` seconds (status ``"timeout"``) instead of stalling the study. ``timeout=None``
+    runs in this process. Use as a context manager."""
+
+    def __init__(self, timeout: float | None = None):
+        if timeout is not None and not (timeout > 0.0):
+            raise ValueError(f"timeout must be > 0 seconds or None, got {timeout}")
+        self.timeout = timeout
+        self._pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+    def __call__(self, design: Design, rtol: float, *, cell: int = 0, tension_loss: str = "anywhere") -> dict:
+        if self.timeout is None:
+            return run_baseline(design, rtol, cell=cell, tension_loss=tension_loss)
+        import multiprocessing
+
+        if self._pool is None:
+            self._pool = multiprocessing.get_context("spawn").Pool(1)
+        pending = self._pool.apply_async(run_baseline, (design, rtol), dict(cell=cell, tension_loss=tension_loss))
+        try:
+            return pending.get(self.timeout)
+        except multiprocessing.TimeoutError:
+            self.close()
+            return _row(SOLVER_BASELINE, "rtol", rtol, design, cell, "timeout", None, {}, self.timeout, 0, steps=0,
+                        actuator_steps=0, grading=math.nan, tolerance=math.nan, rtol=float(rtol), newton_iterations=0,
+                        detail=f"still running after {self.timeout:g} s wall time; stopped")
 
 
 def fixed_step_ladder(designs, steps=DEFAULT_STEPS, *, grading: float = 3.0, tension_loss: str = "anywhere",
@@ -244,15 +290,18 @@ def fixed_step_ladder(designs, steps=DEFAULT_STEPS, *, grading: float = 3.0, ten
     return pd.DataFrame(rows)
 
 
-def baseline_ladder(designs, rtols=DEFAULT_RTOLS, *, tension_loss: str = "anywhere", progress=None) -> pd.DataFrame:
-    """Baseline runs on every design at every relative tolerance."""
+def baseline_ladder(designs, rtols=DEFAULT_RTOLS, *, tension_loss: str = "anywhere", timeout: float | None = None,
+                    progress=None) -> pd.DataFrame:
+    """Baseline runs on every design at every relative tolerance (each stopped after
+    ``timeout`` seconds if given, see :class:`BaselineRunner`)."""
     rows = []
-    for cell, design in enumerate(designs):
-        for rtol in rtols:
-            row = run_baseline(design, rtol, cell=cell, tension_loss=tension_loss)
-            rows.append(row)
-            if progress:
-                progress(row)
+    with BaselineRunner(timeout) as runner:
+        for cell, design in enumerate(designs):
+            for rtol in rtols:
+                row = runner(design, rtol, cell=cell, tension_loss=tension_loss)
+                rows.append(row)
+                if progress:
+                    progress(row)
     return pd.DataFrame(rows)
 
 
@@ -435,7 +484,8 @@ def worst_error_per_run(errors: pd.DataFrame) -> pd.DataFrame:
     """Per run (solver, setting, cell): the worst relative error over the three quantities."""
     keys = ["solver", "setting", "cell"]
     agg = errors.groupby(keys).agg(error=("error", lambda e: e.max() if e.notna().all() else math.nan),
-                                   time_s=("time_s", "first"), rhs_evaluations=("rhs_evaluations", "first"),
+                                   time_s=("time_s", "first"), cpu_s=("cpu_s", "first"),
+                                   rhs_evaluations=("rhs_evaluations", "first"),
                                    status=("status", "first"), cell_label=("cell_label", "first"))
     return agg.reset_index()
 
@@ -449,17 +499,18 @@ def cost_to_reach(errors: pd.DataFrame, target: float) -> pd.DataFrame:
         if len(good):
             best = good.loc[good.time_s.idxmin()]
             rows.append(dict(solver=solver, cell=cell, cell_label=best.cell_label, setting=best.setting, error=best.error,
-                             time_s=best.time_s, rhs_evaluations=best.rhs_evaluations, status="reached"))
+                             time_s=best.time_s, cpu_s=best.cpu_s, rhs_evaluations=best.rhs_evaluations, status="reached"))
         else:
             rows.append(dict(solver=solver, cell=cell, cell_label=group.cell_label.iloc[0], setting=math.nan,
-                             error=math.nan, time_s=math.nan, rhs_evaluations=0, status="not_reached"))
+                             error=math.nan, time_s=math.nan, cpu_s=math.nan, rhs_evaluations=0, status="not_reached"))
     return pd.DataFrame(rows)
 
 
 def speed_ratios(errors: pd.DataFrame, targets=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9),
                  solver: str = SOLVER_GRADED) -> pd.DataFrame:
-    """Per target error and cell: baseline time / fixed-step time, each at its cheapest setting
-    reaching the target on that cell (worst of the three quantities)."""
+    """Per target error and cell: baseline time / fixed-step time (wall ``ratio``, CPU
+    ``ratio_cpu``, RHS evaluations ``ratio_rhs``), each solver at its cheapest setting (by wall
+    time) reaching the target on that cell (worst of the three quantities)."""
     rows = []
     for target in targets:
         cost = cost_to_reach(errors, target)
@@ -471,6 +522,8 @@ def speed_ratios(errors: pd.DataFrame, targets=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e
             rows.append(dict(target=target, cell=cell, cell_label=f.cell_label, fixed_setting=f.setting, fixed_time_s=f.time_s,
                              baseline_rtol=s.setting, baseline_time_s=s.time_s,
                              ratio=s.time_s / f.time_s if ok else math.nan,
+                             ratio_cpu=s.cpu_s / f.cpu_s if ok else math.nan,
+                             ratio_rhs=s.rhs_evaluations / f.rhs_evaluations if ok else math.nan,
                              status="ok" if ok else f"fixed:{f.status},baseline:{s.status}"))
     return pd.DataFrame(rows)
 
@@ -489,22 +542,26 @@ def work_precision_slope(errors: pd.DataFrame, solver: str = SOLVER_GRADED, floo
 
 def choose_defaults(designs, *, target: float = 1e-6, margin: float = 10.0, reference=None,
                     lens_candidates=(8, 12, 16, 20, 24, 32), actuator_candidates=(6, 8, 12, 16, 20, 24, 32),
-                    tolerances=(1e-8, 1e-10, 1e-12), tension_loss: str = "anywhere", repeats: int = 5) -> tuple[pd.DataFrame, dict]:
+                    tolerances=(1e-8, 1e-10, 1e-12), tension_loss: str = "anywhere", repeats: int = 3) -> tuple[pd.DataFrame, dict]:
     """The cheapest (lens steps, actuator steps, Newton tolerance) whose worst relative error
-    over every cell and quantity is <= ``target / margin``.
+    over every cell and quantity is <= ``target / margin``, every run converged.
 
-    ``reference`` maps ``(cell, quantity)`` to the reference value. Returns the scan (one row
-    per candidate: worst error, median/total time over the cells) and the choice.
+    ``reference`` maps ``(cell, quantity)`` to the reference value. Cheapest = fewest RHS
+    evaluations summed over the cells (deterministic; the wall time, noisy on a shared machine,
+    is reported beside it). Returns the scan (one row per candidate) and the choice.
     """
+    if reference is None:
+        raise ValueError("reference must map (cell, quantity) to a reference value")
     rows = []
     for tolerance in tolerances:
         for lens in lens_candidates:
             for actuator in actuator_candidates:
                 settings = Settings(steps=lens, actuator_steps=actuator, tolerance=tolerance)
-                worst, times, statuses, where = 0.0, [], set(), ""
+                worst, times, rhs, statuses, where = 0.0, [], 0, set(), ""
                 for cell, design in enumerate(designs):
                     row = run_fixed_step(design, settings, cell=cell, tension_loss=tension_loss, repeats=repeats)
                     times.append(row["time_s"])
+                    rhs += row["rhs_evaluations"]
                     statuses.add(row["status"])
                     for q in QUANTITIES:
                         error = abs(row[q] - reference[(cell, q)]) / abs(reference[(cell, q)])
@@ -512,16 +569,17 @@ def choose_defaults(designs, *, target: float = 1e-6, margin: float = 10.0, refe
                             worst = error if math.isfinite(error) else math.inf
                             where = f"{cell_label(design)} {QUANTITY_LABELS[q]}"
                 rows.append(dict(steps=lens, actuator_steps=actuator, tolerance=tolerance, worst_error=worst, worst_at=where,
-                                 median_time_s=float(np.median(times)), total_time_s=float(np.sum(times)),
+                                 rhs_evaluations=rhs, median_time_s=float(np.median(times)), total_time_s=float(np.sum(times)),
                                  statuses=",".join(sorted(statuses)), load=load_average()))
     scan = pd.DataFrame(rows)
-    good = scan[(scan.worst_error <= target / margin) & (scan.statuses == "converged")]
+    scan["meets_target"] = (scan.worst_error <= target / margin) & (scan.statuses == "converged")
+    good = scan[scan.meets_target]
     if good.empty:
         return scan, dict(status="none_reaches_target", target=target, margin=margin)
-    best = good.loc[good.total_time_s.idxmin()]
+    best = good.sort_values(["rhs_evaluations", "total_time_s"]).iloc[0]
     return scan, dict(status="ok", target=target, margin=margin, steps=int(best.steps), actuator_steps=int(best.actuator_steps),
                       tolerance=float(best.tolerance), worst_error=float(best.worst_error), worst_at=best.worst_at,
-                      median_time_s=float(best.median_time_s))
+                      rhs_evaluations=int(best.rhs_evaluations), median_time_s=float(best.median_time_s))
 
 
 # ---------------------------------------------------------------------------------- verdict
@@ -532,17 +590,22 @@ def failed_runs(runs: pd.DataFrame) -> pd.DataFrame:
 
 
 def verdict_lines(runs: pd.DataFrame, refs: pd.DataFrame, reference_tolerance: float = 1e-9) -> list[str]:
-    """The verdict: failed runs and any cell whose two references disagree."""
+    """The verdict: failed runs, skipped rungs, and any cell whose two references disagree."""
     lines = []
-    bad = failed_runs(runs)
+    skipped = runs[runs.status == "skipped_too_slow"]
+    bad = failed_runs(runs[runs.status != "skipped_too_slow"])
     if bad.empty:
-        lines.append(f"VERDICT runs: all {len(runs)} runs converged")
+        lines.append(f"VERDICT runs: all {len(runs) - len(skipped)} runs converged")
     else:
-        lines.append(f"VERDICT runs: {len(bad)} of {len(runs)} runs did not converge:")
+        lines.append(f"VERDICT runs: {len(bad)} of {len(runs) - len(skipped)} runs did not converge:")
         for _, r in bad.iterrows():
             detail = f" ({r.detail})" if "detail" in r and isinstance(r.detail, str) and r.detail else ""
             setting = f"rtol={r.setting:.0e}" if r.solver == SOLVER_BASELINE else f"N={int(r.setting)}"
             lines.append(f"  FAILED {r.solver} {setting} [{r.cell_label}]: {r.status}{detail}")
+    if len(skipped):
+        by_rung = skipped.groupby(["solver", "setting"]).cell.count()
+        lines.append("SKIPPED (a lower rung took longer than --max-seconds): " + ", ".join(
+            f"{solver} N={int(setting)} on {count} cells" for (solver, setting), count in by_rung.items()))
     worst = refs.reference_difference.max()
     missing = refs[~np.isfinite(refs.reference_difference)]
     if len(missing):
@@ -633,7 +696,7 @@ class Study:
 
 def run_study(designs, *, steps=DEFAULT_STEPS, uniform_steps=None, rtols=DEFAULT_RTOLS, tension_loss: str = "anywhere",
               repeats: int = 3, max_seconds_per_run: float = 2.0, richardson_steps: int = RICHARDSON_STEPS,
-              baseline: bool = True, progress=None) -> Study:
+              baseline: bool = True, baseline_timeout: float | None = None, progress=None) -> Study:
     """The full study on ``designs``: ladders, references, errors and observed orders."""
     designs = list(designs)
     if not designs:
@@ -651,7 +714,7 @@ def run_study(designs, *, steps=DEFAULT_STEPS, uniform_steps=None, rtols=DEFAULT
                                        max_seconds_per_run=max_seconds_per_run, progress=progress))
     base = None
     if baseline and rtols:
-        base = baseline_ladder(designs, rtols, tension_loss=tension_loss, progress=progress)
+        base = baseline_ladder(designs, rtols, tension_loss=tension_loss, timeout=baseline_timeout, progress=progress)
         parts.append(base)
     runs = pd.concat(parts, ignore_index=True)
     refs = references(runs[runs.solver != SOLVER_BASELINE], base, designs, richardson_steps)

@@ -7,7 +7,8 @@ cheapest setting whose worst relative error over rho0/a, phi_fail and rho_min/a 
 target (default 1e-6), against the Richardson extrapolation of the fixed-step solver at N =
 128/256 (which agrees with the baseline at rtol 1e-12 to ~1e-11, see ``delens converge``).
 The fixed-step solver is also timed at its default settings (more accurate than the target:
-a conservative ratio). Times are best of ``--repeats`` for the fixed-step solver, one run for
+a conservative ratio) and with ``both_modes=True`` (like for like: the baseline always
+continues past the first failure to find the other condition's voltage too). Times are best of ``--repeats`` for the fixed-step solver, one run for
 the baseline; the load average is printed beside them (this machine is shared).
 """
 
@@ -40,13 +41,17 @@ def add_arguments(parser) -> None:
     parser.add_argument("--csv", help="also write the per-cell results to this CSV file")
 
 
-def best_time(function, repeats: int) -> float:
-    best = math.inf
+def best_times(function, repeats: int) -> tuple[float, float]:
+    """Best wall and best CPU time of ``repeats`` calls."""
+    wall = cpu = math.inf
     for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        function()
-        best = min(best, time.perf_counter() - start)
-    return best
+        _, w, c = wp.timed(function)
+        wall, cpu = min(wall, w), min(cpu, c)
+    return wall, cpu
+
+
+def best_time(function, repeats: int) -> float:
+    return best_times(function, repeats)[0]
 
 
 def grid_designs(count: int) -> list[delens.Design]:
@@ -87,7 +92,7 @@ def measure_cell(design, target: float, repeats: int) -> dict:
         return row
     reference = {q: getattr(fine, q) + (getattr(fine, q) - getattr(coarse, q)) / 31.0 for q in wp.QUANTITIES}
     result = delens.failure_limit(design)
-    row["default_time_s"] = best_time(lambda: delens.failure_limit(design), repeats)
+    row["default_time_s"], row["default_cpu_s"] = best_times(lambda: delens.failure_limit(design), repeats)
     row["default_error"] = _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference) if result.status == "converged" else math.nan
     row["fixed_steps"] = -1
     for n in FIXED_LADDER:
@@ -96,15 +101,15 @@ def measure_cell(design, target: float, repeats: int) -> dict:
         if result.status == "converged" and _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference) <= target:
             row["fixed_steps"] = n
             row["fixed_error"] = _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference)
-            row["fixed_time_s"] = best_time(lambda: delens.failure_limit(design, settings=settings), repeats)
+            row["fixed_time_s"], row["fixed_cpu_s"] = best_times(lambda: delens.failure_limit(design, settings=settings), repeats)
+            # like for like: the baseline always continues past the first failure to the other one
+            row["fixed_both_time_s"] = best_time(lambda: delens.failure_limit(design, settings=settings, both_modes=True), repeats)
             break
     row["baseline_rtol"] = math.nan
     for rtol in BASELINE_LADDER:
-        start = time.perf_counter()
-        result = scipy_baseline.failure_limit(design, rtol=rtol)
-        elapsed = time.perf_counter() - start
+        result, elapsed, cpu = wp.timed(lambda: scipy_baseline.failure_limit(design, rtol=rtol))
         if result.status == "converged" and _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference) <= target:
-            row.update(baseline_rtol=rtol, baseline_time_s=elapsed, baseline_nfev=result.nfev,
+            row.update(baseline_rtol=rtol, baseline_time_s=elapsed, baseline_cpu_s=cpu, baseline_nfev=result.nfev,
                        baseline_error=_worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference))
             break
     if row["fixed_steps"] < 0 or not math.isfinite(row["baseline_rtol"]):
@@ -112,6 +117,9 @@ def measure_cell(design, target: float, repeats: int) -> dict:
         return row
     row["ratio_matched"] = row["baseline_time_s"] / row["fixed_time_s"]
     row["ratio_defaults"] = row["baseline_time_s"] / row["default_time_s"]
+    row["ratio_both_modes"] = row["baseline_time_s"] / row["fixed_both_time_s"]
+    row["ratio_cpu_defaults"] = row["baseline_cpu_s"] / row["default_cpu_s"]
+    row["ratio_cpu_matched"] = row["baseline_cpu_s"] / row["fixed_cpu_s"]
     row["load"] = os.getloadavg()[0]
     return row
 
@@ -158,7 +166,8 @@ def run(args) -> int:
         print(f"  {row['cell']:26s} fixed N={row['fixed_steps']:3d} {1e3 * row['fixed_time_s']:7.3f} ms (err {row['fixed_error']:.0e}); "
               f"defaults {1e3 * row['default_time_s']:7.3f} ms (err {row['default_error']:.0e}); scipy rtol={row['baseline_rtol']:.0e} "
               f"{row['baseline_time_s']:6.2f} s (err {row['baseline_error']:.0e}); ratio {row['ratio_matched']:7.0f}x matched, "
-              f"{row['ratio_defaults']:6.0f}x at defaults (load {row['load']:.2f})", flush=True)
+              f"{row['ratio_defaults']:6.0f}x at defaults, {row['ratio_both_modes']:6.0f}x both modes; CPU-time ratio "
+              f"{row['ratio_cpu_matched']:6.0f}x matched, {row['ratio_cpu_defaults']:6.0f}x at defaults (load {row['load']:.2f})", flush=True)
     frame = pd.DataFrame(rows)
     ok = frame[frame.status == "ok"]
     if args.csv:
@@ -169,9 +178,15 @@ def run(args) -> int:
     total_scipy, total_fixed, total_default = ok.baseline_time_s.sum(), ok.fixed_time_s.sum(), ok.default_time_s.sum()
     print(f"speed ratio scipy/fixed at matched {args.target:.0e}: per cell min {ok.ratio_matched.min():.0f}x, median "
           f"{ok.ratio_matched.median():.0f}x; at the defaults min {ok.ratio_defaults.min():.0f}x, median {ok.ratio_defaults.median():.0f}x; "
+          f"both modes (like for like) min {ok.ratio_both_modes.min():.0f}x, median {ok.ratio_both_modes.median():.0f}x; "
           f"all {len(ok)} cells: scipy {total_scipy:.1f} s vs fixed {1e3 * total_fixed:.1f} ms (matched) / {1e3 * total_default:.1f} ms (defaults)")
-    worst = min(ok.ratio_matched.min(), ok.ratio_defaults.min())
-    verdict = "MET" if worst >= GOAL else "NOT MET"
-    print(f"VERDICT: goal >= {GOAL:.0f}x per cell {verdict} (lowest per-cell ratio {worst:.0f}x; {len(frame) - len(ok)} cells failed); "
-          f"timings on a shared machine, load average now {os.getloadavg()[0]:.2f}")
+    print(f"CPU-time ratio (robust to the load): matched min {ok.ratio_cpu_matched.min():.0f}x, median "
+          f"{ok.ratio_cpu_matched.median():.0f}x; at the defaults min {ok.ratio_cpu_defaults.min():.0f}x, median "
+          f"{ok.ratio_cpu_defaults.median():.0f}x")
+    worst = min(ok.ratio_defaults.min(), ok.ratio_both_modes.min())
+    worst_cpu = ok.ratio_cpu_defaults.min()
+    verdict = "MET" if worst >= GOAL and worst_cpu >= GOAL else "NOT MET"
+    print(f"VERDICT: goal >= {GOAL:.0f}x per cell {verdict} (lowest per-cell ratio, default settings or both modes: wall {worst:.0f}x, "
+          f"CPU {worst_cpu:.0f}x; {len(frame) - len(ok)} cells failed); timings on a shared machine, load average now "
+          f"{os.getloadavg()[0]:.2f}")
     return 0

@@ -44,6 +44,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rtols", default=",".join(f"{r:g}" for r in wp.DEFAULT_RTOLS),
                         help="scipy baseline tolerances (default %(default)s)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the scipy baseline (Richardson reference only)")
+    parser.add_argument("--baseline-timeout", type=float, default=600.0,
+                        help="stop a baseline run after this many wall seconds, status 'timeout' (0: never; default %(default)s)")
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats of a fixed-step run (best of)")
     parser.add_argument("--max-seconds", type=float, default=2.0,
                         help="stop a cell's fixed-step ladder after a rung slower than this (default %(default)s s)")
@@ -86,12 +88,19 @@ def _progress(row) -> None:
               f"(load {row['load']:.2f})", flush=True)
 
 
+def _timeout(args) -> float | None:
+    if args.baseline_timeout < 0:
+        raise ValueError(f"--baseline-timeout must be >= 0, got {args.baseline_timeout}")
+    return args.baseline_timeout or None
+
+
 def run_stability(args) -> int:
     from delens import stability
 
     print(machine_line())
     start = time.perf_counter()
-    summary, errors = stability.run_stability(baseline=not args.no_baseline, tension_loss=args.tension_loss, progress=_progress)
+    summary, errors = stability.run_stability(baseline=not args.no_baseline, tension_loss=args.tension_loss,
+                                              baseline_timeout=_timeout(args), progress=_progress)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     summary.to_csv(out / "stability.csv", index=False)
@@ -125,7 +134,8 @@ def run(args) -> int:
           f"scipy rtols {rtols or 'none'}")
     start = time.perf_counter()
     study = wp.run_study(designs, steps=steps, uniform_steps=uniform, rtols=rtols, tension_loss=args.tension_loss,
-                         repeats=args.repeats, max_seconds_per_run=args.max_seconds, progress=_progress)
+                         repeats=args.repeats, max_seconds_per_run=args.max_seconds, baseline_timeout=_timeout(args),
+                         progress=_progress)
     paths = wp.write_study(study, args.output, plot=not args.no_plot)
     print(f"study wall time {time.perf_counter() - start:.1f} s; load average now {os.getloadavg()[0]:.2f}")
     print(report(study))
@@ -170,8 +180,10 @@ def report(study: wp.Study) -> str:
             if ok.empty:
                 lines.append(f"  target {target:.0e}: not reached by both ({g.status.iloc[0]})")
                 continue
-            lines.append(f"  target {target:.0e}: median {ok.ratio.median():7.0f}x, min {ok.ratio.min():7.0f}x "
-                         f"({ok.loc[ok.ratio.idxmin(), 'cell_label']}); {len(ok)}/{len(g)} cells")
+            lines.append(f"  target {target:.0e}: wall median {ok.ratio.median():7.0f}x, min {ok.ratio.min():7.0f}x "
+                         f"({ok.loc[ok.ratio.idxmin(), 'cell_label']}); CPU median {ok.ratio_cpu.median():7.0f}x, "
+                         f"min {ok.ratio_cpu.min():7.0f}x; RHS evaluations median {ok.ratio_rhs.median():5.0f}x; "
+                         f"{len(ok)}/{len(g)} cells")
         below = ratios[(ratios.status == "ok") & (ratios.ratio <= 1.0)]
         lines.append("fixed-step faster than scipy at every target and cell" if below.empty
                      else f"fixed-step NOT faster on {len(below)} (target, cell) pairs")
@@ -185,7 +197,18 @@ def defaults_report(designs, study: wp.Study, args) -> str:
                                       tension_loss=args.tension_loss)
     out = Path(args.output) / "default_settings_scan.csv"
     scan.to_csv(out, index=False)
-    lines = [f"defaults scan ({len(scan)} candidates x {len(designs)} cells) written to {out}"]
+    lines = [f"defaults scan ({len(scan)} candidates x {len(designs)} cells, lens steps x actuator steps x Newton tolerance) "
+             f"written to {out}"]
+    current = scan[(scan.steps == wp.Settings().steps) & (scan.actuator_steps == wp.Settings().actuator_steps)
+                   & (scan.tolerance == wp.Settings().tolerance)]
+    for _, r in current.iterrows():
+        lines.append(f"  current defaults {r.steps}/{r.actuator_steps} tol {r.tolerance:.0e}: worst error {r.worst_error:.1e} "
+                     f"({r.worst_at}), {r.rhs_evaluations} RHS evaluations over the cells, median {1e3 * r.median_time_s:.2f} ms")
+    good = scan[scan.meets_target].sort_values("rhs_evaluations").head(6)
+    lines.append(f"  cheapest candidates with worst error <= {args.target:.0e}/{args.margin:g}:")
+    for _, r in good.iterrows():
+        lines.append(f"    steps={r.steps:3d} actuator_steps={r.actuator_steps:3d} tol={r.tolerance:.0e}: worst {r.worst_error:.1e} "
+                     f"({r.worst_at}); {r.rhs_evaluations} RHS evaluations; median {1e3 * r.median_time_s:.2f} ms (load {r.load:.1f})")
     if choice["status"] != "ok":
         lines.append(f"DEFAULTS: no candidate reaches {args.target:.0e}/{args.margin:g} on every cell")
         return "\n".join(lines)
