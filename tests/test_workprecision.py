@@ -168,3 +168,17 @@ def test_a_baseline_run_past_its_timeout_is_stopped_with_a_named_status():
     assert row["status"] == "timeout" and math.isnan(row["voltage"]) and "stopped" in row["detail"]
     with pytest.raises(ValueError, match="timeout"):
         wp.BaselineRunner(timeout=0.0)
+
+
+def test_rebuild_study_from_the_written_table_reproduces_references_and_orders(small_study, tmp_path):
+    paths = wp.write_study(small_study, tmp_path, plot=False)
+    rebuilt = wp.rebuild_study(pd.read_parquet(paths["parquet"]))
+    assert np.allclose(rebuilt.references.reference, small_study.references.reference, rtol=0, atol=0)
+    local = rebuilt.orders[(rebuilt.orders.kind == "local") & (rebuilt.orders.cell >= 0)]
+    original = small_study.orders[(small_study.orders.kind == "local") & (small_study.orders.cell >= 0)]
+    assert np.allclose(local.order.to_numpy(), original.order.to_numpy(), equal_nan=True)
+
+
+def test_stability_cli_rejects_a_bad_compare_list(capsys):
+    assert main(["converge", "--stability", "--compare", "20x12"]) == 2
+    assert "--compare" in capsys.readouterr().err

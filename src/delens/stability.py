@@ -59,9 +59,10 @@ def stability_cases() -> list[Case]:
 
 def run_stability(cases=None, *, steps=STABILITY_STEPS, rtol: float = STABILITY_RTOL, target: float = TARGET,
                   default_settings: Settings | None = None, baseline: bool = True, tension_loss: str = "anywhere",
-                  baseline_timeout: float | None = BASELINE_TIMEOUT, progress=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+                  baseline_timeout: float | None = BASELINE_TIMEOUT, extra_settings=(), progress=None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run every case; returns ``(summary, errors)``: one summary row per case, and the long
-    error table (one row per solver, setting, case and quantity) as in the study."""
+    error table (one row per solver, setting, case and quantity) as in the study.
+    ``extra_settings``: further Settings (e.g. proposed defaults) whose error is reported too."""
     cases = stability_cases() if cases is None else list(cases)
     default_settings = DEFAULT_SETTINGS if default_settings is None else default_settings
     steps = tuple(sorted({int(n) for n in steps}))
@@ -80,6 +81,9 @@ def run_stability(cases=None, *, steps=STABILITY_STEPS, rtol: float = STABILITY_
                 progress(row)
         default_rows.append(run_fixed_step(case.design, default_settings, cell=cell, tension_loss=tension_loss,
                                            repeats=5, solver="rk45_default"))
+        for extra in extra_settings:
+            default_rows.append(run_fixed_step(case.design, extra, cell=cell, tension_loss=tension_loss, repeats=5,
+                                               solver=_extra_name(extra)))
         if baseline:
             row = runner(case.design, rtol, cell=cell, tension_loss=tension_loss)
             base_rows.append(row)
@@ -92,8 +96,12 @@ def run_stability(cases=None, *, steps=STABILITY_STEPS, rtol: float = STABILITY_
     runs = pd.concat([fixed, pd.DataFrame(default_rows)] + ([base] if base is not None else []), ignore_index=True)
     errors = error_table(runs, refs)
     errors["case"] = errors.cell.map(lambda c: cases[c].name)
-    summary = [_summarise(cell, case, errors, refs, steps, target) for cell, case in enumerate(cases)]
+    summary = [_summarise(cell, case, errors, refs, steps, target, extra_settings) for cell, case in enumerate(cases)]
     return pd.DataFrame(summary), errors
+
+
+def _extra_name(settings: Settings) -> str:
+    return f"rk45_{settings.steps}_{settings.actuator_steps}"
 
 
 def _worst(errors: pd.DataFrame) -> float:
@@ -102,7 +110,7 @@ def _worst(errors: pd.DataFrame) -> float:
     return float(errors.error.max())
 
 
-def _summarise(cell: int, case: Case, errors: pd.DataFrame, refs: pd.DataFrame, steps, target: float) -> dict:
+def _summarise(cell: int, case: Case, errors: pd.DataFrame, refs: pd.DataFrame, steps, target: float, extra_settings=()) -> dict:
     mine = errors[errors.cell == cell]
     ladder = mine[mine.solver == SOLVER_GRADED]
     statuses = ladder.groupby("steps").status.first()
@@ -119,6 +127,11 @@ def _summarise(cell: int, case: Case, errors: pd.DataFrame, refs: pd.DataFrame, 
     ref = refs[refs.cell == cell].set_index("quantity")
     default_first = default.iloc[0] if len(default) else None
     base_first = base.iloc[0] if len(base) else None
+    extras = {}
+    for extra in extra_settings:
+        rows = mine[mine.solver == _extra_name(extra)]
+        extras[f"error_{extra.steps}_{extra.actuator_steps}"] = _worst(rows)
+        extras[f"status_{extra.steps}_{extra.actuator_steps}"] = rows.status.iloc[0] if len(rows) else "not_run"
     return dict(
         case=case.name, note=case.note, prestretch=case.design.prestretch, volume=case.design.volume,
         size=case.design.size, jlim=case.design.jlim,
@@ -135,6 +148,7 @@ def _summarise(cell: int, case: Case, errors: pd.DataFrame, refs: pd.DataFrame, 
         baseline_time_s=float(base_first.time_s) if base_first is not None else math.nan,
         reference_difference=float(ref.reference_difference.max()) if ref.reference_difference.notna().all() else math.nan,
         worst_error_by_steps=" ".join(f"{n}:{worst[n]:.0e}" for n in sorted(worst)),
+        **extras,
     )
 
 
@@ -143,18 +157,22 @@ def _fmt(value: float, spec: str) -> str:
 
 
 def markdown_table(summary: pd.DataFrame, settings: Settings | None = None, target: float = TARGET) -> str:
-    """The stability table in Markdown (for the README)."""
+    """The stability table in Markdown (for the README). Errors are the worst relative error
+    over rho0/a, phi_fail and rho_min/a against the reference (baseline at rtol 1e-12)."""
     settings = DEFAULT_SETTINGS if settings is None else settings
+    extra = [c[len("error_"):] for c in summary.columns if c.startswith("error_")]
     head = (f"| case | b/B | v/a^3 | B/A | Jlim | status (mode) at defaults | phi_fail | rho_min/a | "
-            f"within {target:.0e} from N | error at defaults ({settings.steps}/{settings.actuator_steps}) | "
-            f"failed rungs | baseline (rtol {STABILITY_RTOL:.0e}) | baseline vs Richardson | ms/solve |")
+            f"within {target:.0e} from N | error at {settings.steps}/{settings.actuator_steps} | "
+            + "".join(f"error at {e.replace('_', '/')} | " for e in extra)
+            + f"failed rungs | baseline (rtol {STABILITY_RTOL:.0e}) | baseline vs Richardson | ms/solve |")
     lines = [head, "|" + "|".join("---" for _ in range(head.count("|") - 1)) + "|"]
     for _, r in summary.iterrows():
         jlim = "inf" if math.isinf(r.jlim) else f"{r.jlim:.4g}"
         within = f"{int(r.converged_from_steps)}" if r.converged_from_steps > 0 else "never"
+        extras = "".join(f"{_fmt(r['error_' + e], '.1e')} | " for e in extra)
         lines.append(
             f"| {r.case} | {r.prestretch:g} | {r.volume:g} | {r['size']:g} | {jlim} | {r.default_status} ({r['mode']}) | "
-            f"{_fmt(r.voltage, '.6f')} | {_fmt(r.rho_min_over_a, '.5g')} | {within} | {_fmt(r.default_error, '.1e')} | "
+            f"{_fmt(r.voltage, '.6f')} | {_fmt(r.rho_min_over_a, '.5g')} | {within} | {_fmt(r.default_error, '.1e')} | {extras}"
             f"{r.ladder_failures} | {r.baseline_status} | {_fmt(r.reference_difference, '.0e')} | {_fmt(r.default_time_ms, '.2f')} |"
         )
     return "\n".join(lines)

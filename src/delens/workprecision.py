@@ -183,7 +183,7 @@ def _row(solver, setting_name, setting, design, cell, status, mode, values, wall
 
 
 def run_fixed_step(design: Design, settings: Settings, *, cell: int = 0, tension_loss: str = "anywhere",
-                   repeats: int = 3, min_time: float = 0.02, solver: str | None = None) -> dict:
+                   repeats: int = 5, min_time: float = 0.1, solver: str | None = None) -> dict:
     """One fixed-step failure-limit run; wall and CPU times are the best of up to ``repeats``
     calls (fewer once ``min_time`` seconds are spent)."""
     best = best_cpu = math.inf
@@ -266,7 +266,7 @@ class BaselineRunner:
 
 
 def fixed_step_ladder(designs, steps=DEFAULT_STEPS, *, grading: float = 3.0, tension_loss: str = "anywhere",
-                      repeats: int = 3, max_seconds_per_run: float = math.inf, progress=None) -> pd.DataFrame:
+                      repeats: int = 5, max_seconds_per_run: float = math.inf, progress=None) -> pd.DataFrame:
     """Fixed-step runs on every design at every step count (lens and actuator alike).
 
     Rungs whose first run takes longer than ``max_seconds_per_run`` end the ladder for that
@@ -349,6 +349,7 @@ def references(fixed: pd.DataFrame, base: pd.DataFrame | None, designs, richards
             rich = extrapolated[(extrapolated.cell == cell) & (extrapolated.quantity == q)]
             rich_value = float(rich.richardson.iloc[0]) if len(rich) else math.nan
             correction = float(rich.richardson_correction.iloc[0]) if len(rich) else math.nan
+            rich_steps = int(rich.richardson_steps.iloc[0]) if len(rich) else 0
             base_value, base_rtol, base_status = math.nan, math.nan, "not_run"
             if base is not None and len(base):
                 runs = base[base.cell == cell].sort_values("rtol")
@@ -367,7 +368,8 @@ def references(fixed: pd.DataFrame, base: pd.DataFrame | None, designs, richards
                 reference, kind = math.nan, "none"
             rows.append(dict(cell=cell, cell_label=cell_label(design), quantity=q, baseline_reference=base_value,
                              baseline_rtol=base_rtol, baseline_status=base_status, richardson=rich_value,
-                             richardson_correction=correction, reference=reference, reference_kind=kind,
+                             richardson_correction=correction, richardson_steps=rich_steps, reference=reference,
+                             reference_kind=kind,
                              reference_difference=difference))
     return pd.DataFrame(rows)
 
@@ -382,7 +384,8 @@ def error_table(runs: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
     keep = [c for c in runs.columns if c not in QUANTITIES]
     long = runs.melt(id_vars=keep, value_vars=list(QUANTITIES), var_name="quantity", value_name="value")
     long = long.merge(refs[["cell", "quantity", "reference", "reference_kind", "richardson", "baseline_reference",
-                            "reference_difference"]], on=["cell", "quantity"], how="left")
+                            "reference_difference", "richardson_correction", "richardson_steps"]],
+                      on=["cell", "quantity"], how="left")
     is_base = long.solver == SOLVER_BASELINE
     against = np.where(is_base, long.richardson, long.reference)
     long["reference_kind"] = np.where(is_base, np.where(np.isfinite(long.richardson), "richardson", "none"), long.reference_kind)
@@ -395,31 +398,49 @@ def error_table(runs: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
 
 
 # ------------------------------------------------------------------------ order of accuracy
-def observed_orders(errors: pd.DataFrame, floor: float = ORDER_FIT_FLOOR) -> pd.DataFrame:
+def observed_orders(errors: pd.DataFrame, floor: float = ORDER_FIT_FLOOR, min_steps: int = 8) -> pd.DataFrame:
     """Observed orders of the fixed-step ladders, per solver, cell and quantity.
 
-    ``kind = "local"``: ``log2(e_N / e_2N)`` for consecutive rungs with both errors above
-    ``floor`` (the roundoff / Newton-tolerance floor); ``kind = "fit"``: minus the
-    least-squares slope of ``log e`` against ``log N`` over the rungs above the floor.
+    The baseline reference is good to ~1e-11 only (the references' agreement), so orders are
+    taken against the Richardson reference (its own error ~1e-13, ``richardson_correction``),
+    on the rungs up to its coarse rung ``N_R``:
+
+    * ``kind = "local"``: ``log2(e_N / e_2N)``, ``2N <= N_R``, both errors above
+      ``max(floor, 10 * richardson_correction)``;
+    * ``kind = "difference"`` (reference-free): ``log2(|f_N - f_2N| / |f_2N - f_4N|)`` for
+      every three consecutive rungs whose differences exceed ``1e-13`` relative;
+    * ``kind = "fit"``: minus the least-squares slope of ``log e`` against ``log N`` over the
+      local rungs ``N >= min_steps``.
     """
     rows = []
     fixed = errors[errors.solver.isin([SOLVER_GRADED, SOLVER_UNIFORM]) & (errors.status == "converged")]
     for (solver, cell, q), group in fixed.groupby(["solver", "cell", "quantity"]):
         group = group.sort_values("steps")
-        label = group.cell_label.iloc[0]
         steps = group.steps.to_numpy(dtype=float)
-        err = group.error.to_numpy(dtype=float)
-        base = dict(solver=solver, cell=cell, cell_label=label, quantity=q, quantity_label=QUANTITY_LABELS[q],
+        err = group.error_vs_richardson.to_numpy(dtype=float)
+        value = group.value.to_numpy(dtype=float)
+        top = float(group.richardson_steps.iloc[0]) if "richardson_steps" in group else steps.max()
+        cell_floor = max(floor, 10.0 * float(group.richardson_correction.iloc[0]) / abs(float(value[-1])))
+        base = dict(solver=solver, cell=cell, cell_label=group.cell_label.iloc[0], quantity=q, quantity_label=QUANTITY_LABELS[q],
                     prestretch=group.prestretch.iloc[0], volume=group.volume.iloc[0], size=group["size"].iloc[0])
         for i in range(len(steps) - 1):
-            if steps[i + 1] != 2 * steps[i]:
+            if steps[i + 1] != 2 * steps[i] or steps[i + 1] > top:
                 continue
-            ok = err[i] > floor and err[i + 1] > floor
+            ok = err[i] > cell_floor and err[i + 1] > cell_floor
             rows.append(dict(base, kind="local", steps_low=int(steps[i]), steps_high=int(steps[i + 1]),
                              error_low=err[i], error_high=err[i + 1],
                              order=math.log2(err[i] / err[i + 1]) if ok else math.nan,
                              order_status="ok" if ok else "below_floor"))
-        above = (err > floor) & np.isfinite(err)
+        for i in range(len(steps) - 2):
+            if steps[i + 1] != 2 * steps[i] or steps[i + 2] != 4 * steps[i]:
+                continue
+            d1 = abs(value[i] - value[i + 1]) / abs(value[i + 2])
+            d2 = abs(value[i + 1] - value[i + 2]) / abs(value[i + 2])
+            ok = d1 > 1e-13 and d2 > 1e-13
+            rows.append(dict(base, kind="difference", steps_low=int(steps[i]), steps_high=int(steps[i + 2]),
+                             error_low=d1, error_high=d2, order=math.log2(d1 / d2) if ok else math.nan,
+                             order_status="ok" if ok else "below_floor"))
+        above = (err > cell_floor) & np.isfinite(err) & (steps >= min_steps) & (steps <= top)
         if above.sum() >= 3:
             slope = np.polyfit(np.log(steps[above]), np.log(err[above]), 1)[0]
             rows.append(dict(base, kind="fit", steps_low=int(steps[above].min()), steps_high=int(steps[above].max()),
@@ -472,9 +493,10 @@ def lens_shot_orders(design: Design | None = None, steps=(8, 16, 32, 64, 128, 25
 
 def order_summary(orders: pd.DataFrame) -> pd.DataFrame:
     """Median (and min, max) over cells of the local and fitted orders, per solver and quantity."""
-    ok = orders[orders.order_status == "ok"]
-    local = ok[ok.kind == "local"].groupby(["solver", "quantity", "steps_low", "steps_high"]).order.agg(["median", "min", "max", "count"])
-    fit = ok[ok.kind == "fit"].groupby(["solver", "quantity"]).order.agg(["median", "min", "max", "count"])
+    ok = orders[(orders.order_status == "ok") & (orders.cell >= 0)]
+    local = ok[ok.kind != "fit"].groupby(["solver", "quantity", "kind", "steps_low", "steps_high"]).order.agg(
+        ["median", "min", "max", "count"])
+    fit = ok[ok.kind == "fit"].groupby(["solver", "quantity", "kind"]).order.agg(["median", "min", "max", "count"])
     fit = fit.assign(steps_low=0, steps_high=0).set_index(["steps_low", "steps_high"], append=True)
     return pd.concat([local, fit]).reset_index()
 
@@ -528,13 +550,18 @@ def speed_ratios(errors: pd.DataFrame, targets=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e
     return pd.DataFrame(rows)
 
 
-def work_precision_slope(errors: pd.DataFrame, solver: str = SOLVER_GRADED, floor: float = ORDER_FIT_FLOOR) -> float:
-    """Slope of log(median time) against log(median worst error) over the rungs above ``floor``
-    (formal value -1/5 for a 5th-order method)."""
-    per_run = worst_error_per_run(errors)
-    line = per_run[(per_run.solver == solver) & (per_run.status == "converged")].groupby("setting").agg(
-        error=("error", "median"), time_s=("time_s", "median"))
-    line = line[(line.error > floor) & (line.index >= 8)]
+def work_precision_slope(errors: pd.DataFrame, solver: str = SOLVER_GRADED, floor: float = ORDER_FIT_FLOOR,
+                         min_steps: int = 8) -> float:
+    """Slope of log(median time) against log(median worst error) over the cells, error against
+    the Richardson reference, rungs ``min_steps <= N <= N_R`` above ``floor`` (a 5th-order
+    method with time proportional to N: -1/5)."""
+    data = errors[(errors.solver == solver) & (errors.status == "converged")]
+    if data.empty:
+        return math.nan
+    top = float(data.richardson_steps.max())
+    per_run = data.groupby(["setting", "cell"]).agg(error=("error_vs_richardson", "max"), time_s=("time_s", "first"))
+    line = per_run.groupby("setting").median()
+    line = line[(line.error > floor) & (line.index >= min_steps) & (line.index <= top)]
     if len(line) < 3:
         return math.nan
     return float(np.polyfit(np.log(line.error), np.log(line.time_s), 1)[0])
@@ -619,11 +646,11 @@ def verdict_lines(runs: pd.DataFrame, refs: pd.DataFrame, reference_tolerance: f
 
 
 # ------------------------------------------------------------------------------------- plot
-def plot_work_precision(errors: pd.DataFrame, path: str | Path, *, title: str | None = None, floor: float = 1e-16) -> Path:
+def plot_work_precision(errors: pd.DataFrame, path: str | Path, *, title: str | None = None, floor: float = 1e-14) -> Path:
     """The work-precision diagram: relative error (x) against wall time per cell (y), log-log.
 
     One colour per solver; solid: the median cell (median error, median time over the cells),
-    dashed: the worst cell (max error, max time); the first panel takes the worst of the three
+    dashed: the worst cell (the largest error over the cells, at that cell's time); the first panel takes the worst of the three
     quantities per cell, the others one quantity each. Errors below ``floor`` are drawn at it.
     """
     import matplotlib
@@ -643,8 +670,12 @@ def plot_work_precision(errors: pd.DataFrame, path: str | Path, *, title: str | 
             sub = data[(data.solver == solver) & (data.status == "converged")]
             if sub.empty:
                 continue
-            line = sub.groupby("setting").agg(median_error=("error", "median"), worst_error=("error", "max"),
-                                              median_time=("time_s", "median"), worst_time=("time_s", "max"), n=("error", "count"))
+            # median cell: median error and median time; worst cell: the cell with the largest
+            # error at that setting, at its own time
+            worst_rows = sub.loc[sub.groupby("setting").error.idxmax().dropna()]
+            line = sub.groupby("setting").agg(median_error=("error", "median"), median_time=("time_s", "median"))
+            line["worst_error"] = worst_rows.set_index("setting").error
+            line["worst_time"] = worst_rows.set_index("setting").time_s
             line = line.sort_index(ascending=solver != SOLVER_BASELINE)
             c = colours[solver]
             x_med = line.median_error.clip(lower=floor)
@@ -661,14 +692,14 @@ def plot_work_precision(errors: pd.DataFrame, path: str | Path, *, title: str | 
         ax.axvline(1e-6, color="grey", lw=0.8, ls=":")
         ax.text(1e-6, 0.98, " 1e-6", color="grey", fontsize=7, transform=ax.get_xaxis_transform(), va="top")
         if np.isfinite(agreement) and agreement > floor:
-            ax.axvspan(floor / 3, agreement, color="grey", alpha=0.12, lw=0,
+            ax.axvspan(floor / 2, agreement, color="grey", alpha=0.12, lw=0,
                        label=f"below the references' agreement ({agreement:.0e})")
         # slope guide: time ~ error^(-1/5)
         xs = np.array([1e-12, 1e-4])
         ax.plot(xs, 2e-3 * (xs / 1e-8) ** (-1.0 / 5.0), color="black", lw=0.8, ls="-.", label="slope -1/5 (5th order)")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlim(floor / 3, 1e-2)
+        ax.set_xlim(floor / 2, 1e-2)
         ax.grid(True, which="both", alpha=0.25)
         ax.set_xlabel(f"relative error of {label}")
         ax.set_ylabel("wall time per cell after compilation [s]")
@@ -695,7 +726,7 @@ class Study:
 
 
 def run_study(designs, *, steps=DEFAULT_STEPS, uniform_steps=None, rtols=DEFAULT_RTOLS, tension_loss: str = "anywhere",
-              repeats: int = 3, max_seconds_per_run: float = 2.0, richardson_steps: int = RICHARDSON_STEPS,
+              repeats: int = 5, max_seconds_per_run: float = 2.0, richardson_steps: int = RICHARDSON_STEPS,
               baseline: bool = True, baseline_timeout: float | None = None, progress=None) -> Study:
     """The full study on ``designs``: ladders, references, errors and observed orders."""
     designs = list(designs)
@@ -725,6 +756,28 @@ def run_study(designs, *, steps=DEFAULT_STEPS, uniform_steps=None, rtols=DEFAULT
     except ValueError:  # pragma: no cover - the base cell's rest state always converges
         pass
     return Study(designs, runs, refs, errors, orders)
+
+
+def rebuild_study(errors: pd.DataFrame, richardson_steps: int = RICHARDSON_STEPS) -> Study:
+    """A :class:`Study` from a written ``work_precision.parquet`` (references, errors and
+    orders recomputed from the stored values and times; nothing is re-run)."""
+    keys = [c for c in errors.columns if c not in ("quantity", "quantity_label", "value", "reference", "reference_kind",
+                                                    "reference_difference", "error", "error_vs_baseline", "error_vs_richardson",
+                                                    "richardson_correction", "richardson_steps")]
+    parts = [errors[errors.quantity == q].reset_index(drop=True) for q in QUANTITIES]
+    runs = parts[0][keys].copy()
+    for q, part in zip(QUANTITIES, parts):
+        if len(part) != len(runs) or not (part[["solver", "setting", "cell"]].values == runs[["solver", "setting", "cell"]].values).all():
+            raise ValueError("errors must hold the same runs for every quantity (a work_precision.parquet)")
+        runs[q] = part.value.to_numpy()
+    cells = runs.drop_duplicates("cell").sort_values("cell")
+    designs = [Design(prestretch=r.prestretch, volume=r.volume, size=r["size"], jlim=r.jlim, breakdown_field=r.breakdown_field)
+               for _, r in cells.iterrows()]
+    base = runs[runs.solver == SOLVER_BASELINE]
+    refs = references(runs[runs.solver != SOLVER_BASELINE], base if len(base) else None, designs, richardson_steps)
+    rebuilt = error_table(runs, refs)
+    orders = pd.concat([observed_orders(rebuilt), lens_shot_orders()], ignore_index=True)
+    return Study(designs, runs, refs, rebuilt, orders)
 
 
 def write_study(study: Study, directory: str | Path = "results", plot: bool = True) -> dict:

@@ -46,7 +46,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-baseline", action="store_true", help="skip the scipy baseline (Richardson reference only)")
     parser.add_argument("--baseline-timeout", type=float, default=600.0,
                         help="stop a baseline run after this many wall seconds, status 'timeout' (0: never; default %(default)s)")
-    parser.add_argument("--repeats", type=int, default=3, help="timing repeats of a fixed-step run (best of)")
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="timing repeats of a fixed-step run, best of (stops once 0.1 s is spent; default %(default)s)")
     parser.add_argument("--max-seconds", type=float, default=2.0,
                         help="stop a cell's fixed-step ladder after a rung slower than this (default %(default)s s)")
     parser.add_argument("--tension-loss", choices=["anywhere", "outer_edge"], default="anywhere")
@@ -57,6 +58,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--target", type=float, default=1e-6, help="error target of --defaults (default %(default)s)")
     parser.add_argument("--margin", type=float, default=10.0, help="safety factor of --defaults (default %(default)s)")
     parser.add_argument("--stability", action="store_true", help="run the stiff/extreme cases table instead")
+    parser.add_argument("--compare", default="20/12,20/24",
+                        help="with --stability: further LENS/ACTUATOR step counts whose errors are tabulated (default %(default)s)")
 
 
 def cpu_model() -> str:
@@ -94,13 +97,27 @@ def _timeout(args) -> float | None:
     return args.baseline_timeout or None
 
 
+def _compare(text: str) -> list:
+    from delens.solver import Settings
+
+    settings = []
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        try:
+            lens, actuator = (int(v) for v in item.split("/"))
+        except ValueError:
+            raise ValueError(f"--compare takes LENS/ACTUATOR step counts like 20/12, got {item!r}") from None
+        settings.append(Settings(steps=lens, actuator_steps=actuator))
+    return settings
+
+
 def run_stability(args) -> int:
     from delens import stability
 
     print(machine_line())
     start = time.perf_counter()
     summary, errors = stability.run_stability(baseline=not args.no_baseline, tension_loss=args.tension_loss,
-                                              baseline_timeout=_timeout(args), progress=_progress)
+                                              baseline_timeout=_timeout(args), extra_settings=_compare(args.compare),
+                                              progress=_progress)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     summary.to_csv(out / "stability.csv", index=False)
@@ -153,20 +170,23 @@ def report(study: wp.Study) -> str:
         f"{wp.QUANTITY_LABELS[q]} max {g.reference_difference.max():.1e}" for q, g in refs.groupby("quantity")))
     orders = study.orders
     summary = wp.order_summary(orders)
-    lines.append("observed order of convergence (median [min, max] over cells; rungs with error > "
-                 f"{wp.ORDER_FIT_FLOOR:.0e}):")
+    lines.append("observed order of convergence, median over cells [min, max] (formal order 5): fit = slope of log error "
+                 "vs log N (N >= 8, error against Richardson above its floor); local = log2(e_N/e_2N); "
+                 "difference = log2(|f_N - f_2N| / |f_2N - f_4N|), reference-free, labelled by N:")
     for solver in (wp.SOLVER_GRADED, wp.SOLVER_UNIFORM):
         for q in wp.QUANTITIES:
             sub = summary[(summary.solver == solver) & (summary.quantity == q)]
             if sub.empty:
                 continue
-            local = sub[sub.steps_low > 0]
-            fit = sub[sub.steps_low == 0]
-            text = " ".join(f"{int(r.steps_low)}->{int(r.steps_high)}:{r['median']:.2f}" for _, r in local.iterrows())
+            fit = sub[sub.kind == "fit"]
             fit_text = f"fit {fit['median'].iloc[0]:.2f} [{fit['min'].iloc[0]:.2f}, {fit['max'].iloc[0]:.2f}]" if len(fit) else "fit n/a"
-            lines.append(f"  {solver:13s} {wp.QUANTITY_LABELS[q]:10s} {fit_text}; local {text}")
+            local = " ".join(f"{int(r.steps_low)}:{r['median']:.2f}" for _, r in sub[sub.kind == "local"].iterrows())
+            difference = " ".join(f"{int(r.steps_low)}:{r['median']:.2f}" for _, r in sub[sub.kind == "difference"].iterrows())
+            lines.append(f"  {solver:13s} {wp.QUANTITY_LABELS[q]:10s} {fit_text}")
+            lines.append(f"  {'':13s} {'':10s}   local {local}")
+            lines.append(f"  {'':13s} {'':10s}   difference {difference}")
     for solver, group in orders[orders.solver.str.startswith("lens_shot")].groupby("solver"):
-        text = " ".join(f"{int(r.steps_low)}->{int(r.steps_high)}:{r.order:.2f}" for _, r in group.iterrows())
+        text = " ".join(f"{int(r.steps_low)}:{r.order:.2f}" for _, r in group.iterrows())
         lines.append(f"  {solver:13s} lens shot alone ({group.cell_label.iloc[0]}, rest l0 and P): local {text}")
     for solver in (wp.SOLVER_GRADED, wp.SOLVER_UNIFORM):
         slope = wp.work_precision_slope(study.errors, solver)
@@ -184,6 +204,7 @@ def report(study: wp.Study) -> str:
                          f"({ok.loc[ok.ratio.idxmin(), 'cell_label']}); CPU median {ok.ratio_cpu.median():7.0f}x, "
                          f"min {ok.ratio_cpu.min():7.0f}x; RHS evaluations median {ok.ratio_rhs.median():5.0f}x; "
                          f"{len(ok)}/{len(g)} cells")
+        lines.append("  (wall-clock ratios measured on a shared machine: see the load column; CPU-time ratios are steadier)")
         below = ratios[(ratios.status == "ok") & (ratios.ratio <= 1.0)]
         lines.append("fixed-step faster than scipy at every target and cell" if below.empty
                      else f"fixed-step NOT faster on {len(below)} (target, cell) pairs")
