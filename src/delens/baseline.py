@@ -93,7 +93,10 @@ APEX_START = 1e-4
 #: First continuation step in phi, its bounds, and the smallest step before giving up.
 PHI_STEP = 0.02
 PHI_STEP_MAX = 0.04
-PHI_STEP_MIN = 1e-7
+PHI_STEP_MIN = 1e-6
+#: Right-hand-side evaluations allowed in one integration (a shot running into a singular
+#: point of eq 18/19 would otherwise crawl with ever smaller steps).
+SHOT_BUDGET = 100_000
 #: Residual returned to the root finder when a shot cannot be completed.
 _BAD_RESIDUAL = 1e3
 
@@ -210,15 +213,21 @@ class _Problem:
             0.25 * _PI * l0**3 * k * R2 * R2,
         ]
 
-    def shoot_lens(self, l0: float, P: float) -> np.ndarray:
-        """Integrate the lens from the apex to ``R = 1``; returns ``(l1, r, theta, V)`` there."""
+    def shoot_lens(self, l0: float, P: float, dense: bool = False):
+        """Integrate the lens from the apex to ``R = 1`` (``solve_ivp`` result; state
+        ``(l1, r, theta, V)``)."""
         ij = self.ij
         twoP = 2.0 * P
         gent = gent_stresses
         cos = math.cos
         sin = math.sin
 
+        count = [0]
+
         def rhs(R, y):
+            count[0] += 1
+            if count[0] > SHOT_BUDGET:
+                raise _ShotFailure("integration_failure", R)
             l1 = y[0]
             r = y[1]
             th = y[2]
@@ -246,23 +255,26 @@ class _Problem:
         if gent(l0, l0, ij)[5] <= 0.0:
             raise _ShotFailure("gent_limit", 0.0)
         y0 = self.apex_series(l0, P, APEX_START)
-        sol = solve_ivp(
-            rhs,
-            (APEX_START, 1.0),
-            y0,
-            method="DOP853",
-            rtol=self.rtol,
-            atol=self.atol,
-            events=(gent_event, tension_event),
-        )
-        self.nfev += sol.nfev
+        try:
+            sol = solve_ivp(
+                rhs,
+                (APEX_START, 1.0),
+                y0,
+                method="DOP853",
+                rtol=self.rtol,
+                atol=self.atol,
+                events=(gent_event, tension_event),
+                dense_output=dense,
+            )
+        finally:
+            self.nfev += count[0]
         if sol.status == 1:
             if sol.t_events[0].size:
                 raise _ShotFailure("gent_limit", float(sol.t_events[0][0]))
             raise _ShotFailure("lens_loses_tension", float(sol.t_events[1][0]))
         if sol.status != 0:
             raise _ShotFailure("integration_failure")
-        return sol.y[:, -1]
+        return sol
 
     # ---------------------------------------------------------------- actuator (eqs 19, 20)
     def shoot_actuator(self, u: float, phi: float, dense: bool = False):
@@ -270,7 +282,12 @@ class _Problem:
         ij = self.ij
         act = actuator_stresses
 
+        count = [0]
+
         def rhs(R, y):
+            count[0] += 1
+            if count[0] > SHOT_BUDGET:
+                raise _ShotFailure("integration_failure", R)
             l1 = y[0]
             l2 = y[1]
             s1, s2, s11, s12, _, _ = act(l1, l2, phi, ij)
@@ -291,17 +308,19 @@ class _Problem:
             raise _ShotFailure("gent_limit", self.size)
         if s11_frame <= 0.0:
             raise _ShotFailure("electromechanical_instability", self.size)
-        sol = solve_ivp(
-            rhs,
-            (self.size, 1.0),
-            [u, self.pre],
-            method="DOP853",
-            rtol=self.rtol,
-            atol=self.atol,
-            events=(gent_event, emi_event),
-            dense_output=dense,
-        )
-        self.nfev += sol.nfev
+        try:
+            sol = solve_ivp(
+                rhs,
+                (self.size, 1.0),
+                [u, self.pre],
+                method="DOP853",
+                rtol=self.rtol,
+                atol=self.atol,
+                events=(gent_event, emi_event),
+                dense_output=dense,
+            )
+        finally:
+            self.nfev += count[0]
         if sol.status == 1:
             if sol.t_events[0].size:
                 raise _ShotFailure("gent_limit", float(sol.t_events[0][0]))
@@ -314,7 +333,7 @@ class _Problem:
     def residual(self, x, phi: float, dense: bool = False):
         """Junction residuals: r continuity, force balance, volume (relative)."""
         l0, P, u = float(x[0]), float(x[1]), float(x[2])
-        l1, r, th, V = (float(v) for v in self.shoot_lens(l0, P))
+        l1, r, th, V = (float(v) for v in self.shoot_lens(l0, P).y[:, -1])
         s1_lens = gent_stresses(l1, r, self.ij)[0]  # at R = 1, l2 = r
         act = self.shoot_actuator(u, phi, dense)
         l1a, l2a = float(act.y[0, -1]), float(act.y[1, -1])
@@ -338,7 +357,7 @@ class _Problem:
             fun,
             guess,
             method="hybr",
-            options={"xtol": 1e-13, "eps": max(self.rtol, 1e-15), "maxfev": 400},
+            options={"xtol": 1e-13, "eps": max(self.rtol, 1e-15), "maxfev": 100},
         )
         x = res.x
         try:
@@ -346,18 +365,17 @@ class _Problem:
         except _ShotFailure as exc:
             return None, exc.reason
         norm = float(np.max(np.abs(F)))
-        # Accept MINPACK's success, or a residual at the noise floor of the integrations
-        # (hybrd may report "not making progress" once the residual is pure ODE noise).
-        if not (res.success or norm <= self.accept_tol):
-            return None, last[0] if norm >= _BAD_RESIDUAL else "no_convergence"
-        if norm > self.accept_tol:
-            return None, "no_convergence"
+        # The residual decides, not MINPACK's flag: hybrd may report "not making good
+        # progress" once the residual is down to the noise of the integrations, and its xtol
+        # test can pass at a point that is not a root.
+        if not norm <= self.accept_tol:
+            return None, last[0]
         return _Solution(phi, x.copy(), lens_end, act.sol, act.t, norm), "converged"
 
     @property
     def accept_tol(self) -> float:
         """Largest junction residual accepted as converged."""
-        return max(1e3 * self.rtol, 1e-12)
+        return max(1e2 * self.rtol, 1e-11)
 
     # --------------------------------------------------------------------- rest-state guess
     def rest_guess(self) -> np.ndarray:
@@ -454,18 +472,73 @@ class _Problem:
 
     # ------------------------------------------------------------------------ continuation
     def rest(self) -> tuple[_Solution | None, str]:
-        """The rest state (``phi = 0``) from the homogeneous state and the cap estimate."""
-        return self.solve(0.0, self.rest_guess())
+        """The rest state (``phi = 0``) from the homogeneous state and the cap estimate.
+
+        If Newton does not converge from that guess (large volumes, where the cap estimate on
+        the base radius ``a`` is poor), the volume is continued up from a smaller one.
+        """
+        sol, why = self.solve(0.0, self.rest_guess())
+        if sol is not None:
+            return sol, why
+        target = self.vcap
+        try:
+            for k in range(1, 11):  # a smaller volume the cap guess reaches
+                self.vcap = target * 0.5**k
+                sol, _ = self.solve(0.0, self.rest_guess())
+                if sol is not None:
+                    break
+            else:
+                return None, why
+            # continuation in log(volume) with a secant predictor
+            path = [(math.log(self.vcap), sol)]
+            step = math.log(2.0)
+            while path[-1][0] < math.log(target):
+                t = min(path[-1][0] + step, math.log(target))
+                if len(path) > 1:
+                    (t0, s0), (t1, s1) = path[-2], path[-1]
+                    guess = s1.x + (t - t1) / (t1 - t0) * (s1.x - s0.x)
+                else:
+                    guess = path[-1][1].x
+                self.vcap = target if t == math.log(target) else math.exp(t)
+                sol, why = self.solve(0.0, guess)
+                if sol is None:
+                    step *= 0.5
+                    if step < 1e-4:
+                        return None, self.classify_volume_stop(path[-1][1], why)
+                    continue
+                path.append((t, sol))
+                if self.vcap != target and self.classify_volume_stop(sol, "", 1e-3):
+                    return None, "gent_limit"  # the lens locks up before the volume is in
+                step = min(step * 1.5, math.log(2.0))
+            return path[-1][1], "converged"
+        finally:
+            self.vcap = target
+
+    def classify_volume_stop(self, last: _Solution, reason: str, qmin: float = 1e-2) -> str:
+        """Why the volume continuation of the rest state stopped at ``last``.
+
+        The lens can hold only a bounded volume: as it is filled its membrane approaches
+        the Gent lock-up (``I -> J_lim``) and ``P`` diverges. ``gent_limit`` when the lens
+        stretch at the apex or at the edge is within 1 % of the limit (``q < qmin``).
+        """
+        l1, r = float(last.lens_end[0]), float(last.lens_end[1])
+        l0 = float(last.x[0])
+        q = min(gent_stresses(l0, l0, self.ij)[5], gent_stresses(l1, r, self.ij)[5])
+        if reason == "gent_limit" or q < qmin:
+            return "gent_limit"
+        return reason
 
     def continue_to(self, path: list[_Solution], phi_target: float, step: float):
         """Natural continuation in ``phi`` from ``path[-1]`` up to ``phi_target`` (inclusive).
 
         Secant predictor from the last two solutions; the step halves on failure and grows
-        after easy steps. Returns ``(status, step)``; ``path`` is extended in place. A step
-        shrinking below ``PHI_STEP_MIN`` is reported as the reason of the last failure
-        (a fold of the voltage response is ``electromechanical_instability``).
+        (x1.5, up to ``PHI_STEP_MAX``) after two successes in a row. Returns
+        ``(status, step)``; ``path`` is extended in place. A step shrinking below
+        ``PHI_STEP_MIN`` stops the continuation with the reason named by
+        :meth:`classify_stop`.
         """
         reason = "converged"
+        streak = 0
         while path[-1].phi < phi_target:
             cur = path[-1]
             phi = min(cur.phi + step, phi_target)
@@ -475,23 +548,48 @@ class _Problem:
             sol, reason = self.solve(phi, guess)
             if sol is None:
                 step *= 0.5
+                streak = 0
                 if step < PHI_STEP_MIN:
                     return self.classify_stop(path, reason), step
                 continue
             path.append(sol)
-            step = min(step * 1.5, PHI_STEP_MAX)
+            streak += 1
+            if streak >= 2:
+                step = min(step * 1.5, PHI_STEP_MAX)
         return "converged", step
 
+    def actuator_extrema(self, sol: _Solution) -> tuple[float, float]:
+        """``(min ds1/dl1, min q)`` over the actuator (``q = 1 - I/J_lim``)."""
+        phi, ij = sol.phi, self.ij
+        s11 = self._extremum(
+            sol, lambda l1, l2: actuator_stresses(l1, l2, phi, ij)[2], 1.0, False
+        )[0]
+        q = self._extremum(sol, lambda l1, l2: actuator_stresses(l1, l2, phi, ij)[5], 1.0, False)
+        return s11, q[0]
+
     def classify_stop(self, path: list[_Solution], reason: str) -> str:
-        """Name the reason why continuation cannot pass ``path[-1]``."""
-        if reason in ("gent_limit", "electromechanical_instability"):
-            return reason
-        # The junction Jacobian turning singular while every shot is fine means a fold
-        # (limit point) of the voltage response: electromechanical instability.
+        """Name the reason why continuation in ``phi`` cannot pass ``path[-1]``.
+
+        * ``electromechanical_instability``: ``ds1/dl1`` of the actuator (at fixed phi) has
+          fallen to below 1 % of its rest value somewhere (eq 19 turns singular), or the
+          local slope ``dx/dphi`` is a hundred times the mean slope since rest (a limit point
+          of the voltage response), or the failing shots ended on ``ds1/dl1 = 0``;
+        * ``gent_limit``: the failing shots ran into ``I = J_lim``, or ``q = 1 - I/J_lim``
+          is below 1 % in the actuator;
+        * otherwise the reason of the last failed solve (``no_convergence`` or
+          ``integration_failure``).
+        """
+        last, rest = path[-1], path[0]
+        s11_last, q_last = self.actuator_extrema(last)
+        s11_rest = self.actuator_extrema(rest)[0]
+        if reason == "electromechanical_instability" or s11_last < 1e-2 * s11_rest:
+            return "electromechanical_instability"
+        if reason == "gent_limit" or q_last < 1e-2:
+            return "gent_limit"
         if len(path) >= 3:
-            d1 = np.abs(path[-1].x - path[-2].x) / max(path[-1].phi - path[-2].phi, 1e-300)
-            d0 = np.abs(path[-2].x - path[-3].x) / max(path[-2].phi - path[-3].phi, 1e-300)
-            if np.max(d1 / np.maximum(d0, 1e-300)) > 3.0:
+            slope = lambda a, b: np.abs(b.x - a.x) / (b.phi - a.phi)  # noqa: E731
+            local, mean = slope(path[-2], path[-1]), slope(rest, last)
+            if np.max(local / np.maximum(mean, 1e-300)) > 100.0:
                 return "electromechanical_instability"
         return reason if reason != "converged" else "no_convergence"
 
@@ -518,7 +616,13 @@ def rest_state(design: Design, rtol: float = 1e-12) -> BaselineState:
 
 
 def equilibrium(design: Design, phi: float, rtol: float = 1e-12) -> BaselineState:
-    """The equilibrium at voltage ``phi``, reached by continuation from the rest state."""
+    """The equilibrium at voltage ``phi``, reached by continuation from the rest state.
+
+    No failure criterion is applied: past loss of tension the flat, compressed membrane is
+    still solved (as in the paper's figures). When the continuation cannot reach ``phi`` the
+    state carries NaN numbers and the reason as ``status`` (``electromechanical_instability``,
+    ``gent_limit``, ``no_convergence``, ...).
+    """
     t0 = time.perf_counter()
     phi = check_voltage(phi)
     prob = _Problem(design, rtol)
@@ -533,7 +637,11 @@ def equilibrium(design: Design, phi: float, rtol: float = 1e-12) -> BaselineStat
 
 
 def failure_limit(
-    design: Design, tension_loss: str = "anywhere", rtol: float = 1e-12, phi_max: float = 5.0
+    design: Design,
+    tension_loss: str = "anywhere",
+    rtol: float = 1e-12,
+    phi_max: float = 5.0,
+    find_both: bool = True,
 ) -> BaselineFailure:
     """Voltage of the first failure, loss of tension (LT) or electrical breakdown (EB).
 
@@ -541,7 +649,8 @@ def failure_limit(
     (``"outer_edge"``). EB: ``max phi l1 l2 = breakdown_field``. Both thresholds are bracketed
     by continuation in ``phi`` and solved with ``brentq``; the continuation goes on past the
     first failure (flat, compressed membrane, as in the paper's figures) to find the second,
-    up to ``phi_max``.
+    up to ``phi_max``; ``find_both=False`` stops at the first failure (the other threshold is
+    then NaN).
     """
     if tension_loss not in ("anywhere", "outer_edge"):
         raise ValueError(f"tension_loss must be 'anywhere' or 'outer_edge', got {tension_loss!r}")
@@ -596,25 +705,30 @@ def failure_limit(
     stop, detail = "converged", ""
     step = PHI_STEP
     prev_lt, prev_eb = g_lt(rest), g_eb(rest)
-    while (math.isnan(lt_v) or math.isnan(eb_v)) and path[-1].phi < phi_max:
+    def searching() -> bool:
+        if find_both:
+            return math.isnan(lt_v) or math.isnan(eb_v)
+        return math.isnan(lt_v) and math.isnan(eb_v)
+
+    while searching() and path[-1].phi < phi_max:
         n = len(path)
         stop, step = prob.continue_to(path, min(path[-1].phi + step, phi_max), step)
-        if stop != "converged":
-            detail = f"continuation stopped at phi = {path[-1].phi:.6g} ({stop})"
-            break
-        for s in path[n:]:
-            cache[s.phi] = s
-        lo, hi = path[-2], path[-1]
-        cur_lt, cur_eb = g_lt(hi), g_eb(hi)
         try:
-            if math.isnan(lt_v) and prev_lt > 0.0 >= cur_lt:
-                lt_v = root(g_lt, lo, hi)
-            if math.isnan(eb_v) and prev_eb < 0.0 <= cur_eb:
-                eb_v = root(g_eb, lo, hi)
+            for k in range(n, len(path)):
+                lo, hi = path[k - 1], path[k]
+                cache[hi.phi] = hi
+                cur_lt, cur_eb = g_lt(hi), g_eb(hi)
+                if math.isnan(lt_v) and prev_lt > 0.0 >= cur_lt:
+                    lt_v = root(g_lt, lo, hi)
+                if math.isnan(eb_v) and prev_eb < 0.0 <= cur_eb:
+                    eb_v = root(g_eb, lo, hi)
+                prev_lt, prev_eb = cur_lt, cur_eb
         except _ShotFailure as exc:
             stop, detail = exc.reason, f"root refinement failed near phi = {exc.where:.6g}"
             break
-        prev_lt, prev_eb = cur_lt, cur_eb
+        if stop != "converged":
+            detail = f"continuation stopped at phi = {path[-1].phi:.6g} ({stop})"
+            break
 
     found = [(v, m) for v, m in ((lt_v, "LT"), (eb_v, "EB")) if not math.isnan(v)]
     if not found:
@@ -625,8 +739,14 @@ def failure_limit(
         )
     voltage, mode = min(found)
     # A failure found before the continuation stopped is valid; the other threshold may be NaN.
-    if stop != "converged" and len(found) < 2:
-        detail = detail + f"; {('EB' if mode == 'LT' else 'LT')} not reached"
+    if len(found) < 2:
+        other = "EB" if mode == "LT" else "LT"
+        if stop != "converged":
+            detail = detail + f"; {other} not reached"
+        elif not find_both:
+            detail = f"{other} not searched (find_both=False)"
+        else:
+            detail = f"{other} not reached up to phi = {phi_max}"
     lt_R = prob.min_hoop(solve_at(lt_v), edge)[1] if not math.isnan(lt_v) else nan
     eb_R = prob.max_field(solve_at(eb_v))[1] if not math.isnan(eb_v) else nan
     fail = solve_at(voltage)
@@ -664,34 +784,26 @@ def energy_check(
         prob = _Problem(d, rtol)
         sol, status = prob.rest()
         path = [sol]
-        if sol is None or prob.continue_to(path, phi, PHI_STEP)[0] != "converged":
+        if sol is None or (status := prob.continue_to(path, phi, PHI_STEP)[0]) != "converged":
             raise RuntimeError(f"equilibrium failed ({status})")
         s = path[-1]
         l0, P = float(s.x[0]), float(s.x[1])
         ij = prob.ij
-        y0 = prob.apex_series(l0, P, APEX_START)
-        # re-shoot the lens with dense output for the energy integral
+        lens = prob.shoot_lens(l0, P, dense=True).sol  # re-shot with dense output
 
-        def rhs(R, y):
-            l1, r, th = y[0], y[1], y[2]
-            l2 = r / R
-            s1, s2, s11, s12, _, _ = gent_stresses(l1, l2, ij)
-            c, sn = math.cos(th), math.sin(th)
-            return [
-                (s2 * c - s1 + s12 * (l2 - l1 * c)) / (R * s11),
-                l1 * c,
-                (2.0 * P * l1 * l2 - s2 * sn / R) / s1,
-            ]
+        def w_lens(R):
+            y = lens(R)
+            return gent_energy(float(y[0]), float(y[1]) / R, ij) * R
 
-        lens = solve_ivp(rhs, (APEX_START, 1.0), y0[:3], method="DOP853", rtol=rtol,
-                         atol=rtol * 1e-2, dense_output=True)
-        w_lens = lambda R: gent_energy(*(float(v) for v in  # noqa: E731
-                                         (lens.sol(R)[0], lens.sol(R)[1] / R)), ij) * R
-        w_act = lambda R: actuator_energy(*(float(v) for v in s.actuator(R)), phi, ij) * R  # noqa
+        def w_act(R):
+            y = s.actuator(R)
+            return actuator_energy(float(y[0]), float(y[1]), phi, ij) * R
+
+        opts = dict(epsabs=0.0, epsrel=1e-13, limit=200)
         g = 2.0 * _PI * (
-            quad(w_lens, APEX_START, 1.0, epsabs=0, epsrel=1e-13, limit=200)[0]
-            + gent_energy(l0, l0, ij) * APEX_START**2 / 2.0
-            + quad(w_act, 1.0, prob.size, epsabs=0, epsrel=1e-13, limit=200)[0]
+            quad(w_lens, APEX_START, 1.0, **opts)[0]
+            + gent_energy(l0, l0, ij) * APEX_START**2 / 2.0  # the apex disc R < R0
+            + quad(w_act, 1.0, prob.size, **opts)[0]
         )
         return g, P
 
