@@ -72,7 +72,7 @@ def test_energy_derivative_is_the_pressure():
 
 
 def test_base_case_failure_is_loss_of_tension_near_paper_voltage():
-    f = baseline.failure_limit(BASE)
+    f = baseline.failure_limit(BASE, find_both=True)
     assert f.status == "converged"
     assert f.mode == "LT"
     assert 0.22 < f.voltage < 0.26  # paper: about 0.237

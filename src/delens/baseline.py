@@ -641,16 +641,16 @@ def failure_limit(
     tension_loss: str = "anywhere",
     rtol: float = 1e-12,
     phi_max: float = 5.0,
-    find_both: bool = True,
+    find_both: bool = False,
 ) -> BaselineFailure:
     """Voltage of the first failure, loss of tension (LT) or electrical breakdown (EB).
 
     LT: ``min s2 = 0`` over the actuator (``tension_loss="anywhere"``) or at the frame only
     (``"outer_edge"``). EB: ``max phi l1 l2 = breakdown_field``. Both thresholds are bracketed
-    by continuation in ``phi`` and solved with ``brentq``; the continuation goes on past the
-    first failure (flat, compressed membrane, as in the paper's figures) to find the second,
-    up to ``phi_max``; ``find_both=False`` stops at the first failure (the other threshold is
-    then NaN).
+    by continuation in ``phi`` and solved with ``brentq``. By default the continuation stops at
+    the first failure (the other threshold is then NaN), like ``delens.failure_limit``;
+    ``find_both=True`` goes on past it (flat, compressed membrane, as in the paper's figures)
+    to find the second, up to ``phi_max`` (the counterpart of ``both_modes=True``).
     """
     if tension_loss not in ("anywhere", "outer_edge"):
         raise ValueError(f"tension_loss must be 'anywhere' or 'outer_edge', got {tension_loss!r}")
