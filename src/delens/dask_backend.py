@@ -26,8 +26,11 @@ retried :data:`RETRIES` times. Each chunk is written once, when its result first
 
 Chunks: :func:`chunk_size` is the local default (:func:`delens.sweep.default_chunk_size`) but at
 least :data:`MIN_CHUNK` designs, so that a task is worth >= ~100 ms of kernel time (2-5 ms a
-failure-limited design) against Dask's ~1 ms per task. Dask is optional: ``pip install
-"delens[dask]"``; without it only this backend is unavailable (:class:`DaskUnavailable`).
+failure-limited design) against Dask's ~1 ms per task. On W workers pick ``chunk_size`` between
+~7 W (the client receives and writes every chunk, ~5 ms each: keep it under ~50 chunks/s) and
+N / (4 W) (enough tasks to balance). ``--workers`` is ignored: the cluster has its workers.
+Dask is optional: ``pip install "delens[dask]"``; without it only this backend is unavailable
+(:class:`DaskUnavailable`).
 """
 
 from __future__ import annotations
