@@ -1,9 +1,9 @@
 """Core benchmarks (pytest-benchmark), run on demand with ``pytest benchmarks``.
 
 The fixed-step solver at its default settings: a rest state, one failure-limited cell, the
-15-cell table, a 1000-design grid (the failure kernel in a loop); the scipy baseline on the
-same cell and table at matched error (per cell, the loosest rtol whose worst relative error
-over rho0/a, phi_fail, rho_min/a is <= 1e-6 against the Richardson reference). The summary at
+15-cell table, a 1000-design grid (the failure kernel in a loop); both solvers on the same
+cell and table at matched error (per cell, the cheapest step count / loosest rtol whose worst
+relative error over rho0/a, phi_fail, rho_min/a is <= 1e-6 against the Richardson reference). The summary at
 the end prints the speed ratios and a verdict (no asserts on times).
 """
 
@@ -14,7 +14,7 @@ import delens
 from delens.commands.bench import grid_designs, run_grid
 from delens.solver import DEFAULT_SETTINGS, design_vector
 
-from conftest import TARGET, matched_rtol, record, richardson_reference, worst_error
+from conftest import TARGET, matched_rtol, matched_settings, record, richardson_reference, worst_error
 
 
 def _best(benchmark) -> float:
@@ -32,6 +32,22 @@ def bench_failure_cell(benchmark, base_cell):
     result = benchmark(delens.failure_limit, base_cell)
     assert worst_error(result, richardson_reference(base_cell)) <= TARGET
     record("failure_cell", _best(benchmark))
+
+
+def bench_failure_cell_matched(benchmark, base_cell):
+    reference = richardson_reference(base_cell)
+    settings = matched_settings(base_cell, reference)
+    result = benchmark(delens.failure_limit, base_cell, settings=settings)
+    assert worst_error(result, reference) <= TARGET
+    benchmark.extra_info["steps"] = settings.steps
+    record("failure_cell_matched", _best(benchmark))
+
+
+def bench_table_matched(benchmark, table_cells, table_matched_settings):
+    results = benchmark(lambda: [delens.failure_limit(d, settings=s) for d, s in zip(table_cells, table_matched_settings)])
+    assert all(r.status == "converged" for r in results)
+    benchmark.extra_info["steps"] = [s.steps for s in table_matched_settings]
+    record("table_matched", _best(benchmark))
 
 
 def bench_table(benchmark, table_cells):

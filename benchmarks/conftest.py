@@ -16,6 +16,7 @@ from delens.commands.converge import machine_line
 TARGET = 1e-6
 GOAL = 500.0
 BASELINE_LADDER = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+FIXED_LADDER = (4, 6, 8, 12, 16, 24, 32, 48, 64)
 BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
 
 _RESULTS: dict[str, float] = {}
@@ -50,6 +51,20 @@ def matched_rtol(design, reference) -> float:
     pytest.fail(f"the baseline does not reach {TARGET:.0e} on {wp.cell_label(design)}")
 
 
+def matched_settings(design, reference) -> delens.Settings:
+    """The cheapest fixed-step settings of the ladder whose worst error is <= TARGET on this cell."""
+    for n in FIXED_LADDER:
+        settings = delens.Settings(steps=n, actuator_steps=n)
+        if worst_error(delens.failure_limit(design, settings=settings), reference) <= TARGET:
+            return settings
+    pytest.fail(f"the fixed-step solver does not reach {TARGET:.0e} on {wp.cell_label(design)}")
+
+
+@pytest.fixture(scope="session")
+def table_matched_settings(table_cells):
+    return [matched_settings(d, richardson_reference(d)) for d in table_cells]
+
+
 @pytest.fixture(scope="session")
 def base_cell():
     return BASE
@@ -80,9 +95,12 @@ def pytest_terminal_summary(terminalreporter):
     write(machine_line())
     for name, seconds in sorted(_RESULTS.items()):
         write(f"  {name:34s} {1e3 * seconds:12.3f} ms (fastest round)")
-    for label, fast, slow in (("one cell", "failure_cell", "baseline_cell"), ("15-cell table", "table", "baseline_table")):
+    for label, fast, slow in (("one cell, both matched", "failure_cell_matched", "baseline_cell"),
+                              ("15-cell table, both matched", "table_matched", "baseline_table"),
+                              ("one cell, fixed-step at its defaults", "failure_cell", "baseline_cell"),
+                              ("15-cell table, fixed-step at its defaults", "table", "baseline_table")):
         if fast in _RESULTS and slow in _RESULTS:
             ratio = _RESULTS[slow] / _RESULTS[fast]
-            verdict = "MET" if ratio >= GOAL else "NOT MET"
-            write(f"speed ratio scipy/fixed-step at matched {TARGET:.0e} ({label}, default settings): {ratio:.0f}x "
-                  f"-> goal >= {GOAL:.0f}x {verdict} (load {os.getloadavg()[0]:.2f})")
+            verdict = ("goal >= %.0fx " % GOAL + ("MET" if ratio >= GOAL else "NOT MET")) if "matched" in label else "(defaults: more accurate than the target)"
+            write(f"speed ratio scipy/fixed-step, scipy at matched {TARGET:.0e} ({label}): {ratio:.0f}x {verdict} "
+                  f"(load {os.getloadavg()[0]:.2f})")

@@ -598,12 +598,21 @@ def choose_defaults(designs, *, target: float = 1e-6, margin: float = 10.0, refe
                 rows.append(dict(steps=lens, actuator_steps=actuator, tolerance=tolerance, worst_error=worst, worst_at=where,
                                  rhs_evaluations=rhs, median_time_s=float(np.median(times)), total_time_s=float(np.sum(times)),
                                  statuses=",".join(sorted(statuses)), load=load_average()))
-    scan = pd.DataFrame(rows)
+    return pick_defaults(pd.DataFrame(rows), target=target, margin=margin)
+
+
+def pick_defaults(scan: pd.DataFrame, *, target: float = 1e-6, margin: float = 10.0, cost_tolerance: float = 0.05) -> tuple[pd.DataFrame, dict]:
+    """The choice from a defaults scan: among the candidates whose worst error is <= target /
+    margin (every run converged), the fewest RHS evaluations; candidates within
+    ``cost_tolerance`` of that count are ties (the count leaves out the scan shots, so it is
+    not finer than a few per cent), broken by the tighter Newton tolerance, then by the count."""
+    scan = scan.copy()
     scan["meets_target"] = (scan.worst_error <= target / margin) & (scan.statuses == "converged")
     good = scan[scan.meets_target]
     if good.empty:
         return scan, dict(status="none_reaches_target", target=target, margin=margin)
-    best = good.sort_values(["rhs_evaluations", "total_time_s"]).iloc[0]
+    ties = good[good.rhs_evaluations <= (1.0 + cost_tolerance) * good.rhs_evaluations.min()]
+    best = ties.sort_values(["tolerance", "rhs_evaluations", "total_time_s"]).iloc[0]
     return scan, dict(status="ok", target=target, margin=margin, steps=int(best.steps), actuator_steps=int(best.actuator_steps),
                       tolerance=float(best.tolerance), worst_error=float(best.worst_error), worst_at=best.worst_at,
                       rhs_evaluations=int(best.rhs_evaluations), median_time_s=float(best.median_time_s))

@@ -6,9 +6,9 @@ baseline on the same cells at matched error. Matched error: per cell, each solve
 cheapest setting whose worst relative error over rho0/a, phi_fail and rho_min/a is <= the
 target (default 1e-6), against the Richardson extrapolation of the fixed-step solver at N =
 128/256 (which agrees with the baseline at rtol 1e-12 to ~1e-11, see ``delens converge``).
-The fixed-step solver is also timed at its default settings (more accurate than the target:
-a conservative ratio) and with ``both_modes=True`` (like for like: the baseline always
-continues past the first failure to find the other condition's voltage too). Times are best of ``--repeats`` for the fixed-step solver, one run for
+Both stop at the first failure (``both_modes=False``, ``find_both=False``). The fixed-step
+solver is also timed at its default settings, which are far more accurate than the target
+(a conservative ratio, printed beside the matched one); the verdict is on the matched ratio. Times are best of ``--repeats`` for the fixed-step solver, one run for
 the baseline; the load average is printed beside them (this machine is shared).
 """
 
@@ -102,8 +102,6 @@ def measure_cell(design, target: float, repeats: int) -> dict:
             row["fixed_steps"] = n
             row["fixed_error"] = _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference)
             row["fixed_time_s"], row["fixed_cpu_s"] = best_times(lambda: delens.failure_limit(design, settings=settings), repeats)
-            # like for like: the baseline always continues past the first failure to the other one
-            row["fixed_both_time_s"] = best_time(lambda: delens.failure_limit(design, settings=settings, both_modes=True), repeats)
             break
     row["baseline_rtol"] = math.nan
     for rtol in BASELINE_LADDER:
@@ -117,7 +115,6 @@ def measure_cell(design, target: float, repeats: int) -> dict:
         return row
     row["ratio_matched"] = row["baseline_time_s"] / row["fixed_time_s"]
     row["ratio_defaults"] = row["baseline_time_s"] / row["default_time_s"]
-    row["ratio_both_modes"] = row["baseline_time_s"] / row["fixed_both_time_s"]
     row["ratio_cpu_defaults"] = row["baseline_cpu_s"] / row["default_cpu_s"]
     row["ratio_cpu_matched"] = row["baseline_cpu_s"] / row["fixed_cpu_s"]
     row["load"] = os.getloadavg()[0]
@@ -166,7 +163,7 @@ def run(args) -> int:
         print(f"  {row['cell']:26s} fixed N={row['fixed_steps']:3d} {1e3 * row['fixed_time_s']:7.3f} ms (err {row['fixed_error']:.0e}); "
               f"defaults {1e3 * row['default_time_s']:7.3f} ms (err {row['default_error']:.0e}); scipy rtol={row['baseline_rtol']:.0e} "
               f"{row['baseline_time_s']:6.2f} s (err {row['baseline_error']:.0e}); ratio {row['ratio_matched']:7.0f}x matched, "
-              f"{row['ratio_defaults']:6.0f}x at defaults, {row['ratio_both_modes']:6.0f}x both modes; CPU-time ratio "
+              f"{row['ratio_defaults']:6.0f}x at defaults; CPU-time ratio "
               f"{row['ratio_cpu_matched']:6.0f}x matched, {row['ratio_cpu_defaults']:6.0f}x at defaults (load {row['load']:.2f})", flush=True)
     frame = pd.DataFrame(rows)
     ok = frame[frame.status == "ok"]
@@ -178,15 +175,14 @@ def run(args) -> int:
     total_scipy, total_fixed, total_default = ok.baseline_time_s.sum(), ok.fixed_time_s.sum(), ok.default_time_s.sum()
     print(f"speed ratio scipy/fixed at matched {args.target:.0e}: per cell min {ok.ratio_matched.min():.0f}x, median "
           f"{ok.ratio_matched.median():.0f}x; at the defaults min {ok.ratio_defaults.min():.0f}x, median {ok.ratio_defaults.median():.0f}x; "
-          f"both modes (like for like) min {ok.ratio_both_modes.min():.0f}x, median {ok.ratio_both_modes.median():.0f}x; "
           f"all {len(ok)} cells: scipy {total_scipy:.1f} s vs fixed {1e3 * total_fixed:.1f} ms (matched) / {1e3 * total_default:.1f} ms (defaults)")
     print(f"CPU-time ratio (robust to the load): matched min {ok.ratio_cpu_matched.min():.0f}x, median "
           f"{ok.ratio_cpu_matched.median():.0f}x; at the defaults min {ok.ratio_cpu_defaults.min():.0f}x, median "
           f"{ok.ratio_cpu_defaults.median():.0f}x")
-    worst = min(ok.ratio_defaults.min(), ok.ratio_both_modes.min())
-    worst_cpu = ok.ratio_cpu_defaults.min()
-    verdict = "MET" if worst >= GOAL and worst_cpu >= GOAL else "NOT MET"
-    print(f"VERDICT: goal >= {GOAL:.0f}x per cell {verdict} (lowest per-cell ratio, default settings or both modes: wall {worst:.0f}x, "
-          f"CPU {worst_cpu:.0f}x; {len(frame) - len(ok)} cells failed); timings on a shared machine, load average now "
-          f"{os.getloadavg()[0]:.2f}")
+    worst, worst_cpu = ok.ratio_matched.min(), ok.ratio_cpu_matched.min()
+    verdict = "MET" if worst >= GOAL and worst_cpu >= GOAL and len(ok) == len(frame) else "NOT MET"
+    print(f"VERDICT: goal >= {GOAL:.0f}x per cell at matched {args.target:.0e} {verdict} (lowest per-cell ratio: wall {worst:.0f}x, "
+          f"CPU {worst_cpu:.0f}x; {len(frame) - len(ok)} cells failed). At the default settings, {100 * (ok.default_error.max() / args.target):.0f}% "
+          f"of the target error at worst, the lowest ratio is {ok.ratio_defaults.min():.0f}x. Timings on a shared machine, "
+          f"load average now {os.getloadavg()[0]:.2f}")
     return 0

@@ -154,10 +154,13 @@ def run(args) -> int:
                          repeats=args.repeats, max_seconds_per_run=args.max_seconds, baseline_timeout=_timeout(args),
                          progress=_progress)
     paths = wp.write_study(study, args.output, plot=not args.no_plot)
-    print(f"study wall time {time.perf_counter() - start:.1f} s; load average now {os.getloadavg()[0]:.2f}")
-    print(report(study))
+    text = [machine_line(), f"study wall time {time.perf_counter() - start:.1f} s; cells {len(designs)}; ladder {steps}; "
+            f"uniform {uniform}; rtols {rtols or 'none'}", report(study)]
     if args.defaults:
-        print(defaults_report(designs, study, args))
+        text.append(defaults_report(designs, study, args))
+    paths["report"] = Path(args.output) / "work_precision_report.txt"
+    paths["report"].write_text("\n".join(text) + "\n")
+    print("\n".join(text[1:]))
     print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
