@@ -182,3 +182,13 @@ def test_rebuild_study_from_the_written_table_reproduces_references_and_orders(s
 def test_stability_cli_rejects_a_bad_compare_list(capsys):
     assert main(["converge", "--stability", "--compare", "20x12"]) == 2
     assert "--compare" in capsys.readouterr().err
+
+
+def test_bench_cli_on_the_base_cell_prints_ratios_machine_and_a_verdict(capsys, tmp_path):
+    code = main(["bench", "--cells", "base", "--grid", "8", "--repeats", "1", "--csv", str(tmp_path / "bench.csv")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "machine:" in out and "numba" in out and "VERDICT" in out and "matched error" in out
+    row = pd.read_csv(tmp_path / "bench.csv").iloc[0]
+    assert row.status == "ok" and row.fixed_error <= 1e-6 and row.baseline_error <= 1e-6
+    assert main(["bench", "--target", "0.5"]) == 2
