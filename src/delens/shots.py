@@ -25,7 +25,7 @@ def lens_mesh(steps, grading):
     the junction. ``grading = 1`` is the uniform mesh ``R_k = k/steps`` with a series start at
     the first step, the start whose order collapses to 2.
     """
-    graded = max(1, steps // 4)
+    graded = max(1, steps // 2)
     junction = graded / (grading * (steps - graded) + graded)
     return graded, junction, (1.0 - junction) / (steps - graded)
 

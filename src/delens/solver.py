@@ -40,11 +40,14 @@ class Settings:
     ``steps`` and ``actuator_steps`` are the RK45 steps on the lens (0, 1) and on the actuator
     (1, B/A); ``grading`` the exponent of the lens mesh near the apex (1 = uniform); Newton stops
     at a scaled residual ``tolerance`` or after ``max_iterations``. The defaults come from the
-    work-precision study (README): 1e-6 relative on every table cell with a wide margin.
+    work-precision study (README, ``delens converge --defaults``): worst error 1.8e-8 relative
+    over the 15 table cells (rho0/a, phi_fail, rho_min/a), and below 1e-6 on the stiff and
+    extreme cases too (Gent lock-up at J_lim = 1.05 I: 1.9e-7; B/A = 10: 3.7e-7). The actuator
+    error grows like ((B/A - 1)/actuator_steps)^5: for B/A well above 10 raise ``actuator_steps``.
     """
 
-    steps: int = 24
-    actuator_steps: int = 24
+    steps: int = 20
+    actuator_steps: int = 32
     grading: float = 3.0
     tolerance: float = 1e-12
     max_iterations: int = 30
