@@ -27,6 +27,9 @@ def test_committed_tables_match_the_scene(tmp_path):
         "results/tables.parquet is stale: rerun `delens sweep sweeps/tables.toml`"
     )
     fresh = read_output(run_scene(ROOT / "sweeps" / "tables.toml", tmp_path / "tables.parquet", progress=False)["table"])
+    assert read_metadata(committed)["settings"] == read_metadata(tmp_path / "tables.parquet")["settings"], (
+        "results/tables.parquet was computed with other solver settings: rerun `delens sweep sweeps/tables.toml`"
+    )
     old = read_output(committed)
     assert len(old) == 15 and (old.status == "converged").all()
     pd.testing.assert_frame_equal(old[["design_id", "status", "mode"]], fresh[["design_id", "status", "mode"]])

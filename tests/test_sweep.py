@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 import os
 import signal
 import subprocess
@@ -69,7 +70,7 @@ def test_tables_scene_cli_equals_failure_limit(tmp_path, capsys):
     meta = read_metadata(out)
     assert meta["delens_version"] == delens.__version__
     assert meta["scene_text"] == (SWEEPS / "tables.toml").read_text()
-    assert meta["settings"] == {"steps": 24, "actuator_steps": 24, "grading": 3.0, "tolerance": 1e-12, "max_iterations": 30}
+    assert meta["settings"] == asdict(delens.Settings())  # the scene has no [solver]: the defaults
     assert meta["wall_time_s"] > 0 and meta["machine"]["cpu_count"] == os.cpu_count() and meta["machine"]["platform"]
     assert "lt_voltage" in meta["columns"] and meta["status_counts"] == {"converged": 15}
     field = pq.read_schema(out).field("eb_voltage")
@@ -237,14 +238,14 @@ KILL_SCENE = {
 }
 
 
-@pytest.mark.parametrize("layout, workers", [("dataset", 2), ("file", 1)])
-def test_kill_and_resume(tmp_path, layout, workers):
+@pytest.mark.parametrize("layout, mechanism", [("dataset", "thread"), ("file", "process")])
+def test_kill_and_resume(tmp_path, layout, mechanism):
     scene_file = tmp_path / "kill.toml"
     scene_file.write_text(to_toml(KILL_SCENE))
     out = tmp_path / "kill.parquet"
     chunks_dir = out if layout == "dataset" else tmp_path / "kill.partial" / "table"
-    command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--workers",
-               str(workers), "--chunk-size", "4", "--layout", layout, "--no-progress"]
+    command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--workers", "2",
+               "--mechanism", mechanism, "--chunk-size", "4", "--layout", layout, "--no-progress"]
     process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         # Kill (SIGKILL, the whole process group: driver and workers) once 3 chunks are on disk.

@@ -20,10 +20,14 @@ file per output (without the ``chunk`` column). ``layout="dataset"`` (larger sce
 each output path a directory of chunk files plus ``_common_metadata`` and ``_sweep.json``;
 ``pandas.read_parquet(path)`` reads it whole.
 
-Workers. ``workers=1`` runs in this process. With more: ``mechanism="process"`` (default) a
-``ProcessPoolExecutor`` (spawn; each worker imports delens once and loads the numba on-disk
-cache, never compiling per task), ``"thread"`` Python threads over the GIL-free kernels,
-``"prange"`` numba's ``prange`` over the designs of each chunk (:mod:`delens.batch`).
+Workers. ``workers=1`` runs in this process. With more: ``mechanism="thread"`` (default)
+Python threads, one chunk each at a time, over the core kernels, which release the GIL;
+``"process"`` a ``ProcessPoolExecutor`` (spawn; each worker imports delens once and loads the
+numba on-disk cache, never compiling per task); ``"prange"`` numba's ``prange`` over the
+designs of each chunk (:mod:`delens.batch`; compiled once per process, 5-9 s). Measured on
+this 2-core machine, idle, 4000 designs of the grid scene (``benchmarks/bench_sweep.py``):
+serial 327 designs/s; 2 threads 646 (parallel efficiency 0.99); 2 prange threads 632 (0.97,
+plus the compile); 2 processes 511 (0.78: the workers' start, ~1.6 s, is not amortised).
 ``scheduler="tcp://HOST:PORT"`` or ``"local:N"``: the chunks as tasks on a Dask cluster
 (:mod:`delens.dask_backend`), written here like local ones. ``resume`` without a chunk size keeps
 the chunk size of the run it resumes, so local and Dask runs resume each other.
@@ -71,7 +75,7 @@ from delens.solver import MODE_NAMES, design_vector, tension_reading_code
 
 #: Scenes with at least this many designs write partitioned dataset directories by default.
 DATASET_MIN_DESIGNS = 4096
-MECHANISMS = ("process", "thread", "prange")
+MECHANISMS = ("thread", "process", "prange")
 STATUS_NAMES = tuple(status_codes.ALL_NAMES)
 MODE_VALUES = ("LT", "EB", "EMI", "none")
 _DICTIONARY = pa.dictionary(pa.int32(), pa.string())
@@ -535,7 +539,7 @@ def _merge(directory: Path, output: str, path: Path, metadata: dict[bytes, bytes
 
 
 def execute_scene(scene, out=None, workers: int = 1, resume: bool = False, progress: bool = True, *,
-                  mechanism: str = "process", chunk_size: int | None = None, layout: str = "auto",
+                  mechanism: str = "thread", chunk_size: int | None = None, layout: str = "auto",
                   scheduler: str | None = None) -> SweepReport:
     """Run a scene (see :func:`run_scene`) and report what was done."""
     began = time.perf_counter()
@@ -679,9 +683,9 @@ def run_scene(scene_path_or_dict, out=None, workers: int = 1, resume: bool = Fal
     """Run a scene and return ``{output: path}`` for the outputs it asks for.
 
     ``scene_path_or_dict``: a scene file, a scene dict (as ``tomllib`` reads one) or a Scene.
-    ``out``: the table path (default ``results/<name>.parquet``). ``workers``: processes (or
-    threads, ``mechanism=...``). ``resume``: keep the finished chunks of a killed run.
-    Options: ``mechanism`` ("process", "thread", "prange"), ``chunk_size``, ``layout``
+    ``out``: the table path (default ``results/<name>.parquet``). ``workers``: threads (or
+    processes, ``mechanism=...``). ``resume``: keep the finished chunks of a killed run.
+    Options: ``mechanism`` ("thread" (default), "process", "prange"), ``chunk_size``, ``layout``
     ("auto", "file", "dataset"), ``scheduler`` (a Dask scheduler address or "local:N",
     see :mod:`delens.dask_backend`).
     """

@@ -15,8 +15,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", help="table path (default results/<name>.parquet); other outputs go beside it")
     parser.add_argument("--workers", type=int, default=1, help="parallel workers (default 1); this machine: use 2")
     parser.add_argument("--resume", action="store_true", help="keep the finished chunks of a killed run of the same scene")
-    parser.add_argument("--mechanism", choices=MECHANISMS, default="process",
-                        help="with --workers > 1: process pool (default), threads, or numba prange")
+    parser.add_argument("--mechanism", choices=MECHANISMS, default="thread",
+                        help="with --workers > 1: threads over the GIL-free kernels (default), a process pool, or numba prange")
     parser.add_argument("--chunk-size", type=int, default=None, help="designs per chunk (default: from the grid size)")
     parser.add_argument("--layout", choices=["auto", "file", "dataset"], default="auto",
                         help="one file per output, or a partitioned dataset directory (auto: dataset for large grids)")
