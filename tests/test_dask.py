@@ -246,3 +246,12 @@ def test_a_worker_with_other_solver_code_refuses(tmp_path, cluster, client, monk
         execute_scene(GRID, out, progress=False, scheduler=cluster.scheduler_address, layout="dataset")
     assert not list(out.glob("chunk-*.parquet"))
     assert plugins() == before  # the failed warm-up plugin was removed again
+
+
+def test_a_failing_task_names_its_chunk(cluster):
+    scene = parse_scene(GRID)
+    written = []
+    with pytest.raises(ValueError) as caught:  # designs beyond the grid: unravel_index fails on the worker
+        dask_backend.run_chunks(scene, [(0, 0, 8), (1, DESIGNS, DESIGNS + 8)], lambda c, r: written.append(c),
+                                lambda n: None, cluster.scheduler_address, retries=1)
+    assert any("chunk 1 (designs 288..295)" in note for note in caught.value.__notes__)

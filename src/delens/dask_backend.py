@@ -269,26 +269,32 @@ def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRI
         futures = {}
         try:
             client.register_plugin(WarmUp(work), name=plugin)  # waits for the warm-up of every worker
-            for chunk, start, stop in pending:
-                future = client.submit(
-                    compute_task, work, chunk, start, stop,
-                    key=f"delens-chunk-{chunk:05d}-{token}", pure=False, retries=retries, priority=-chunk,
-                )
-                futures[future.key] = (future, chunk, start, stop)
+            submitted = client.map(
+                compute_task, [work] * len(pending), *zip(*pending),
+                key=[f"delens-chunk-{chunk:05d}-{token}" for chunk, _start, _stop in pending], pure=False, retries=retries,
+            )
+            futures = {future.key: (future, *spec) for future, spec in zip(submitted, pending)}
+            del submitted
             written: set[int] = set()
-            for future in distributed.as_completed([f[0] for f in futures.values()], loop=client.loop):
+            # with_results: the results are gathered in the client's event loop as tasks finish
+            for future, result in distributed.as_completed(
+                [f[0] for f in futures.values()], loop=client.loop, with_results=True, raise_errors=False,
+            ):
                 _future, chunk, start, stop = futures[future.key]
-                try:
-                    _chunk, result, address = future.result()
-                except Exception as error:
-                    error.add_note(f"delens: the Dask task of chunk {chunk} (designs {start}..{stop - 1}) failed; "
-                                   "the finished chunks are on disk: rerun with --resume")
-                    raise
+                if future.status != "finished":  # error (after the retries) or cancelled
+                    try:
+                        future.result()  # raises the task's exception
+                        raise RuntimeError(f"task {future.key} ended {future.status}")
+                    except BaseException as error:
+                        error.add_note(f"delens: the Dask task of chunk {chunk} (designs {start}..{stop - 1}) failed; "
+                                       "the finished chunks are on disk: rerun with --resume")
+                        raise
                 del futures[future.key]
                 future.release()
+                _chunk, chunk_result, address = result
                 if chunk in written:  # pragma: no cover - a key completes once; guard the counts anyway
                     continue
-                write(chunk, result)
+                write(chunk, chunk_result)
                 written.add(chunk)
                 workers.add(address)
                 update(stop - start)
