@@ -19,7 +19,7 @@ import pytest
 
 import delens
 from delens import cli, sweep
-from delens.scene import parse_scene, to_toml
+from delens.scene import to_toml
 from delens.sweep import execute_scene, read_metadata, read_output, run_scene
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
