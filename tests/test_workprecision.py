@@ -35,7 +35,8 @@ def test_errors_decrease_along_the_graded_ladder(small_study):
 
 def test_observed_order_graded_mesh_above_3_5_uniform_mesh_near_2(small_study):
     orders = small_study.orders
-    local = orders[(orders.kind == "local") & (orders.steps_low == 32) & (orders.steps_high == 64)]
+    # 16 -> 32: at 64 steps the graded errors of this cell are already near the references' floor.
+    local = orders[(orders.kind == "local") & (orders.steps_low == 16) & (orders.steps_high == 32)]
     for q in ("rho0_over_a", "rho_min_over_a"):
         graded = local[(local.solver == wp.SOLVER_GRADED) & (local.quantity == q)].order.iloc[0]
         assert graded > 3.5, (q, graded)
