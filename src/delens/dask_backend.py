@@ -11,14 +11,14 @@ dataset. ``ADDRESS`` is
 * ``local:N``: a :class:`distributed.LocalCluster` of N worker processes (one thread each), on
   the loopback interface only, started for the run and closed after it.
 
-Across the wire go plain data only: the scene as canonical TOML text (built from
-:meth:`delens.scene.Scene.spec`, checked by its fingerprint on the worker), the delens version and
-solver-code fingerprint (:func:`delens.sweep.code_fingerprint`; a worker with other code refuses
-the task) and the chunk indices; back come the chunk's Arrow tables and status counts. Jitted functions never
-travel. Each worker loads the numba kernels once, when it joins: :class:`WarmUp` is a worker
-plugin that computes one design (numba loads the kernels from its on-disk cache, or compiles them
-once per worker if there is none), and the scheduler gives it to workers that join later too
-(a restarted worker, a new batch job).
+Across the wire go plain data only (:func:`job`): the scene as canonical TOML text (built from
+:meth:`delens.scene.Scene.spec`, checked by its fingerprint on the worker), the delens version,
+the solver-code fingerprint (:func:`delens.sweep.code_fingerprint`; a worker with other code
+refuses the work) and the chunk indices; back come the chunk's Arrow tables and status counts.
+Jitted functions never travel. Each worker loads the numba kernels once, when it joins:
+:class:`WarmUp` is a worker plugin that computes one design (numba loads the kernels from its
+on-disk cache, or compiles them once per worker if there is none), and the scheduler gives it to
+workers that join later too (a restarted worker, a new batch job).
 
 A worker that dies takes its running task with it; the scheduler reruns that task elsewhere
 (``distributed.scheduler.allowed-failures`` deaths per task, default 3). A task that raises is
