@@ -34,7 +34,7 @@ from delens.shooting import (
     make_workspace,
     newton,
 )
-from delens.shots import lens_shot, scan_actuator, actuator_shot
+from delens.shots import lens_shot, scan_actuator
 
 MODE_NONE, MODE_LT, MODE_EB, MODE_EMI = -1, 0, 1, 2
 #: A continuation that needs more accepted steps than this is reported as not converging.
@@ -131,7 +131,7 @@ def solve_rest(x, design, steps, actuator_steps, grading, tolerance, max_iterati
 @jit
 def evaluate(x, voltage, design, actuator_steps, work, scan):
     """Record the actuator at the solution ``x`` and scan it for the failure conditions."""
-    k, vectors, dy, nodes, no_nodes = work[0], work[1], work[2], work[3], work[4]
+    k, vectors, dy, nodes = work[0], work[1], work[2], work[3]
     act_out = np.empty(3)
     code = actuator_part(x[2], voltage, design, actuator_steps, k, vectors, nodes, act_out)
     if code != status.CONVERGED:
@@ -231,7 +231,7 @@ def _store_state(x, design, out, at):
 @jit
 def lens_edge(x, design, steps, grading, work):
     """``r(1)`` of the lens at the solution ``x`` (over A): the lens radius."""
-    k, vectors, dy, nodes, no_nodes = work[0], work[1], work[2], work[3], work[4]
+    k, vectors, no_nodes = work[0], work[1], work[4]
     code, _err = lens_shot(x[0], x[1], design[D_INVERSE_JLIM], steps, grading, k, vectors[0], vectors[1], no_nodes)
     return vectors[1][1]
 

@@ -20,7 +20,7 @@ ACTUATOR_COLUMNS = ("R", "l1", "l2", "r", "s1", "s2", "e")
 def profile_kernel(x, voltage, design, steps, actuator_steps, grading, lens_out, actuator_out):
     """Fill the lens (``steps`` rows) and actuator (``actuator_steps + 1`` rows) profiles."""
     work = make_workspace(actuator_steps)
-    k, vectors, dy, nodes, no_nodes = work[0], work[1], work[2], work[3], work[4]
+    k, vectors, nodes = work[0], work[1], work[3]
     inverse_jlim = design[D_INVERSE_JLIM]
     lens_nodes = np.zeros((steps, MAX_STATE + 1))
     code, _ = lens_shot(x[0], x[1], inverse_jlim, steps, grading, k, vectors[0], vectors[1], lens_nodes)

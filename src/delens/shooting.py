@@ -18,10 +18,9 @@ import math
 import numpy as np
 
 from delens import status
-from delens.lens import apex_radius_of_curvature
 from delens.material import actuator_stresses, gent_stresses, jit
 from delens.rk45 import MAX_STATE, STAGES
-from delens.shots import actuator_shot, lens_shot, scan_actuator
+from delens.shots import actuator_shot, lens_shot
 
 # Layout of the design vector handed to the kernels.
 D_PRESTRETCH, D_CAP_VOLUME, D_SIZE, D_INVERSE_JLIM, D_BREAKDOWN = 0, 1, 2, 3, 4
@@ -36,10 +35,6 @@ SCAN_FIELDS = 8
 # Tension-loss readings.
 TENSION_ANYWHERE = 0
 TENSION_OUTER_EDGE = 1
-
-
-class Workspace:
-    """Documentation only: the scratch arrays the kernels share (see :func:`make_workspace`)."""
 
 
 @jit

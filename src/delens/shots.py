@@ -31,12 +31,6 @@ def lens_mesh(steps, grading):
 
 
 @jit
-def lens_nodes(steps, grading):
-    """Number of mesh nodes of a lens shot (rows of its profile)."""
-    return steps
-
-
-@jit
 def lens_shot(apex_stretch, pressure, inverse_jlim, steps, grading, k, y_stage, y, nodes):
     """Integrate the lens from the apex to ``R = 1``; ``y`` ends as ``(l1, r, theta, z, V)``.
 
