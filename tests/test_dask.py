@@ -21,7 +21,7 @@ from delens.sweep import execute_scene, read_output, run_scene
 
 distributed = pytest.importorskip("distributed")
 
-from delens import dask_backend  # noqa: E402  (after the importorskip)
+from delens import dask_backend  # after the importorskip
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
 LOOPBACK = "tcp://127.0.0.1:"
@@ -175,7 +175,7 @@ def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, referenc
     scheduler reruns its chunk elsewhere, the nanny restarts it; no row lost, none twice."""
     out = tmp_path / "fault.parquet"
     pids = client.run(os.getpid)
-    victim, pid = sorted(pids.items())[0]
+    victim, pid = min(pids.items())
     seen: dict = {}
 
     def kill_after_first_chunk():
@@ -239,7 +239,7 @@ def test_a_worker_with_other_solver_code_refuses(tmp_path, cluster, client, monk
     with pytest.raises(RuntimeError, match="install the same delens"):
         dask_backend.compute_task(stale, 0, 0, 1)
     monkeypatch.setattr(dask_backend, "job", lambda _scene: stale)
-    plugins = lambda: {n for names in client.run(lambda dask_worker: list(dask_worker.plugins)).values() for n in names}  # noqa: E731
+    plugins = lambda: {n for names in client.run(lambda dask_worker: list(dask_worker.plugins)).values() for n in names}
     before = plugins()
     out = tmp_path / "stale.parquet"
     with pytest.raises(RuntimeError, match="install the same delens"):  # from the warm-up, before any task

@@ -309,6 +309,20 @@ def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRI
 
 
 __all__ = [
-    "DaskUnavailable", "INSTALL", "MIN_CHUNK", "RETRIES", "WarmUp", "check_scheduler", "chunk_size", "compute_task",
-    "connect", "job", "local_cluster_options", "parse_scheduler", "require_distributed", "run_chunks", "scene_text", "worker_state",
+    "INSTALL",
+    "MIN_CHUNK",
+    "RETRIES",
+    "DaskUnavailable",
+    "WarmUp",
+    "check_scheduler",
+    "chunk_size",
+    "compute_task",
+    "connect",
+    "job",
+    "local_cluster_options",
+    "parse_scheduler",
+    "require_distributed",
+    "run_chunks",
+    "scene_text",
+    "worker_state",
 ]
