@@ -255,3 +255,14 @@ def test_a_failing_task_names_its_chunk(cluster):
         dask_backend.run_chunks(scene, [(0, 0, 8), (1, DESIGNS, DESIGNS + 8)], lambda c, r: written.append(c),
                                 lambda n: None, cluster.scheduler_address, retries=1)
     assert any("chunk 1 (designs 288..295)" in note for note in caught.value.__notes__)
+
+
+def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
+    import socket
+
+    with socket.socket() as probe:  # a loopback port nobody listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT", 1)
+    with pytest.raises(ValueError, match=f"could not connect to tcp://127.0.0.1:{port}"):
+        execute_scene(GRID, tmp_path / "x.parquet", progress=False, scheduler=f"tcp://127.0.0.1:{port}")
