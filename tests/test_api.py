@@ -122,3 +122,37 @@ def test_cli_tables_prints_both_tables(capsys):
 def test_cli_reports_bad_input_without_traceback(capsys):
     assert main(["tables", "--steps", "1"]) == 2
     assert "steps must be in" in capsys.readouterr().err
+
+
+def _scaled_residual(design, apex_stretch, pressure, frame_stretch, voltage, settings=delens.Settings()):
+    from delens.material import gent_stresses
+    from delens.shooting import _residual, actuator_part, lens_part, make_workspace
+    from delens.solver import design_vector
+
+    vector = design_vector(design)
+    work = make_workspace(settings.actuator_steps)
+    lens_out, act_out, residual = np.empty(4), np.empty(3), np.empty(3)
+    assert lens_part(apex_stretch, pressure, vector, settings.steps, settings.grading, work[0], work[1], work[4], lens_out) == 0
+    assert actuator_part(frame_stretch, voltage, vector, settings.actuator_steps, work[0], work[1], work[3][:0], act_out) == 0
+    prestress = gent_stresses(design.prestretch, design.prestretch, design.inverse_jlim)[0]
+    return _residual(lens_out, act_out, vector, prestress, residual)
+
+
+def test_a_failed_line_search_is_not_reported_as_converged():
+    """Regression (review): Newton used to return 'converged' when every backtracking trial
+    shot fine but none lowered the residual; this design then had a 'converged' rest state
+    with residual 2478."""
+    design = delens.Design(prestretch=5.603027500867423, volume=2.1509170240444027, size=2.7200118262691735)
+    rest = delens.rest_state(design)
+    if rest.status == "converged":
+        assert _scaled_residual(design, rest.apex_stretch, rest.pressure, rest.frame_stretch, 0.0) <= 1e-9
+    else:
+        assert rest.status in ALL_NAMES and math.isnan(rest.rho_over_a)
+
+
+def test_converged_failure_states_satisfy_the_equations():
+    for design in (BASE, delens.Design(prestretch=2.096717663465707, volume=2.665749802669284, size=5.071099937674241, jlim=60)):
+        failure = delens.failure_limit(design)
+        assert failure.status == "converged"
+        residual = _scaled_residual(design, failure.apex_stretch, failure.pressure, failure.frame_stretch, failure.voltage)
+        assert residual <= 1e-9

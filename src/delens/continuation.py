@@ -168,6 +168,14 @@ def voltage_scale(design):
 
 
 @jit
+def voltage_ceiling(design):
+    """Where the ramp gives up looking for a failure: 50 times the larger rough estimate."""
+    prestretch = design[D_PRESTRETCH]
+    prestress = gent_stresses(prestretch, prestretch, design[D_INVERSE_JLIM])[0]
+    return 50.0 * max(math.sqrt(prestress / prestretch**3), design[D_BREAKDOWN] / prestretch**2)
+
+
+@jit
 def failure_root(condition, tension_reading, voltage_a, margin_a, x_a, voltage_b, margin_b, x_b, design,
                  steps, actuator_steps, grading, tolerance, max_iterations, work, stats, x_root, scan):
     """The voltage where ``margin`` of ``condition`` vanishes inside ``[voltage_a, voltage_b]``.
@@ -272,6 +280,7 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
         _store_state(x, design, out, F_APEX)
         return
     scale = voltage_scale(design)
+    ceiling = voltage_ceiling(design)
     voltage = 0.0
     previous_voltage = -1.0
     x_previous = x.copy()
@@ -282,6 +291,7 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
     step = scale / 8.0
     continuation_steps = 0
     final_code = status.CONVERGED
+    root_failed = False
     while True:
         trial_voltage = voltage + step
         for i in range(3):
@@ -312,6 +322,7 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
                 )
                 if root_code != status.CONVERGED:
                     final_code = root_code
+                    root_failed = True
                     break
                 found[condition] = True
                 found_voltage[condition] = root_voltage
@@ -323,7 +334,7 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
             break
         if (found[0] or found[1]) and not both_modes:
             break
-        if trial_voltage > 50.0 * scale:
+        if trial_voltage > ceiling:
             final_code = status.NO_FAILURE
             break
         if continuation_steps >= MAX_CONTINUATION_STEPS:
@@ -356,6 +367,11 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
     if found[1]:
         out[F_EB_VOLTAGE] = found_voltage[1]
         out[F_EB_RADIUS] = found_radius[1]
+    if root_failed:
+        # A failure root did not converge: a mode found in the same step may not be the first.
+        out[F_STATUS] = final_code
+        out[F_MODE] = MODE_NONE
+        return
     if not (found[0] or found[1]):
         if final_code == status.ELECTROMECHANICAL_INSTABILITY or (
             final_code == status.NO_CONVERGENCE and scan[SCAN_MIN_STIFFNESS] < 1e-3 * voltage_scale(design)

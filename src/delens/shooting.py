@@ -217,7 +217,8 @@ def newton(x, voltage, design, steps, actuator_steps, grading, tolerance, max_it
                     if new_norm < norm or new_norm <= tolerance:
                         accepted = True
                         break
-                last_code = code
+                else:
+                    last_code = code  # only a failed shot names the reason; else NO_CONVERGENCE
             t *= 0.5
         if not accepted:
             return last_code
