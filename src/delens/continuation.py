@@ -268,6 +268,8 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
     _store_state(x, design, out, F_REST_APEX)
     out[F_REST_EDGE] = lens_edge(x, design, steps, grading, work)
     margins = np.array([margin(0, tension_reading, design, scan), margin(1, tension_reading, design, scan)])
+    rest_stiffness = scan[SCAN_MIN_STIFFNESS]
+    last_stiffness = rest_stiffness
     found = np.zeros(2, dtype=np.bool_)
     found_voltage = np.full(2, math.inf)
     found_radius = np.full(2, math.nan)
@@ -311,6 +313,7 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
                 break
             continue
         continuation_steps += 1
+        trial_stiffness = scan[SCAN_MIN_STIFFNESS]
         for condition in range(2):
             trial_margins[condition] = margin(condition, tension_reading, design, scan)
         for condition in range(2):
@@ -346,6 +349,7 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
         x[:] = x_trial
         voltage = trial_voltage
         margins[:] = trial_margins
+        last_stiffness = trial_stiffness
         if stats[0] - iterations_before <= 3:
             step = min(1.5 * step, 0.5 * scale)
         # Aim the next step just past the predicted crossing, so the bracket is tight.
@@ -359,6 +363,9 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
     out[F_LENS_SHOTS] = stats[1]
     out[F_ACTUATOR_SHOTS] = stats[2]
     out[F_STEPS] = continuation_steps
+    if (final_code == status.NO_CONVERGENCE or final_code == status.NON_FINITE) and last_stiffness < 0.05 * rest_stiffness:
+        # The ramp stalled where ds1/dl1 of eq 19 had nearly vanished: a limit point in phi.
+        final_code = status.ELECTROMECHANICAL_INSTABILITY
     out[F_END_STATUS] = final_code
     out[F_END_VOLTAGE] = voltage
     if found[0]:
@@ -373,9 +380,7 @@ def failure_kernel(design, tension_reading, both_modes, steps, actuator_steps, g
         out[F_MODE] = MODE_NONE
         return
     if not (found[0] or found[1]):
-        if final_code == status.ELECTROMECHANICAL_INSTABILITY or (
-            final_code == status.NO_CONVERGENCE and scan[SCAN_MIN_STIFFNESS] < 1e-3 * voltage_scale(design)
-        ):
+        if final_code == status.ELECTROMECHANICAL_INSTABILITY:
             out[F_STATUS] = status.ELECTROMECHANICAL_INSTABILITY
             out[F_MODE] = MODE_EMI
             out[F_VOLTAGE] = voltage
