@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -124,26 +123,11 @@ def test_grid_on_the_cluster_equals_the_local_driver(tmp_path, cluster, scene_fi
     pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
 
 
-def _kill_after(command, chunks_dir: Path, chunks: int) -> int:
-    """Run ``command`` in its own session, SIGKILL it once ``chunks`` chunk files are on disk;
-    return how many there are after the kill."""
-    process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        while len(list(chunks_dir.glob("chunk-*.parquet"))) < chunks:
-            assert process.poll() is None, process.stderr.read().decode()
-            time.sleep(0.001)
-        os.killpg(process.pid, signal.SIGKILL)
-    finally:
-        process.wait()
-    assert process.returncode == -signal.SIGKILL
-    return len(list(chunks_dir.glob("chunk-*.parquet")))
-
-
-def test_local_run_killed_then_resumed_on_the_cluster(tmp_path, cluster, scene_file, reference):
+def test_local_run_killed_then_resumed_on_the_cluster(tmp_path, cluster, scene_file, reference, kill_after):
     out = tmp_path / "mixed.parquet"
     partial = tmp_path / "mixed.partial" / "table"
     command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
-    finished = _kill_after(command, partial, 3)  # the local default: 32 chunks of 9 designs
+    finished = kill_after(command, partial, 3)  # the local default: 32 chunks of 9 designs
     assert 3 <= finished < 32 and not out.exists()
     # no chunk size given: the resume takes the killed run's (9), not the dask default (64)
     report = execute_scene(scene_file, out, progress=False, resume=True, scheduler=cluster.scheduler_address)
@@ -155,11 +139,11 @@ def test_local_run_killed_then_resumed_on_the_cluster(tmp_path, cluster, scene_f
     pd.testing.assert_frame_equal(rows, reference, check_exact=True)
 
 
-def test_cluster_run_killed_then_resumed_locally(tmp_path, cluster, scene_file, reference):
+def test_cluster_run_killed_then_resumed_locally(tmp_path, cluster, scene_file, reference, kill_after):
     out = tmp_path / "mixed.parquet"
     command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--no-progress",
                "--scheduler", cluster.scheduler_address, "--chunk-size", "8", "--layout", "dataset"]
-    finished = _kill_after(command, out, 3)
+    finished = kill_after(command, out, 3)
     assert 3 <= finished < 36 and not (out / "_common_metadata").exists()
     report = execute_scene(scene_file, out, progress=False, resume=True, layout="dataset")
     assert report.chunk_size == 8 and report.mechanism == "serial"

@@ -6,10 +6,7 @@ import json
 import math
 from dataclasses import asdict
 import os
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -239,24 +236,15 @@ KILL_SCENE = {
 
 
 @pytest.mark.parametrize("layout, mechanism", [("dataset", "thread"), ("file", "process")])
-def test_kill_and_resume(tmp_path, layout, mechanism):
+def test_kill_and_resume(tmp_path, layout, mechanism, kill_after):
     scene_file = tmp_path / "kill.toml"
     scene_file.write_text(to_toml(KILL_SCENE))
     out = tmp_path / "kill.parquet"
     chunks_dir = out if layout == "dataset" else tmp_path / "kill.partial" / "table"
     command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--workers", "2",
                "--mechanism", mechanism, "--chunk-size", "4", "--layout", layout, "--no-progress"]
-    process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        # Kill (SIGKILL, the whole process group: driver and workers) once 3 chunks are on disk.
-        while len(list(chunks_dir.glob("chunk-*.parquet"))) < 3:
-            assert process.poll() is None, process.stderr.read().decode()
-            time.sleep(0.001)
-        os.killpg(process.pid, signal.SIGKILL)
-    finally:
-        process.wait()
-    assert process.returncode == -signal.SIGKILL
-    finished = len(list(chunks_dir.glob("chunk-*.parquet")))
+    # Kill (SIGKILL, the whole process group: driver and workers) once 3 chunks are on disk.
+    finished = kill_after(command, chunks_dir, 3)
     assert 3 <= finished < 50, "the run must have been killed mid-way"
     if layout == "dataset":
         assert not (out / "_common_metadata").exists()
