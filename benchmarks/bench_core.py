@@ -9,12 +9,10 @@ the end prints the speed ratios and a verdict (no asserts on times).
 
 from __future__ import annotations
 
-
 import delens
-from delens.commands.bench import grid_designs, run_grid
-from delens.solver import DEFAULT_SETTINGS, design_vector
-
 from conftest import TARGET, matched_rtol, matched_settings, record, richardson_reference, worst_error
+from delens.solver import DEFAULT_SETTINGS, design_vector
+from delens.studies.bench import grid_designs, run_grid
 
 
 def _best(benchmark) -> float:
@@ -64,7 +62,7 @@ def bench_grid_1000(benchmark):
 
 
 def bench_baseline_cell(benchmark, base_cell):
-    from delens import baseline
+    from delens.reference import scipy_baseline as baseline
 
     rtol = matched_rtol(base_cell, richardson_reference(base_cell))
     result = benchmark.pedantic(baseline.failure_limit, args=(base_cell,), kwargs=dict(rtol=rtol), rounds=3, iterations=1)
@@ -74,10 +72,11 @@ def bench_baseline_cell(benchmark, base_cell):
 
 
 def bench_baseline_table(benchmark, table_cells, matched_rtols):
-    from delens import baseline
+    from delens.reference import scipy_baseline as baseline
 
-    results = benchmark.pedantic(lambda: [baseline.failure_limit(d, rtol=r) for d, r in zip(table_cells, matched_rtols)],
-                                 rounds=1, iterations=1)
+    results = benchmark.pedantic(
+        lambda: [baseline.failure_limit(d, rtol=r) for d, r in zip(table_cells, matched_rtols)], rounds=1, iterations=1
+    )
     assert all(r.status == "converged" for r in results)
     benchmark.extra_info["rtols"] = [float(r) for r in matched_rtols]
     record("baseline_table", _best(benchmark))

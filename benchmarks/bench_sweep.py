@@ -4,7 +4,7 @@ Run on demand (not collected by the test suite), on an otherwise idle machine::
 
     pytest benchmarks/bench_sweep.py -s      (benchmarks/pytest.ini turns pytest-benchmark on)
 
-Each case runs ``sweeps/grid.toml`` once (16000 designs: about a minute on one core) and
+Each case runs the grid scene once (16000 designs: about a minute on one core) and
 prints designs/s, the wall time, the summed per-chunk compute time, the load average and the
 CPU time other processes used meanwhile (from /proc/stat: if it is not ~0, the machine was
 not idle and the numbers, the parallel efficiency above all, are not meaningful).
@@ -21,8 +21,10 @@ from pathlib import Path
 
 import pytest
 
-from delens.scene import load_scene, parse_scene
+from delens.scenes import scene_path
 from delens.sweep import execute_scene
+from delens.sweep.scene import load_scene, parse_scene
+
 
 def busy_cpu_seconds() -> float:
     """CPU seconds the whole machine has spent busy since boot (Linux /proc/stat; NaN elsewhere)."""
@@ -36,11 +38,14 @@ def busy_cpu_seconds() -> float:
 
 def own_cpu_seconds() -> float:
     """CPU seconds of this process and its reaped children (the pool's workers)."""
-    return sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
-               for f in ("ru_utime", "ru_stime"))
+    return sum(
+        getattr(resource.getrusage(who), f)
+        for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+        for f in ("ru_utime", "ru_stime")
+    )
 
 
-GRID = Path(__file__).resolve().parents[1] / "sweeps" / "grid.toml"
+GRID = Path(scene_path("tables")).parent / "grid.toml"
 RATES: dict[str, float] = {}
 
 
@@ -51,7 +56,9 @@ def grid_scene():
         return scene
     data = {
         "scene": {"name": f"grid_stride{stride}"},
-        "grid": {a: scene.axes[a][::stride if a in ("prestretch", "volume") else 1].tolist() for a in ("prestretch", "volume", "size")},
+        "grid": {
+            a: scene.axes[a][:: stride if a in ("prestretch", "volume") else 1].tolist() for a in ("prestretch", "volume", "size")
+        },
         "outputs": {"table": True},
     }
     return parse_scene(data)
@@ -61,7 +68,11 @@ def grid_scene():
 def scene():
     scene = grid_scene()
     # compile / load every kernel once, outside the timings
-    tiny = {"scene": {"name": "warm"}, "grid": {"prestretch": [4.0], "volume": [0.16], "size": [2.76]}, "outputs": {"table": True}}
+    tiny = {
+        "scene": {"name": "warm"},
+        "grid": {"prestretch": [4.0], "volume": [0.16], "size": [2.76]},
+        "outputs": {"table": True},
+    }
     import tempfile
 
     with tempfile.TemporaryDirectory() as scratch:
@@ -77,8 +88,16 @@ def bench_grid_throughput(benchmark, scene, tmp_path, workers, mechanism):
     reports = []
 
     def run():
-        reports.append(execute_scene(scene, tmp_path / f"grid_{workers}_{mechanism}.parquet", workers=workers,
-                                     mechanism=mechanism, progress=False, layout="dataset"))
+        reports.append(
+            execute_scene(
+                scene,
+                tmp_path / f"grid_{workers}_{mechanism}.parquet",
+                workers=workers,
+                mechanism=mechanism,
+                progress=False,
+                layout="dataset",
+            )
+        )
 
     began = time.perf_counter()
     benchmark.pedantic(run, rounds=1, iterations=1)
@@ -90,12 +109,21 @@ def bench_grid_throughput(benchmark, scene, tmp_path, workers, mechanism):
     key = f"{workers}/{mechanism if workers > 1 else 'serial'}"
     RATES[key] = rate
     efficiency = rate / (workers * RATES["1/serial"]) if "1/serial" in RATES else float("nan")
-    benchmark.extra_info.update(designs=report.designs, designs_per_second=rate, wall_time_s=wall,
-                                compute_seconds=report.compute_seconds, load_before=load_before,
-                                load_after=os.getloadavg(), efficiency=efficiency, status_counts=report.status_counts,
-                                foreign_cpu_seconds=foreign)
-    print(f"\n{scene.name} {key}: {report.designs} designs in {wall:.1f} s = {rate:.0f} designs/s "
-          f"({1e3 * workers / rate:.2f} ms/design/core; chunk compute {report.compute_seconds:.1f} s); "
-          f"parallel efficiency {efficiency:.2f}; load {load_before[0]:.2f} -> {os.getloadavg()[0]:.2f}, "
-          f"CPU used by other processes meanwhile {foreign:.1f} s ({foreign / wall:.0%} of a core); "
-          f"statuses {report.status_counts}")
+    benchmark.extra_info.update(
+        designs=report.designs,
+        designs_per_second=rate,
+        wall_time_s=wall,
+        compute_seconds=report.compute_seconds,
+        load_before=load_before,
+        load_after=os.getloadavg(),
+        efficiency=efficiency,
+        status_counts=report.status_counts,
+        foreign_cpu_seconds=foreign,
+    )
+    print(
+        f"\n{scene.name} {key}: {report.designs} designs in {wall:.1f} s = {rate:.0f} designs/s "
+        f"({1e3 * workers / rate:.2f} ms/design/core; chunk compute {report.compute_seconds:.1f} s); "
+        f"parallel efficiency {efficiency:.2f}; load {load_before[0]:.2f} -> {os.getloadavg()[0]:.2f}, "
+        f"CPU used by other processes meanwhile {foreign:.1f} s ({foreign / wall:.0%} of a core); "
+        f"statuses {report.status_counts}"
+    )

@@ -9,8 +9,8 @@ import os
 import pytest
 
 import delens
-from delens import workprecision as wp
-from delens.commands.converge import machine_line
+from delens.cli.converge import machine_line
+from delens.studies import workprecision as wp
 
 #: Matched relative error of the baseline comparisons.
 TARGET = 1e-6
@@ -43,7 +43,7 @@ def worst_error(result, reference) -> float:
 
 def matched_rtol(design, reference) -> float:
     """The loosest baseline rtol of the ladder whose worst error is <= TARGET on this cell."""
-    from delens import baseline
+    from delens.reference import scipy_baseline as baseline
 
     for rtol in BASELINE_LADDER:
         if worst_error(baseline.failure_limit(design, rtol=rtol), reference) <= TARGET:
@@ -95,12 +95,20 @@ def pytest_terminal_summary(terminalreporter):
     write(machine_line())
     for name, seconds in sorted(_RESULTS.items()):
         write(f"  {name:34s} {1e3 * seconds:12.3f} ms (fastest round)")
-    for label, fast, slow in (("one cell, both matched", "failure_cell_matched", "baseline_cell"),
-                              ("15-cell table, both matched", "table_matched", "baseline_table"),
-                              ("one cell, fixed-step at its defaults", "failure_cell", "baseline_cell"),
-                              ("15-cell table, fixed-step at its defaults", "table", "baseline_table")):
+    for label, fast, slow in (
+        ("one cell, both matched", "failure_cell_matched", "baseline_cell"),
+        ("15-cell table, both matched", "table_matched", "baseline_table"),
+        ("one cell, fixed-step at its defaults", "failure_cell", "baseline_cell"),
+        ("15-cell table, fixed-step at its defaults", "table", "baseline_table"),
+    ):
         if fast in _RESULTS and slow in _RESULTS:
             ratio = _RESULTS[slow] / _RESULTS[fast]
-            verdict = ("goal >= %.0fx " % GOAL + ("MET" if ratio >= GOAL else "NOT MET")) if "matched" in label else "(defaults: more accurate than the target)"
-            write(f"speed ratio scipy/fixed-step, scipy at matched {TARGET:.0e} ({label}): {ratio:.0f}x {verdict} "
-                  f"(load {os.getloadavg()[0]:.2f})")
+            verdict = (
+                (f"goal >= {GOAL:.0f}x " + ("MET" if ratio >= GOAL else "NOT MET"))
+                if "matched" in label
+                else "(defaults: more accurate than the target)"
+            )
+            write(
+                f"speed ratio scipy/fixed-step, scipy at matched {TARGET:.0e} ({label}): {ratio:.0f}x {verdict} "
+                f"(load {os.getloadavg()[0]:.2f})"
+            )

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import delens
+from delens._core.status import ALL_NAMES
 from delens.cli import main
 from delens.design import prestretch_invariant
-from delens.status import ALL_NAMES
 
 BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
 
@@ -125,8 +125,8 @@ def test_cli_reports_bad_input_without_traceback(capsys):
 
 
 def _scaled_residual(design, apex_stretch, pressure, frame_stretch, voltage, settings=delens.Settings()):
-    from delens.material import gent_stresses
-    from delens.shooting import _residual, actuator_part, lens_part, make_workspace
+    from delens._core.material import gent_stresses
+    from delens._core.newton import _residual, actuator_part, lens_part, make_workspace
     from delens.solver import design_vector
 
     vector = design_vector(design)

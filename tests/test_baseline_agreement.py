@@ -1,14 +1,14 @@
 """The numba fixed-step solver against the independent scipy baseline on the 15 table cells.
 
-The baseline (delens.baseline: solve_ivp DOP853 + scipy.optimize + brentq) shares only the
+The baseline (delens.reference.scipy_baseline: solve_ivp DOP853 + scipy.optimize + brentq) shares only the
 material formulas; agreement to 1e-6 relative at the default step count is the issue's bar.
 """
 
 import pytest
 
 import delens
-from delens import baseline
-from delens.tables import TABLE_PRESTRETCHES, TABLE_SIZE, TABLE_VOLUMES
+from delens.reference import scipy_baseline as baseline
+from delens.studies.tables import TABLE_PRESTRETCHES, TABLE_SIZE, TABLE_VOLUMES
 
 CELLS = [(p, v) for v in TABLE_VOLUMES for p in TABLE_PRESTRETCHES]
 

@@ -1,4 +1,4 @@
-"""Fast real checks of the independent scipy baseline (delens.baseline)."""
+"""Fast real checks of the independent scipy baseline (delens.reference.scipy_baseline)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from delens import baseline
+from delens._core.material import gent_stresses
 from delens.design import Design
-from delens.material import gent_stresses
+from delens.reference import scipy_baseline as baseline
 
 BASE = Design(prestretch=4.0, volume=0.16, size=2.76)
 

@@ -15,22 +15,27 @@ import pandas as pd
 import pytest
 
 from delens import cli
-from delens.scene import parse_scene, to_toml
+from delens.scenes import scene_path
 from delens.sweep import execute_scene, read_output, run_scene
+from delens.sweep.scene import parse_scene, to_toml
 
 distributed = pytest.importorskip("distributed")
 
-from delens import dask_backend  # after the importorskip
+from delens.sweep import dask as dask_backend  # noqa: E402  (after the importorskip)
 
-SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
+SWEEPS = Path(scene_path("tables")).parent
 LOOPBACK = "tcp://127.0.0.1:"
 
 #: 288 designs with varied outcomes: jlim = 20 is below the Gent invariant of the larger
 #: prestretches (bad_input rows), high prestretches fail by breakdown, low ones by loss of tension.
 GRID = {
     "scene": {"name": "daskgrid"},
-    "grid": {"prestretch": {"linspace": [2.0, 6.0, 6]}, "volume": [0.05, 0.16, 0.3],
-             "size": {"linspace": [1.6, 4.0, 8]}, "jlim": [20.0, 120.0]},
+    "grid": {
+        "prestretch": {"linspace": [2.0, 6.0, 6]},
+        "volume": [0.05, 0.16, 0.3],
+        "size": {"linspace": [1.6, 4.0, 8]},
+        "jlim": [20.0, 120.0],
+    },
     "outputs": {"table": True},
 }
 DESIGNS = 288
@@ -126,7 +131,7 @@ def test_grid_on_the_cluster_equals_the_local_driver(tmp_path, cluster, scene_fi
 def test_local_run_killed_then_resumed_on_the_cluster(tmp_path, cluster, scene_file, reference, kill_after):
     out = tmp_path / "mixed.parquet"
     partial = tmp_path / "mixed.partial" / "table"
-    command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
+    command = [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
     finished = kill_after(command, partial, 3)  # the local default: 32 chunks of 9 designs
     assert 3 <= finished < 32 and not out.exists()
     # no chunk size given: the resume takes the killed run's (9), not the dask default (64)
@@ -141,8 +146,22 @@ def test_local_run_killed_then_resumed_on_the_cluster(tmp_path, cluster, scene_f
 
 def test_cluster_run_killed_then_resumed_locally(tmp_path, cluster, scene_file, reference, kill_after):
     out = tmp_path / "mixed.parquet"
-    command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--no-progress",
-               "--scheduler", cluster.scheduler_address, "--chunk-size", "8", "--layout", "dataset"]
+    command = [
+        sys.executable,
+        "-m",
+        "delens",
+        "sweep",
+        str(scene_file),
+        "--out",
+        str(out),
+        "--no-progress",
+        "--scheduler",
+        cluster.scheduler_address,
+        "--chunk-size",
+        "8",
+        "--layout",
+        "dataset",
+    ]
     finished = kill_after(command, out, 3)
     assert 3 <= finished < 36 and not (out / "_common_metadata").exists()
     report = execute_scene(scene_file, out, progress=False, resume=True, layout="dataset")
@@ -199,8 +218,10 @@ def test_without_dask_the_flag_says_what_to_install(tmp_path, monkeypatch, capsy
     assert len(read_output(run_scene(tiny, tmp_path / "z.parquet", progress=False)["table"])) == 1
 
 
-@pytest.mark.parametrize("address", ["local:0", "local:x", "local:300", "8786", "http://127.0.0.1:8786",
-                                     "tcp://127.0.0.1:99999", "tcp://", "missing.json"])
+@pytest.mark.parametrize(
+    "address",
+    ["local:0", "local:x", "local:300", "8786", "http://127.0.0.1:8786", "tcp://127.0.0.1:99999", "tcp://", "missing.json"],
+)
 def test_bad_scheduler_addresses(tmp_path, address):
     with pytest.raises(ValueError, match="scheduler"):
         execute_scene(GRID, tmp_path / "x.parquet", progress=False, scheduler=address)
@@ -236,8 +257,14 @@ def test_a_failing_task_names_its_chunk(cluster):
     scene = parse_scene(GRID)
     written = []
     with pytest.raises(ValueError) as caught:  # designs beyond the grid: unravel_index fails on the worker
-        dask_backend.run_chunks(scene, [(0, 0, 8), (1, DESIGNS, DESIGNS + 8)], lambda c, r: written.append(c),
-                                lambda n: None, cluster.scheduler_address, retries=1)
+        dask_backend.run_chunks(
+            scene,
+            [(0, 0, 8), (1, DESIGNS, DESIGNS + 8)],
+            lambda c, r: written.append(c),
+            lambda n: None,
+            cluster.scheduler_address,
+            retries=1,
+        )
     assert any("chunk 1 (designs 288..295)" in note for note in caught.value.__notes__)
 
 

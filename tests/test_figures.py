@@ -12,16 +12,42 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from delens import figures
-from delens.commands import figure as figure_command
-from delens.status import ALL_NAMES
+from delens._core.status import ALL_NAMES
+from delens.scenes import scene_path
+from delens.studies import figure_data as figure_command
+from delens.studies import figures
 
-SCENES = Path(__file__).resolve().parents[1] / "sweeps"
+SCENES = Path(scene_path("tables")).parent
 PARAMETERS = ["design_id", "prestretch", "volume", "size", "jlim", "breakdown_field"]
-TABLE = PARAMETERS + ["status", "mode", "voltage", "radius", "rho0_over_a", "rest_lens_radius_over_a", "rho_min_over_a",
-                      "rho_min_over_rho0", "lens_radius_over_a", "lt_voltage", "lt_radius", "eb_voltage", "eb_radius"]
-CURVES = PARAMETERS + ["point", "voltage", "rho_over_a", "lens_radius_over_a", "pressure", "apex_stretch", "min_hoop_stress",
-                       "max_field", "status", "failure_mode", "failure_voltage", "beyond_failure"]
+TABLE = PARAMETERS + [
+    "status",
+    "mode",
+    "voltage",
+    "radius",
+    "rho0_over_a",
+    "rest_lens_radius_over_a",
+    "rho_min_over_a",
+    "rho_min_over_rho0",
+    "lens_radius_over_a",
+    "lt_voltage",
+    "lt_radius",
+    "eb_voltage",
+    "eb_radius",
+]
+CURVES = PARAMETERS + [
+    "point",
+    "voltage",
+    "rho_over_a",
+    "lens_radius_over_a",
+    "pressure",
+    "apex_stretch",
+    "min_hoop_stress",
+    "max_field",
+    "status",
+    "failure_mode",
+    "failure_voltage",
+    "beyond_failure",
+]
 LENS = PARAMETERS + ["voltage", "R", "l1", "l2", "theta", "r", "z", "s1", "s2", "status"]
 ACTUATOR = PARAMETERS + ["voltage", "R", "l1", "l2", "r", "s1", "s2", "e", "status"]
 EXPECTED = {
@@ -32,7 +58,12 @@ EXPECTED = {
     "fig6a": {"curves": CURVES},
     "fig6b": {"curves": CURVES},
     "fig6c": {"curves": CURVES},
-    "fig_cap_deviation": {"table": TABLE, "lens_profiles": LENS, "actuator_profiles": ACTUATOR, "deviation": ["design_id", "voltage", "relative_deviation"]},
+    "fig_cap_deviation": {
+        "table": TABLE,
+        "lens_profiles": LENS,
+        "actuator_profiles": ACTUATOR,
+        "deviation": ["design_id", "voltage", "relative_deviation"],
+    },
 }
 
 
@@ -51,7 +82,7 @@ def made(tmp_path_factory):
 @pytest.mark.parametrize("name", figure_command.FIGURES)
 def test_scene_writes_data_and_png(made, name):
     if name not in made:
-        pytest.skip(f"sweeps/{name}.toml is not there (written by the sweep driver's helper)")
+        pytest.skip(f"scene {name} is not there (written by the sweep driver's helper)")
     result = made[name]
     png = Path(result["png"])
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -98,8 +129,20 @@ def test_cap_deviation_apex_radius_matches_the_solver(made):
 
 def _sphere_profile(rho: float, edge_angle: float, n: int = 40) -> pd.DataFrame:
     t = np.linspace(1e-3, edge_angle, n)
-    return pd.DataFrame(dict(design_id=0, prestretch=4.0, volume=0.16, size=2.76, voltage=0.0, R=t / edge_angle,
-                             theta=t, r=rho * np.sin(t), z=rho * (np.cos(t) - np.cos(edge_angle)), status="converged"))
+    return pd.DataFrame(
+        dict(
+            design_id=0,
+            prestretch=4.0,
+            volume=0.16,
+            size=2.76,
+            voltage=0.0,
+            R=t / edge_angle,
+            theta=t,
+            r=rho * np.sin(t),
+            z=rho * (np.cos(t) - np.cos(edge_angle)),
+            status="converged",
+        )
+    )
 
 
 def test_lens_shape_of_an_exact_sphere():

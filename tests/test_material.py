@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from delens.material import actuator_energy, actuator_stresses, gent_energy, gent_stresses
+from delens._core.material import actuator_energy, actuator_stresses, gent_energy, gent_stresses
 
 stretch = st.floats(0.5, 5.0)
 

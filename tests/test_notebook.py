@@ -1,5 +1,5 @@
 """results/analysis.ipynb runs (nbclient) on the committed table and a small grid; the
-committed results/tables.parquet is what sweeps/tables.toml computes."""
+committed results/tables.parquet is what the shipped scene tables computes."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from delens.scenes import scene_path
 from delens.sweep import read_metadata, read_output, run_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,19 +24,19 @@ SMALL_GRID = {
 
 def test_committed_tables_match_the_scene(tmp_path):
     committed = RESULTS / "tables.parquet"
-    assert read_metadata(committed)["scene_text"] == (ROOT / "sweeps" / "tables.toml").read_text(), (
-        "results/tables.parquet is stale: rerun `delens sweep sweeps/tables.toml`"
+    assert read_metadata(committed)["scene_text"] == (scene_path("tables")).read_text(), (
+        "results/tables.parquet is stale: rerun `delens sweep tables --out results/tables.parquet`"
     )
-    fresh = read_output(run_scene(ROOT / "sweeps" / "tables.toml", tmp_path / "tables.parquet", progress=False)["table"])
+    fresh = read_output(run_scene(scene_path("tables"), tmp_path / "tables.parquet", progress=False)["table"])
     assert read_metadata(committed)["settings"] == read_metadata(tmp_path / "tables.parquet")["settings"], (
-        "results/tables.parquet was computed with other solver settings: rerun `delens sweep sweeps/tables.toml`"
+        "results/tables.parquet was computed with other solver settings: rerun `delens sweep tables --out results/tables.parquet`"
     )
     old = read_output(committed)
     assert len(old) == 15 and (old.status == "converged").all()
     pd.testing.assert_frame_equal(old[["design_id", "status", "mode"]], fresh[["design_id", "status", "mode"]])
     for column in ("voltage", "rho0_over_a", "rho_min_over_a", "rho_min_over_rho0"):
         assert np.allclose(old[column], fresh[column], rtol=1e-8, atol=0), (
-            f"results/tables.parquet {column} differs from a fresh run: rerun `delens sweep sweeps/tables.toml`"
+            f"results/tables.parquet {column} differs from a fresh run: rerun `delens sweep tables --out results/tables.parquet`"
         )
 
 
@@ -47,17 +48,30 @@ def test_analysis_notebook_executes(tmp_path, monkeypatch):
     monkeypatch.setenv("DELENS_ANALYSIS_GRID", str(grid))
     monkeypatch.delenv("MPLBACKEND", raising=False)  # the inline backend puts the figure in the outputs
     notebook = nbformat.read(RESULTS / "analysis.ipynb", as_version=4)
-    nbclient.NotebookClient(notebook, timeout=120, kernel_name="python3",
-                            resources={"metadata": {"path": str(RESULTS)}}).execute()
+    nbclient.NotebookClient(
+        notebook, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(RESULTS)}}
+    ).execute()
     text = "\n".join(
         output.get("text", "") + str(output.get("data", {}).get("text/plain", ""))
-        for cell in notebook.cells if cell.cell_type == "code" for output in cell.get("outputs", [])
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for output in cell.get("outputs", [])
     )
     assert "median |computed/published - 1|" in text and "published" in text
-    displayed = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.get("outputs", [])
-                 if o.get("output_type") == "display_data" and "text/html" in o.get("data", {})]
+    displayed = [
+        o
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for o in cell.get("outputs", [])
+        if o.get("output_type") == "display_data" and "text/html" in o.get("data", {})
+    ]
     assert len(displayed) == 2, "Tables I and II pivots"
     assert "24 designs from" in text and "grid_small" in text
-    images = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.get("outputs", [])
-              if "image/png" in o.get("data", {})]
+    images = [
+        o
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for o in cell.get("outputs", [])
+        if "image/png" in o.get("data", {})
+    ]
     assert len(images) == 1

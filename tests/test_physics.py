@@ -7,9 +7,9 @@ import pytest
 from scipy.integrate import simpson
 
 import delens
-from delens.material import actuator_energy, actuator_stresses, gent_energy, gent_stresses
-from delens.rk45 import NO_NODES, work_arrays
-from delens.shots import actuator_shot, lens_shot
+from delens._core.material import actuator_energy, actuator_stresses, gent_energy, gent_stresses
+from delens._core.rk45 import NO_NODES, work_arrays
+from delens._core.shots import actuator_shot, lens_shot
 
 BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
 FINE = delens.Settings(steps=400, actuator_steps=400)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate._ivp import rk as scipy_rk
 
-from delens.rk45 import LENS, NO_NODES, TEST_OSCILLATOR, integrate, rhs, rk_step, work_arrays
-from delens.shots import lens_shot
-from delens.tableau import DORMAND_PRINCE_5_4, ButcherTableau
+from delens._core.rk45 import LENS, NO_NODES, TEST_OSCILLATOR, integrate, rhs, rk_step, work_arrays
+from delens._core.shots import lens_shot
+from delens._core.tableau import DORMAND_PRINCE_5_4, ButcherTableau
 
 
 def test_tableau_matches_scipy_rk45():
@@ -31,7 +31,7 @@ def test_tableau_rejects_inconsistent_table():
 
 
 def _oscillator(t, y):
-    return np.array([y[1], -y[0], -y[2] ** 2])
+    return np.array([y[1], -y[0], -(y[2] ** 2)])
 
 
 def test_single_steps_agree_with_scipy_step_by_step():
@@ -47,7 +47,9 @@ def test_single_steps_agree_with_scipy_step_by_step():
         y_new = np.zeros(5)
         code, error = rk_step(TEST_OSCILLATOR, radius, h, y, 0.0, 0.0, k, y_stage, y_new)
         assert code == 0 and error > 0.0
-        y_scipy, f_scipy = scipy_rk.rk_step(_oscillator, radius, y_scipy, f_scipy, h, scipy_rk.RK45.A, scipy_rk.RK45.B, scipy_rk.RK45.C, K)
+        y_scipy, f_scipy = scipy_rk.rk_step(
+            _oscillator, radius, y_scipy, f_scipy, h, scipy_rk.RK45.A, scipy_rk.RK45.B, scipy_rk.RK45.C, K
+        )
         np.testing.assert_allclose(y_new[:3], y_scipy, rtol=1e-14, atol=1e-15)
         y = y_new
         radius += h

@@ -11,9 +11,10 @@ import pytest
 
 from delens import Settings
 from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM
-from delens.scene import AXES, find_scene, load_scene, parse_scene, to_toml
+from delens.scenes import scene_path
+from delens.sweep.scene import AXES, find_scene, load_scene, parse_scene, to_toml
 
-SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
+SWEEPS = Path(scene_path("tables")).parent
 BASE = {
     "scene": {"name": "t", "description": "test"},
     "grid": {"prestretch": [2, 4], "volume": [0.16], "size": [2.76]},
@@ -47,10 +48,16 @@ def test_shipped_scenes_load():
 
 
 def test_defaults_and_axis_forms():
-    scene = parse_scene(scene_with(grid={
-        "prestretch": {"linspace": [1.5, 6, 10]}, "volume": {"geomspace": [0.02, 0.5, 7]}, "size": 2.76,
-        "jlim": [100, float("inf")],
-    }))
+    scene = parse_scene(
+        scene_with(
+            grid={
+                "prestretch": {"linspace": [1.5, 6, 10]},
+                "volume": {"geomspace": [0.02, 0.5, 7]},
+                "size": 2.76,
+                "jlim": [100, float("inf")],
+            }
+        )
+    )
     assert np.array_equal(scene.axes["prestretch"], np.linspace(1.5, 6, 10))
     assert np.array_equal(scene.axes["volume"], np.geomspace(0.02, 0.5, 7))
     assert scene.axes["size"].tolist() == [2.76]
@@ -133,7 +140,8 @@ def test_outputs_and_needs():
 def test_toml_text_round_trip_and_fingerprint():
     data = scene_with(
         grid={"prestretch": {"linspace": [2, 6, 5]}, "volume": [0.07, 0.16], "size": 2.76, "jlim": [float("inf")]},
-        solver={"steps": 16, "tolerance": 1e-10}, failure={"tension_loss": "outer_edge", "both_modes": True},
+        solver={"steps": 16, "tolerance": 1e-10},
+        failure={"tension_loss": "outer_edge", "both_modes": True},
         outputs={"table": True, "curves": {"points": 9, "beyond": 0.05}, "profiles": {"fractions": [0.0, 1.0]}},
         plot={"kind": "x", "options": {"log": True}},
     )

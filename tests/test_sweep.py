@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict
 import os
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -15,21 +15,64 @@ import pyarrow.parquet as pq
 import pytest
 
 import delens
-from delens import cli, sweep
-from delens.scene import to_toml
+from delens import cli
+from delens.scenes import scene_path
+from delens.sweep import chunk as sweep_chunk
+from delens.sweep import driver as sweep_driver
 from delens.sweep import execute_scene, read_metadata, read_output, run_scene
+from delens.sweep.scene import to_toml
 
-SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
+SWEEPS = Path(scene_path("tables")).parent
 TABLE_FIELDS = [
-    "status", "mode", "voltage", "radius", "rho0_over_a", "rest_lens_radius_over_a", "rho_min_over_a",
-    "rho_min_over_rho0", "lens_radius_over_a", "lt_voltage", "lt_radius", "eb_voltage", "eb_radius",
-    "error_estimate", "newton_iterations", "lens_shots", "actuator_shots", "continuation_steps",
+    "status",
+    "mode",
+    "voltage",
+    "radius",
+    "rho0_over_a",
+    "rest_lens_radius_over_a",
+    "rho_min_over_a",
+    "rho_min_over_rho0",
+    "lens_radius_over_a",
+    "lt_voltage",
+    "lt_radius",
+    "eb_voltage",
+    "eb_radius",
+    "error_estimate",
+    "newton_iterations",
+    "lens_shots",
+    "actuator_shots",
+    "continuation_steps",
 ]
-FLOATS = ["prestretch", "volume", "size", "jlim", "breakdown_field", "voltage", "radius", "rho0_over_a",
-          "rest_lens_radius_over_a", "rho_min_over_a", "rho_min_over_rho0", "lens_radius_over_a", "lt_voltage",
-          "lt_radius", "eb_voltage", "eb_radius", "error_estimate"]
-INTS = ["i_prestretch", "i_volume", "i_size", "i_jlim", "i_breakdown_field", "newton_iterations", "lens_shots",
-        "actuator_shots", "continuation_steps"]
+FLOATS = [
+    "prestretch",
+    "volume",
+    "size",
+    "jlim",
+    "breakdown_field",
+    "voltage",
+    "radius",
+    "rho0_over_a",
+    "rest_lens_radius_over_a",
+    "rho_min_over_a",
+    "rho_min_over_rho0",
+    "lens_radius_over_a",
+    "lt_voltage",
+    "lt_radius",
+    "eb_voltage",
+    "eb_radius",
+    "error_estimate",
+]
+INTS = [
+    "i_prestretch",
+    "i_volume",
+    "i_size",
+    "i_jlim",
+    "i_breakdown_field",
+    "newton_iterations",
+    "lens_shots",
+    "actuator_shots",
+    "continuation_steps",
+]
 
 #: A small grid with varied outcomes: jlim = 20 is below the Gent invariant of b/B = 4 and 6
 #: (bad_input rows), b/B = 6 fails by breakdown, both modes on.
@@ -58,7 +101,7 @@ def test_tables_scene_cli_equals_failure_limit(tmp_path, capsys):
     assert all(frame[c].dtype == np.float64 for c in FLOATS)
     assert all(frame[c].dtype == np.int32 for c in INTS)
     assert isinstance(frame.status.dtype, pd.CategoricalDtype) and isinstance(frame["mode"].dtype, pd.CategoricalDtype)
-    assert set(frame.status.cat.categories) == set(delens.status.ALL_NAMES)
+    assert set(frame.status.cat.categories) == set(delens._core.status.ALL_NAMES)
     for row in frame.itertuples():
         design = delens.Design(prestretch=row.prestretch, volume=row.volume, size=row.size)
         expected = delens.failure_limit(design)
@@ -89,7 +132,7 @@ def test_rows_have_statuses_and_documented_nans(tmp_path):
     lt = solved[solved["mode"] == "LT"]
     eb = solved[solved["mode"] == "EB"]
     assert (lt.lt_voltage == lt.voltage).all() and (eb.eb_voltage == eb.voltage).all()
-    assert set(frame.status.astype(str)) <= set(delens.status.ALL_NAMES)
+    assert set(frame.status.astype(str)) <= set(delens._core.status.ALL_NAMES)
 
 
 def test_results_do_not_depend_on_workers_or_mechanism(tmp_path):
@@ -177,24 +220,27 @@ def test_scene_computes_only_what_it_asks_for(tmp_path, monkeypatch):
     def forbidden(*args):
         raise AssertionError("this kernel must not run")
 
-    monkeypatch.setattr(sweep, "curve_batch", forbidden)
-    monkeypatch.setattr(sweep, "profile_batch", forbidden)
+    monkeypatch.setattr(sweep_chunk, "curve_batch", forbidden)
+    monkeypatch.setattr(sweep_chunk, "profile_batch", forbidden)
     paths = run_scene(MIXED, tmp_path / "table.parquet", progress=False)
     assert set(paths) == {"table"}
     monkeypatch.undo()
-    monkeypatch.setattr(sweep, "failure_batch", forbidden)
-    monkeypatch.setattr(sweep, "failure_batch_parallel", forbidden)
-    fixed = {"scene": {"name": "fixed"}, "grid": {"prestretch": [4.0], "volume": [0.16], "size": [2.76]},
-             "outputs": {"profiles": {"voltages": [0.0, 0.1]}}}
+    monkeypatch.setattr(sweep_chunk, "failure_batch", forbidden)
+    monkeypatch.setattr(sweep_chunk, "failure_batch_parallel", forbidden)
+    fixed = {
+        "scene": {"name": "fixed"},
+        "grid": {"prestretch": [4.0], "volume": [0.16], "size": [2.76]},
+        "outputs": {"profiles": {"voltages": [0.0, 0.1]}},
+    }
     paths = run_scene(fixed, tmp_path / "fixed.parquet", progress=False)
     assert set(paths) == {"lens_profiles", "actuator_profiles"}
     assert (read_output(paths["lens_profiles"]).status == "converged").all()
 
 
 def test_tables_frame_equals_compute_tables():
-    from delens.tables import compute_tables, format_tables
+    from delens.studies.tables import compute_tables, format_tables, tables_frame
 
-    frame = sweep.tables_frame()
+    frame = tables_frame()
     expected = compute_tables()
     pd.testing.assert_frame_equal(frame, expected, check_exact=True)
     assert "Table I" in format_tables(frame)
@@ -220,7 +266,7 @@ def test_resume_refuses_a_different_scene_or_code(tmp_path, monkeypatch):
         run_scene(other, out, progress=False, layout="dataset", chunk_size=6, resume=True)
     with pytest.raises(ValueError, match="different sweep"):
         run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=4, resume=True)
-    monkeypatch.setattr(sweep, "code_fingerprint", lambda: "edited solver")
+    monkeypatch.setattr(sweep_driver, "code_fingerprint", lambda: "edited solver")
     with pytest.raises(ValueError, match="solver code differs"):
         run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6, resume=True)
     monkeypatch.undo()
@@ -241,8 +287,24 @@ def test_kill_and_resume(tmp_path, layout, mechanism, kill_after):
     scene_file.write_text(to_toml(KILL_SCENE))
     out = tmp_path / "kill.parquet"
     chunks_dir = out if layout == "dataset" else tmp_path / "kill.partial" / "table"
-    command = [sys.executable, "-m", "delens.cli", "sweep", str(scene_file), "--out", str(out), "--workers", "2",
-               "--mechanism", mechanism, "--chunk-size", "4", "--layout", layout, "--no-progress"]
+    command = [
+        sys.executable,
+        "-m",
+        "delens",
+        "sweep",
+        str(scene_file),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--mechanism",
+        mechanism,
+        "--chunk-size",
+        "4",
+        "--layout",
+        layout,
+        "--no-progress",
+    ]
     # Kill (SIGKILL, the whole process group: driver and workers) once 3 chunks are on disk.
     finished = kill_after(command, chunks_dir, 3)
     assert 3 <= finished < 50, "the run must have been killed mid-way"

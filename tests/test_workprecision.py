@@ -1,4 +1,4 @@
-"""Fast checks of the work-precision machinery (delens.workprecision, delens.stability,
+"""Fast checks of the work-precision machinery (delens.studies.workprecision, delens.studies.stability,
 ``delens converge``). No timing asserts: times are recorded, never compared."""
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import pandas as pd
 import pytest
 
 import delens
-from delens import stability
-from delens import workprecision as wp
+from delens._core.status import ALL_NAMES
 from delens.cli import main
-from delens.status import ALL_NAMES
+from delens.studies import stability
+from delens.studies import workprecision as wp
 
 BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
 
@@ -21,8 +21,7 @@ BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
 @pytest.fixture(scope="module")
 def small_study():
     """One cell: graded ladder 8..256, uniform ladder 16..256, baseline at 1e-10."""
-    return wp.run_study([BASE], steps=(8, 16, 32, 64, 128, 256), uniform_steps=(16, 32, 64, 128, 256),
-                        rtols=(1e-10,), repeats=1)
+    return wp.run_study([BASE], steps=(8, 16, 32, 64, 128, 256), uniform_steps=(16, 32, 64, 128, 256), rtols=(1e-10,), repeats=1)
 
 
 def test_errors_decrease_along_the_graded_ladder(small_study):
@@ -40,8 +39,12 @@ def test_observed_order_graded_mesh_above_3_5_uniform_mesh_near_2(small_study):
     for q in ("rho0_over_a", "rho_min_over_a"):
         graded = local[(local.solver == wp.SOLVER_GRADED) & (local.quantity == q)].order.iloc[0]
         assert graded > 3.5, (q, graded)
-    uniform = orders[(orders.kind == "local") & (orders.solver == wp.SOLVER_UNIFORM) & (orders.steps_low == 64)
-                     & (orders.quantity == "rho0_over_a")].order.iloc[0]
+    uniform = orders[
+        (orders.kind == "local")
+        & (orders.solver == wp.SOLVER_UNIFORM)
+        & (orders.steps_low == 64)
+        & (orders.quantity == "rho0_over_a")
+    ].order.iloc[0]
     assert 1.5 < uniform < 2.6  # the uniform-mesh apex start: order 2 (MODEL.md)
 
 
@@ -61,8 +64,12 @@ def test_error_table_has_a_status_on_every_row_and_nan_only_when_not_converged(s
 
 def test_richardson_extrapolation_of_a_known_series():
     # f_N = 1 + 3 N^-5: extrapolation with order 5 recovers 1 exactly (to roundoff)
-    rows = [dict(solver=wp.SOLVER_GRADED, status="converged", cell=0, steps=n,
-                 **{q: 1.0 + 3.0 * float(n) ** -5 for q in wp.QUANTITIES}) for n in (8, 16, 32)]
+    rows = [
+        dict(
+            solver=wp.SOLVER_GRADED, status="converged", cell=0, steps=n, **{q: 1.0 + 3.0 * float(n) ** -5 for q in wp.QUANTITIES}
+        )
+        for n in (8, 16, 32)
+    ]
     result = wp.richardson(pd.DataFrame(rows), richardson_steps=16)
     assert (result.richardson_steps == 16).all()
     assert np.allclose(result.richardson, 1.0, rtol=0, atol=1e-15)
@@ -111,8 +118,21 @@ def test_converge_cli_on_a_one_cell_scene(tmp_path, capsys):
     scene = tmp_path / "one.toml"
     scene.write_text("[grid]\nprestretch = 4\nvolume = 0.16\nsize = 2.76\n")
     out = tmp_path / "results"
-    code = main(["converge", str(scene), "--steps", "8,16,32", "--uniform-steps", "16,32", "--no-baseline",
-                 "--repeats", "1", "--output", str(out)])
+    code = main(
+        [
+            "converge",
+            str(scene),
+            "--steps",
+            "8,16,32",
+            "--uniform-steps",
+            "16,32",
+            "--no-baseline",
+            "--repeats",
+            "1",
+            "--output",
+            str(out),
+        ]
+    )
     assert code == 0
     text = capsys.readouterr().out
     assert "VERDICT runs: all" in text and "observed order" in text
@@ -143,8 +163,9 @@ def test_stability_runner_returns_named_statuses():
 def test_stability_runner_names_a_failure():
     # one Newton iteration cannot solve the rest state: a named status, not garbage numbers
     settings = delens.Settings(max_iterations=1)
-    summary, errors = stability.run_stability([stability.Case("starved Newton", BASE)], steps=(8, 16),
-                                              baseline=False, default_settings=settings)
+    summary, errors = stability.run_stability(
+        [stability.Case("starved Newton", BASE)], steps=(8, 16), baseline=False, default_settings=settings
+    )
     assert summary.default_status.iloc[0] in set(ALL_NAMES) - {"converged"}
     assert errors.error.isna().all() and math.isnan(summary.voltage.iloc[0])
     assert "never" in stability.markdown_table(summary, settings)
@@ -152,8 +173,16 @@ def test_stability_runner_names_a_failure():
 
 def test_choose_defaults_picks_the_cheapest_candidate_meeting_the_target(small_study):
     reference = {(int(r.cell), r.quantity): float(r.reference) for _, r in small_study.references.iterrows()}
-    scan, choice = wp.choose_defaults([BASE], target=1e-6, margin=10.0, reference=reference, lens_candidates=(4, 16),
-                                      actuator_candidates=(4, 16), tolerances=(1e-12,), repeats=1)
+    scan, choice = wp.choose_defaults(
+        [BASE],
+        target=1e-6,
+        margin=10.0,
+        reference=reference,
+        lens_candidates=(4, 16),
+        actuator_candidates=(4, 16),
+        tolerances=(1e-12,),
+        repeats=1,
+    )
     assert len(scan) == 4 and choice["status"] == "ok"
     meeting = scan[scan.meets_target]
     assert choice["worst_error"] <= 1e-7

@@ -1,11 +1,21 @@
 """delens: deformable lenses actuated by dielectric elastomers.
 
 The model is that of "Computational model of deformable lenses actuated by dielectric
-elastomers", J. Appl. Phys. 114, 104104 (2013), in the dimensionless form of MODEL.md.
+elastomers", J. Appl. Phys. 114, 104104 (2013), in the dimensionless form of ``docs/model.md``.
+
+Layers (``docs/architecture.md``): ``_core`` (numba kernels) <- ``design``, ``solver`` (the typed
+API) <- ``reference`` (the scipy baseline), ``sweep`` <- ``studies`` <- ``cli``.
 """
 
-from delens.design import Design
-from delens.solver import (
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("delens")
+except PackageNotFoundError:  # running from a source tree that was not installed
+    __version__ = "0+unknown"
+
+from delens.design import Design  # noqa: E402
+from delens.solver import (  # noqa: E402
     FailureLimit,
     Settings,
     State,
@@ -15,5 +25,14 @@ from delens.solver import (
     rest_state,
 )
 
-__version__ = "0.1.0"
-__all__ = ["Design", "FailureLimit", "Settings", "State", "characteristic_curve", "equilibrium", "failure_limit", "rest_state", "__version__"]
+__all__ = [
+    "Design",
+    "FailureLimit",
+    "Settings",
+    "State",
+    "characteristic_curve",
+    "equilibrium",
+    "failure_limit",
+    "rest_state",
+    "__version__",
+]

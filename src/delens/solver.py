@@ -13,20 +13,62 @@ from typing import Literal
 
 import numpy as np
 
-from delens import status as status_codes
-from delens.continuation import (
-    E_APEX, E_EDGE, E_ERROR_ESTIMATE, E_FRAME, E_ITERATIONS, E_PRESSURE, E_RHO,
-    E_SCAN, E_STATUS, EQUILIBRIUM_FIELDS, curve_kernel, F_ACTUATOR_SHOTS, F_APEX, F_EB_RADIUS, F_EB_VOLTAGE,
-    F_EDGE, F_END_STATUS, F_END_VOLTAGE, F_ERROR_ESTIMATE, F_FRAME, F_ITERATIONS, F_LENS_SHOTS, F_LT_RADIUS, F_LT_VOLTAGE,
-    F_MODE, F_PRESSURE, F_RADIUS, F_REST_EDGE, F_REST_RHO, F_RHO, F_STATUS, F_STEPS, F_VOLTAGE,
-    FAILURE_FIELDS, MODE_EB, MODE_EMI, MODE_LT, equilibrium_kernel, failure_kernel,
+from delens._core import status as status_codes
+from delens._core.continuation import (
+    E_APEX,
+    E_EDGE,
+    E_ERROR_ESTIMATE,
+    E_FRAME,
+    E_ITERATIONS,
+    E_PRESSURE,
+    E_RHO,
+    E_SCAN,
+    E_STATUS,
+    EQUILIBRIUM_FIELDS,
+    F_ACTUATOR_SHOTS,
+    F_APEX,
+    F_EB_RADIUS,
+    F_EB_VOLTAGE,
+    F_EDGE,
+    F_END_STATUS,
+    F_END_VOLTAGE,
+    F_ERROR_ESTIMATE,
+    F_FRAME,
+    F_ITERATIONS,
+    F_LENS_SHOTS,
+    F_LT_RADIUS,
+    F_LT_VOLTAGE,
+    F_MODE,
+    F_PRESSURE,
+    F_RADIUS,
+    F_REST_EDGE,
+    F_REST_RHO,
+    F_RHO,
+    F_STATUS,
+    F_STEPS,
+    F_VOLTAGE,
+    FAILURE_FIELDS,
+    MODE_EB,
+    MODE_EMI,
+    MODE_LT,
+    curve_kernel,
+    equilibrium_kernel,
+    failure_kernel,
 )
+from delens._core.newton import (
+    SCAN_FRAME_FIELD,
+    SCAN_FRAME_HOOP,
+    SCAN_MAX_FIELD,
+    SCAN_MAX_FIELD_RADIUS,
+    SCAN_MAX_GENT_RATIO,
+    SCAN_MIN_HOOP,
+    SCAN_MIN_HOOP_RADIUS,
+    SCAN_MIN_STIFFNESS,
+    TENSION_ANYWHERE,
+    TENSION_OUTER_EDGE,
+)
+from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS, profile_kernel
 from delens.design import Design, check_voltage
-from delens.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS, profile_kernel
-from delens.shooting import (
-    SCAN_FRAME_FIELD, SCAN_FRAME_HOOP, SCAN_MAX_FIELD, SCAN_MAX_FIELD_RADIUS, SCAN_MAX_GENT_RATIO,
-    SCAN_MIN_HOOP, SCAN_MIN_HOOP_RADIUS, SCAN_MIN_STIFFNESS, TENSION_ANYWHERE, TENSION_OUTER_EDGE,
-)
 
 TensionReading = Literal["anywhere", "outer_edge"]
 TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE}
@@ -76,7 +118,7 @@ DEFAULT_SETTINGS = Settings()
 
 
 def design_vector(design: Design) -> np.ndarray:
-    """The design as the kernels take it (layout ``delens.shooting.D_*``)."""
+    """The design as the kernels take it (layout ``delens._core.newton.D_*``)."""
     return np.array([design.prestretch, design.cap_volume, design.size, design.inverse_jlim, design.breakdown_field])
 
 
@@ -233,9 +275,7 @@ def equilibrium(design: Design, voltage: float, *, profiles: bool = False, setti
     return _state(design, voltage, out, x, profiles, settings)
 
 
-def characteristic_curve(
-    design: Design, voltages, *, profiles: bool = False, settings: Settings | None = None
-) -> list[State]:
+def characteristic_curve(design: Design, voltages, *, profiles: bool = False, settings: Settings | None = None) -> list[State]:
     """Equilibria at increasing ``voltages`` (one continuation from rest, not one per point)."""
     design = _check_design(design)
     settings = _settings(settings)
@@ -253,8 +293,10 @@ def rest_state(design: Design, *, profiles: bool = False, settings: Settings | N
     return equilibrium(design, 0.0, profiles=profiles, settings=settings)
 
 
-def failure_vector(design: Design, tension_loss: str = "anywhere", both_modes: bool = False, settings: Settings | None = None) -> np.ndarray:
-    """The raw failure kernel output (layout ``delens.continuation.F_*``) for one design."""
+def failure_vector(
+    design: Design, tension_loss: str = "anywhere", both_modes: bool = False, settings: Settings | None = None
+) -> np.ndarray:
+    """The raw failure kernel output (layout ``delens._core.continuation.F_*``) for one design."""
     settings = _settings(settings)
     out = np.empty(FAILURE_FIELDS)
     failure_kernel(design_vector(design), tension_reading_code(tension_loss), bool(both_modes), *settings.kernel_arguments(), out)

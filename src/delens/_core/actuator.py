@@ -1,0 +1,46 @@
+"""The flat actuator annulus, R in (1, B/A): eqs (19), (20) with the Maxwell stresses (eq 11).
+
+State ``y = (l1, l2)``. It is integrated inward from the frame, where ``l2 = b/B`` (eq 12) and
+``l1`` is the shooting unknown.
+"""
+
+from __future__ import annotations
+
+from delens._core import status
+from delens._core.material import actuator_stresses, jit
+
+ACTUATOR_STATE = 2
+
+
+@jit
+def actuator_rhs(radius, y, voltage, inverse_jlim, dy):
+    """Eqs (19) and (20) at ``R = radius`` and voltage ``phi``.
+
+    Returns ``ELECTROMECHANICAL_INSTABILITY`` where ``ds1/dl1 <= 0`` (the denominator of eq 19
+    vanishes: a limit point of the voltage-stretch response) and ``GENT_LIMIT`` beyond the limit.
+    """
+    l1 = y[0]
+    l2 = y[1]
+    if not (l1 > 0.0 and l2 > 0.0):
+        return status.NON_FINITE
+    s1, s2, s11, s12, s22, q = actuator_stresses(l1, l2, voltage, inverse_jlim)
+    if not (q > 0.0):
+        return status.GENT_LIMIT
+    if not (s11 > 0.0):
+        return status.ELECTROMECHANICAL_INSTABILITY
+    dy[0] = (s2 - s1 + s12 * (l2 - l1)) / (radius * s11)
+    dy[1] = (l1 - l2) / radius
+    return status.CONVERGED
+
+
+@jit
+def hoop_stress_slope(radius, y, voltage, inverse_jlim, dy):
+    """``ds2/dR`` along a solution (``dy`` must hold the RHS at ``y``)."""
+    s1, s2, s11, s12, s22, q = actuator_stresses(y[0], y[1], voltage, inverse_jlim)
+    return s12 * dy[0] + s22 * dy[1]
+
+
+@jit
+def field_slope(radius, y, voltage, dy):
+    """``de/dR`` for the true field ``e = phi l1 l2`` (``dy`` holds the RHS at ``y``)."""
+    return voltage * (dy[0] * y[1] + y[0] * dy[1])

@@ -1,0 +1,77 @@
+"""The lens membrane, R in (0, 1): eqs (1), (2), (17), (18) and the cap volume.
+
+State ``y = (l1, r, theta, z, V)``: radial stretch, radius, slope, height (``z(0) = 0`` here,
+shifted so that ``z(1) = 0`` (eq 7) when a profile is reported) and the volume of one cap
+``V = int pi r^2 l1 sin(theta) dR`` (the disc form of ``v = int 2 pi z r dr``). The pressure
+enters as ``P = p A / (mu H)``, so the paper's ``2p/H`` becomes ``2P``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from delens._core import status
+from delens._core.material import gent_stresses, jit
+
+LENS_STATE = 5
+
+
+@jit
+def lens_rhs(radius, y, pressure, inverse_jlim, dy):
+    """Right-hand side of the lens ODEs at material radius ``R = radius`` (> 0).
+
+    ``dl1/dR`` is eq (18), ``dtheta/dR`` eq (17), ``dr/dR`` eq (1), ``dz/dR`` eq (2).
+    Returns a status code (``GENT_LIMIT`` beyond the Gent limit).
+    """
+    l1 = y[0]
+    r = y[1]
+    theta = y[2]
+    l2 = r / radius
+    s1, s2, s11, s12, s22, q = gent_stresses(l1, l2, inverse_jlim)
+    if not (q > 0.0):
+        return status.GENT_LIMIT
+    if not (l1 > 0.0 and l2 > 0.0):
+        return status.NON_FINITE
+    sin_t = math.sin(theta)
+    cos_t = math.cos(theta)
+    dy[0] = (s2 * cos_t - s1 + s12 * (l2 - l1 * cos_t)) / (radius * s11)
+    dy[1] = l1 * cos_t
+    dy[2] = -s2 * sin_t / (s1 * radius) + 2.0 * pressure * l1 * l2 / s1
+    dy[3] = -l1 * sin_t
+    dy[4] = math.pi * r * r * l1 * sin_t
+    return status.CONVERGED
+
+
+@jit
+def apex_series(radius, apex_stretch, pressure, inverse_jlim, y):
+    """The regular series solution at a small ``R`` near the apex (eq 6: theta = r = 0 at R = 0).
+
+    With ``l1 = l2 = l0`` at the apex, ``s = s1(l0, l0)``, ``alpha = ds1/dl1`` and
+    ``beta = ds1/dl2`` there, eqs (17), (18) and (1) give::
+
+        theta = k1 R + k3 R^3,   k1 = P l0^2 / s
+        l1    = l0 + c2 R^2,     c2 = k1^2 ((3 beta - alpha) l0 - 3 s) / (16 alpha)
+        r     = l0 R + d2 R^3,   d2 = (c2 - l0 k1^2 / 2) / 3      (so l2 = l0 + d2 R^2)
+
+    and ``k3`` from the R^2 terms of eq (17). Errors are O(R^4) in l1 and O(R^5) in r, theta.
+    """
+    l0 = apex_stretch
+    s, _, alpha, beta, _, q = gent_stresses(l0, l0, inverse_jlim)
+    k1 = pressure * l0 * l0 / s
+    c2 = k1 * k1 * ((3.0 * beta - alpha) * l0 - 3.0 * s) / (16.0 * alpha)
+    d2 = (c2 - 0.5 * l0 * k1 * k1) / 3.0
+    k3 = 0.25 * k1 * (k1 * k1 / 6.0 - (beta - alpha) * (c2 - d2) / s + 2.0 * (c2 + d2) / l0 - 2.0 * (alpha * c2 + beta * d2) / s)
+    r2 = radius * radius
+    y[0] = l0 + c2 * r2
+    y[1] = radius * (l0 + d2 * r2)
+    y[2] = radius * (k1 + k3 * r2)
+    y[3] = -0.5 * l0 * k1 * r2
+    y[4] = 0.25 * math.pi * l0**3 * k1 * r2 * r2
+    return q
+
+
+@jit
+def apex_radius_of_curvature(apex_stretch, pressure, inverse_jlim):
+    """``rho / A = s1(l0, l0) / (P l0)`` (eq 17 at R -> 0, or Laplace's law ``p = 2T/rho``)."""
+    s = gent_stresses(apex_stretch, apex_stretch, inverse_jlim)[0]
+    return s / (pressure * apex_stretch)

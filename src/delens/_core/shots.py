@@ -1,0 +1,200 @@
+"""Single shots: the lens from the apex to its edge, the actuator from the frame to the lens.
+
+The lens mesh is graded towards the apex (:func:`lens_mesh`), which keeps the 1/R terms of
+eqs (17), (18) from spoiling the order of the integrator.
+"""
+
+from __future__ import annotations
+
+import math
+
+from delens._core import status
+from delens._core.actuator import field_slope, hoop_stress_slope
+from delens._core.lens import apex_series
+from delens._core.material import actuator_stresses, jit
+from delens._core.rk45 import ACTUATOR, LENS, MAX_STATE, STAGES, integrate, rhs, rk_step
+
+
+@jit
+def lens_mesh(steps, grading):
+    """The lens mesh: ``(graded nodes M, junction radius R_g, uniform step h)``.
+
+    Nodes ``R_k = R_g (k/M)^grading`` for ``k = 1..M`` (the series of
+    :func:`delens._core.lens.apex_series` gives the state at ``R_1``), then ``steps - M`` uniform
+    steps of ``h = (1 - R_g)/(steps - M)`` to ``R = 1``. ``R_g`` makes the step continuous at
+    the junction. ``grading = 1`` is the uniform mesh ``R_k = k/steps`` with a series start at
+    the first step, the start whose order collapses to 2.
+    """
+    graded = max(1, steps // 2)
+    junction = graded / (grading * (steps - graded) + graded)
+    return graded, junction, (1.0 - junction) / (steps - graded)
+
+
+@jit
+def lens_shot(apex_stretch, pressure, inverse_jlim, steps, grading, k, y_stage, y, nodes):
+    """Integrate the lens from the apex to ``R = 1``; ``y`` ends as ``(l1, r, theta, z, V)``.
+
+    Near the apex the 1/R terms of eqs (17), (18) make every step with ``h ~ R`` lose order
+    (a regular singular point: explicit RK drops to order 2 whatever the start). The mesh is
+    therefore graded, ``R ~ s^grading`` with uniform ``s``; with ``grading > 5/2`` the sum of
+    the apex errors is O(h^5). Returns ``(status, summed local error estimate)``.
+    """
+    graded, junction, h = lens_mesh(steps, grading)
+    record = nodes.shape[0] > 0
+    radius = junction * (1.0 / graded) ** grading
+    q = apex_series(radius, apex_stretch, pressure, inverse_jlim, y)
+    if not (q > 0.0):
+        return status.GENT_LIMIT, math.inf
+    code = rhs(LENS, radius, y, pressure, inverse_jlim, k[0])
+    if code != status.CONVERGED:
+        return code, math.inf
+    if record:
+        for i in range(MAX_STATE):
+            nodes[0, i] = y[i]
+        nodes[0, MAX_STATE] = radius
+    total = 0.0
+    for node in range(2, graded + 1):
+        next_radius = junction * (node / graded) ** grading
+        code, error = rk_step(LENS, radius, next_radius - radius, y, pressure, inverse_jlim, k, y_stage, y)
+        if code != status.CONVERGED:
+            return code, math.inf
+        total += error
+        radius = next_radius
+        for i in range(MAX_STATE):
+            k[0, i] = k[STAGES - 1, i]
+        if record:
+            for i in range(MAX_STATE):
+                nodes[node - 1, i] = y[i]
+            nodes[node - 1, MAX_STATE] = radius
+    code, error = integrate(LENS, junction, h, steps - graded, y, pressure, inverse_jlim, k, y_stage, nodes, graded - 1)
+    return code, total + error
+
+
+@jit
+def actuator_shot(frame_stretch, prestretch, size, voltage, inverse_jlim, steps, k, y_stage, y, nodes):
+    """Integrate the actuator inward from the frame ``R = B/A`` (``l1 = frame_stretch``,
+    ``l2 = b/B``, eq 12) to the lens edge ``R = 1``; ``y`` ends as ``(l1, l2)`` there.
+    """
+    y[0] = frame_stretch
+    y[1] = prestretch
+    h = -(size - 1.0) / steps
+    return integrate(ACTUATOR, size, h, steps, y, voltage, inverse_jlim, k, y_stage, nodes, 0)
+
+
+@jit
+def _slope(quantity, radius, y, voltage, inverse_jlim, dy):
+    if quantity == 0:
+        return hoop_stress_slope(radius, y, voltage, inverse_jlim, dy)
+    return -field_slope(radius, y, voltage, dy)  # minimise -e to find the maximum field
+
+
+@jit
+def _value(quantity, y, voltage, inverse_jlim):
+    if quantity == 0:
+        return actuator_stresses(y[0], y[1], voltage, inverse_jlim)[1]
+    return -voltage * y[0] * y[1]
+
+
+@jit
+def refine_minimum(quantity, radius, h, y_start, slope_start, slope_end, voltage, inverse_jlim, k, y_stage, y_try, dy):
+    """Locate an interior minimum between two mesh nodes by re-stepping the integrator.
+
+    ``quantity`` 0 is the hoop stress ``s2``, 1 is ``-e``. The slope changes sign over the step
+    ``h`` from ``(radius, y_start)``; the Illinois method on the step length finds the root of the
+    slope with one Dormand-Prince step per trial, so the value keeps the integrator's order.
+    Returns ``(value, radius of the minimum)``.
+    """
+    rhs(ACTUATOR, radius, y_start, voltage, inverse_jlim, k[0])
+    a, fa = 0.0, slope_start
+    b, fb = h, slope_end
+    side = 0
+    value = math.inf
+    where = radius
+    for _ in range(60):
+        c = b - fb * (b - a) / (fb - fa)
+        code, _err = rk_step(ACTUATOR, radius, c, y_start, voltage, inverse_jlim, k, y_stage, y_try)
+        if code != status.CONVERGED:
+            break
+        rhs(ACTUATOR, radius + c, y_try, voltage, inverse_jlim, dy)
+        fc = _slope(quantity, radius + c, y_try, voltage, inverse_jlim, dy)
+        value = _value(quantity, y_try, voltage, inverse_jlim)
+        where = radius + c
+        if abs(c - b) <= 1e-14 * abs(h) or fc == 0.0:
+            break
+        if (fc > 0.0) == (fb > 0.0):
+            b, fb = c, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = b, fb
+            b, fb = c, fc
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    return value, where
+
+
+@jit
+def scan_actuator(nodes, steps, voltage, inverse_jlim, k, y_stage, y_start, y_try, dy, out):
+    """Extremes over a recorded actuator shot (``nodes[j]`` is the state after j steps).
+
+    Fills ``out`` with: [0] min hoop stress s2, [1] its R; [2] s2 at the frame; [3] max true
+    field e, [4] its R; [5] e at the frame; [6] min ds1/dl1 over the nodes (the EMI margin);
+    [7] max I/J_lim. Interior extrema are refined between nodes (:func:`refine_minimum`), so the
+    extremes keep the integrator's order instead of the mesh's.
+    """
+    min_s11 = math.inf
+    max_ratio = 0.0
+    for quantity in range(2):
+        best = math.inf
+        where = nodes[0, MAX_STATE]
+        previous_slope = 0.0
+        for j in range(steps + 1):
+            radius = nodes[j, MAX_STATE]
+            y_try[0] = nodes[j, 0]
+            y_try[1] = nodes[j, 1]
+            if quantity == 0:
+                s1, s2, s11, s12, s22, q = actuator_stresses(y_try[0], y_try[1], voltage, inverse_jlim)
+                min_s11 = min(min_s11, s11)
+                max_ratio = max(max_ratio, 1.0 - q)
+            value = _value(quantity, y_try, voltage, inverse_jlim)
+            if j == 0:
+                out[2 + 3 * quantity] = value if quantity == 0 else -value
+            if value < best:
+                best = value
+                where = radius
+            rhs(ACTUATOR, radius, y_try, voltage, inverse_jlim, dy)
+            slope = _slope(quantity, radius, y_try, voltage, inverse_jlim, dy)
+            # Nodes run from the frame inward (R decreasing): a minimum in R lies between
+            # nodes j-1 and j where the slope goes from positive (outer) to negative (inner).
+            if j > 0 and previous_slope > 0.0 and slope < 0.0:
+                radius_start = nodes[j - 1, MAX_STATE]
+                y_start[0] = nodes[j - 1, 0]
+                y_start[1] = nodes[j - 1, 1]
+                value_min, radius_min = refine_minimum(
+                    quantity,
+                    radius_start,
+                    radius - radius_start,
+                    y_start,
+                    previous_slope,
+                    slope,
+                    voltage,
+                    inverse_jlim,
+                    k,
+                    y_stage,
+                    y_try,
+                    dy,
+                )
+                if value_min < best:
+                    best = value_min
+                    where = radius_min
+            previous_slope = slope
+        if quantity == 0:
+            out[0] = best
+            out[1] = where
+        else:
+            out[3] = -best
+            out[4] = where
+    out[6] = min_s11
+    out[7] = max_ratio

@@ -1,0 +1,37 @@
+"""``delens figure NAME``: run the figure scene NAME and draw its figure
+(:mod:`delens.studies.figure_data`)."""
+
+from __future__ import annotations
+
+import time
+
+from delens.studies.figure_data import FIGURES, make_figure
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("name", help=f"figure scene ({', '.join(FIGURES)}) or 'all'")
+    parser.add_argument(
+        "--out-dir", default="results/figures", help="where NAME.png and NAME_*.parquet go (default results/figures)"
+    )
+    parser.add_argument("--scene-dir", default=None, help="directory of the scene files (default: the shipped scenes)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes for the sweep (default 1)")
+    parser.add_argument(
+        "--points",
+        type=int,
+        default=None,
+        help="override the number of curve points (for quick checks; the committed figures use the scene's)",
+    )
+
+
+def run(args) -> int:
+    names = FIGURES if args.name == "all" else (args.name,)
+    failed = 0
+    for name in names:
+        start = time.perf_counter()
+        result = make_figure(name, out_dir=args.out_dir, scene_dir=args.scene_dir, workers=args.workers, points=args.points)
+        bad = result["bad_rows"]
+        print(f"{name}: {result['png']} ({time.perf_counter() - start:.1f} s)" + (f"; {bad} row(s) not converged" if bad else ""))
+        for path in result["parquet"]:
+            print(f"  {path}")
+        failed += bool(bad)
+    return 1 if failed else 0

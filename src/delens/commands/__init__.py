@@ -1,1 +1,0 @@
-"""Subcommands of the ``delens`` command line (see :mod:`delens.cli`)."""

@@ -1,0 +1,116 @@
+"""Tables I and II of the paper: computed failure-limited rho_min beside the published values."""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import asdict
+from importlib import resources
+from pathlib import Path
+
+import pandas as pd
+
+from delens.design import Design
+from delens.solver import Settings, failure_limit
+
+TABLE_SIZE = 2.76
+TABLE_PRESTRETCHES = (2.0, 3.0, 4.0, 5.0, 6.0)
+TABLE_VOLUMES = (0.07, 0.16, 0.22)
+
+
+def published_tables() -> pd.DataFrame:
+    """The paper's Tables I/II (one row per cell), from ``delens/data/published_tables.csv``."""
+    with resources.files("delens").joinpath("data/published_tables.csv").open() as handle:
+        return pd.read_csv(handle, comment="#")
+
+
+def compute_tables(tension_loss: str = "anywhere", settings: Settings | None = None) -> pd.DataFrame:
+    """Compute the 15 cells and join them with the published values."""
+    rows = []
+    for volume in TABLE_VOLUMES:
+        for prestretch in TABLE_PRESTRETCHES:
+            f = failure_limit(
+                Design(prestretch=prestretch, volume=volume, size=TABLE_SIZE), tension_loss=tension_loss, settings=settings
+            )
+            rows.append(
+                dict(
+                    volume=volume,
+                    prestretch=prestretch,
+                    status=f.status,
+                    mode=f.mode,
+                    voltage=f.voltage,
+                    radius=f.radius,
+                    rho0_over_a=f.rho0_over_a,
+                    computed_rho_min_over_a=f.rho_min_over_a,
+                    computed_rho_min_over_rho0=f.rho_min_over_rho0,
+                )
+            )
+    computed = pd.DataFrame(rows)
+    published = published_tables().rename(
+        columns={"rho_min_over_a": "published_rho_min_over_a", "rho_min_over_rho0": "published_rho_min_over_rho0"}
+    )
+    return computed.merge(published, on=["volume", "prestretch"], how="left")
+
+
+def format_tables(table: pd.DataFrame) -> str:
+    """Tables I and II as text: each cell 'computed (published) mode@phi'."""
+    lines = []
+    for title, key in (("Table I: rho_min/a", "rho_min_over_a"), ("Table II: rho_min/rho0", "rho_min_over_rho0")):
+        lines.append(f"{title}  (B/A = {TABLE_SIZE}; cell: computed [published] mode phi_fail)")
+        header = "v/a^3 " + "".join(f"{'b/B=' + format(p, 'g'):>26}" for p in TABLE_PRESTRETCHES)
+        lines.append(header)
+        for volume in TABLE_VOLUMES:
+            cells = []
+            for prestretch in TABLE_PRESTRETCHES:
+                row = table[(table.volume == volume) & (table.prestretch == prestretch)].iloc[0]
+                cells.append(
+                    f"{row['computed_' + key]:7.3f} [{row['published_' + key]:4.2f}] {row['mode']:>2} {row['voltage']:.4f}"
+                )
+            lines.append(f"{volume:<6g}" + "".join(f"{c:>26}" for c in cells))
+        lines.append("")
+    deviation = (table.computed_rho_min_over_a / table.published_rho_min_over_a - 1.0).abs()
+    lines.append(f"median |computed/published - 1| in rho_min/a: {deviation.median():.1%}, max {deviation.max():.1%}")
+    bad = table[table.status != "converged"]
+    lines.append(
+        "all 15 cells converged"
+        if bad.empty
+        else f"NOT converged: {len(bad)} cells: {bad[['volume', 'prestretch', 'status']].to_dict('records')}"
+    )
+    return "\n".join(lines)
+
+
+def tables_frame(
+    scene="tables", *, tension_loss: str | None = None, settings=None, workers: int = 1, out=None, progress: bool = False
+):
+    """The frame :func:`format_tables` takes, computed by the tables scene.
+
+    ``tension_loss`` and ``settings`` (a :class:`delens.Settings`) override the scene's; the
+    Parquet goes to ``out`` (default: a temporary directory, removed afterwards).
+    """
+    import tomllib
+
+    from delens.sweep.scene import find_scene, parse_scene
+    from delens.sweep import read_output, run_scene
+
+    path = find_scene(scene)
+    text = path.read_text()
+    data = tomllib.loads(text)
+    if tension_loss is not None:
+        data.setdefault("failure", {})["tension_loss"] = tension_loss
+    if settings is not None:
+        data["solver"] = asdict(settings)
+    parsed = parse_scene(data, text=text if (tension_loss is None and settings is None) else None, path=path)
+    with tempfile.TemporaryDirectory() as scratch:
+        target = out if out is not None else Path(scratch) / f"{parsed.name}.parquet"
+        table = read_output(run_scene(parsed, target, workers=workers, progress=progress)["table"])
+    table = table.assign(status=table.status.astype(str), mode=table["mode"].astype(str))
+    computed = table[
+        ["volume", "prestretch", "status", "mode", "voltage", "radius", "rho0_over_a", "rho_min_over_a", "rho_min_over_rho0"]
+    ]
+    computed = computed.rename(
+        columns={"rho_min_over_a": "computed_rho_min_over_a", "rho_min_over_rho0": "computed_rho_min_over_rho0"}
+    )
+    computed = computed.sort_values(["volume", "prestretch"], kind="stable").reset_index(drop=True)
+    published = published_tables().rename(
+        columns={"rho_min_over_a": "published_rho_min_over_a", "rho_min_over_rho0": "published_rho_min_over_rho0"}
+    )
+    return computed.merge(published, on=["volume", "prestretch"], how="left")

@@ -1,0 +1,348 @@
+"""The Dask backend of the sweep driver: the local driver's chunks as tasks on a dask.distributed cluster.
+
+``execute_scene(scene, out, scheduler=ADDRESS)`` (CLI: ``delens sweep SCENE --scheduler ADDRESS``)
+runs the same chunks ``(chunk, start, stop)`` as the local driver, one Dask task each, and writes
+every result on the client with the local driver's atomic ``write``: the files, the manifest and
+``--resume`` are the same whatever computed a chunk, so local and cluster runs mix into one
+dataset. ``ADDRESS`` is
+
+* ``tcp://HOST:PORT`` (or ``tls://``, ``ws://``, ``wss://``, ``ucx://``): a running scheduler;
+* ``PATH.json``: a scheduler file (``dask scheduler --scheduler-file PATH.json``);
+* ``local:N``: a :class:`distributed.LocalCluster` of N worker processes (one thread each), on
+  the loopback interface only, started for the run and closed after it.
+
+Across the wire go plain data only (:func:`job`): the scene as canonical TOML text (built from
+:meth:`delens.sweep.scene.Scene.spec`, checked by its fingerprint on the worker), the delens version,
+the solver-code fingerprint (:func:`delens.sweep.code_fingerprint`; a worker with other code
+refuses the work) and the chunk indices; back come the chunk's Arrow tables and status counts.
+Jitted functions never travel. Each worker loads the numba kernels once, when it joins:
+:class:`WarmUp` is a worker plugin that computes one design (numba loads the kernels from its
+on-disk cache, or compiles them once per worker if there is none), and the scheduler gives it to
+workers that join later too (a restarted worker, a new batch job).
+
+A worker that dies takes its running task with it; the scheduler reruns that task elsewhere
+(``distributed.scheduler.allowed-failures`` deaths per task, default 3). A task that raises is
+retried :data:`RETRIES` times. Each chunk is written once, when its result first arrives.
+
+Chunks: :func:`chunk_size` is the local default (:func:`delens.sweep.default_chunk_size`) but at
+least :data:`MIN_CHUNK` designs, so that a task is worth >= ~100 ms of kernel time (2-5 ms a
+failure-limited design) against Dask's ~1 ms per task. On W workers pick ``chunk_size`` between
+~7 W (the client receives and writes every chunk, ~5 ms each: keep it under ~50 chunks/s) and
+N / (4 W) (enough tasks to balance). ``--workers`` is ignored: the cluster has its workers.
+Dask is optional: ``pip install "delens[dask]"``; without it only this backend is unavailable
+(:class:`DaskUnavailable`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import re
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+
+import delens
+
+try:  # the plugin base class; without dask this module still imports (and says what to install)
+    from distributed import WorkerPlugin as _WorkerPlugin
+except ImportError:  # pragma: no cover - exercised by simulating the ImportError in the tests
+    _WorkerPlugin = object
+
+#: Designs per task at least (~100 ms of work at 2-5 ms a design; Dask costs ~1 ms a task).
+MIN_CHUNK = 64
+#: Retries of a task that raised (a dead worker's tasks are rerun by the scheduler anyway).
+RETRIES = 2
+#: Seconds to wait for a remote scheduler to answer.
+CONNECT_TIMEOUT = 30
+INSTALL = 'pip install "delens[dask]"'
+_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+_ADDRESS = re.compile(r"^(?P<scheme>[a-z]+)://(?P<host>\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+)(?::(?P<port>\d+))?$")
+_FORMS = "'local:N' (N in [1, 256]), 'tcp://HOST:PORT' (a running scheduler) or a scheduler file PATH.json"
+
+
+class DaskUnavailable(ImportError, ValueError):
+    """dask.distributed is not installed (a ValueError too, so the CLI prints it without a traceback)."""
+
+
+def require_distributed():
+    """The ``distributed`` module, or :class:`DaskUnavailable` saying what to install."""
+    try:
+        import distributed
+    except ImportError as error:
+        raise DaskUnavailable(
+            f"the Dask backend (--scheduler) needs dask.distributed, which is not installed ({error}); install it with: {INSTALL}"
+        ) from None
+    return distributed
+
+
+def parse_scheduler(address) -> tuple[str, object]:
+    """``("local", N)``, ``("address", "tcp://...")`` or ``("file", Path)``; ValueError naming the forms."""
+    if not isinstance(address, (str, Path)):
+        raise ValueError(f"scheduler must be {_FORMS}, got {address!r}")
+    text = str(address).strip()
+    if text.startswith("local:"):
+        count = text[len("local:") :]
+        if not count.isdigit() or not (1 <= int(count) <= 256):
+            raise ValueError(f"scheduler local:N needs N, the number of worker processes, in [1, 256], got {text!r}")
+        return "local", int(count)
+    if text.endswith(".json") and "://" not in text:
+        path = Path(text)
+        if not path.is_file():
+            raise ValueError(f"scheduler file {path} does not exist (scheduler must be {_FORMS})")
+        return "file", path
+    match = _ADDRESS.match(text)
+    if match is None or match["scheme"] not in _SCHEMES:
+        raise ValueError(f"scheduler must be {_FORMS} (schemes: {', '.join(_SCHEMES)}), got {text!r}")
+    if match["port"] is not None and not (1 <= int(match["port"]) <= 65535):
+        raise ValueError(f"scheduler port must be in [1, 65535], got {text!r}")
+    return "address", text
+
+
+def check_scheduler(address) -> None:
+    """Fail early, before any file is touched: a bad address (ValueError) or no dask (DaskUnavailable)."""
+    parse_scheduler(address)
+    require_distributed()
+
+
+def chunk_size(designs: int) -> int:
+    """Designs per task: the local default, but at least :data:`MIN_CHUNK` (a function of the count only)."""
+    from delens.sweep.chunk import default_chunk_size
+
+    return int(max(default_chunk_size(designs), min(designs, MIN_CHUNK), 1))
+
+
+def scene_text(scene) -> str:
+    """Canonical TOML of what a scene computes (its :meth:`~delens.sweep.scene.Scene.spec`): plain data for the wire."""
+    from dataclasses import asdict
+
+    from delens.sweep.scene import AXES, parse_scene, to_toml
+
+    outputs: dict = {"table": scene.table}
+    if scene.curves is not None:
+        outputs["curves"] = asdict(scene.curves)
+    if scene.profiles is not None:
+        key = "voltages" if scene.profiles.voltages is not None else "fractions"
+        outputs["profiles"] = {key: list(scene.profiles.values)}
+    data = {
+        "scene": {"name": scene.name},
+        "grid": {a: [float(v) for v in scene.axes[a]] for a in AXES},
+        "solver": asdict(scene.settings),
+        "failure": {"tension_loss": scene.tension_loss, "both_modes": scene.both_modes},
+        "outputs": outputs,
+    }
+    text = to_toml(data)
+    if parse_scene(_toml(text), text=text).fingerprint() != scene.fingerprint():  # pragma: no cover - a bug guard
+        raise RuntimeError(f"scene {scene.name}: its TOML text does not reproduce it")
+    return text
+
+
+def _toml(text: str) -> dict:
+    import tomllib
+
+    return tomllib.loads(text)
+
+
+_SCENES: dict[str, object] = {}
+
+
+def job(scene) -> dict:
+    """What every task of a sweep gets besides its chunk indices (plain data)."""
+    from delens.sweep.provenance import code_fingerprint
+
+    return {
+        "scene": scene_text(scene),
+        "fingerprint": scene.fingerprint(),
+        "version": delens.__version__,
+        "code": code_fingerprint(),
+    }
+
+
+def worker_scene(job: dict):
+    """The scene of a task, parsed once per worker process, checked against the client's (scene,
+    delens version and solver code)."""
+    from delens.sweep.provenance import code_fingerprint
+
+    if job["version"] != delens.__version__ or job["code"] != code_fingerprint():
+        raise RuntimeError(
+            f"this worker runs delens {delens.__version__} (solver code {code_fingerprint()[:12]}), the client "
+            f"{job['version']} ({job['code'][:12]}): install the same delens on the client and every worker"
+        )
+    scene = _SCENES.get(job["fingerprint"])
+    if scene is None:
+        from delens.sweep.scene import parse_scene
+
+        scene = parse_scene(_toml(job["scene"]), text=job["scene"])
+        if scene.fingerprint() != job["fingerprint"]:
+            raise RuntimeError(f"scene {scene.name}: parsed on the worker to a different scene (fingerprint mismatch)")
+        _SCENES.clear()  # one scene at a time is what a sweep needs
+        _SCENES[job["fingerprint"]] = scene
+    return scene
+
+
+def compute_task(job: dict, chunk: int, start: int, stop: int):
+    """One Dask task: :func:`delens.sweep.compute_chunk` of designs ``start..stop-1``.
+
+    Returns ``(chunk, (tables, status counts, seconds), worker address)``.
+    """
+    from delens.sweep.chunk import compute_chunk
+
+    scene = worker_scene(job)
+    try:
+        from distributed import get_worker
+
+        address = get_worker().address
+    except (ImportError, ValueError):
+        address = "client"
+    return chunk, compute_chunk(scene, chunk, start, stop), address
+
+
+class WarmUp(_WorkerPlugin):
+    """Worker plugin: parse the scene and compute one design when the worker joins, so the numba
+    kernels are loaded (from the on-disk cache) once per worker process, never inside a task."""
+
+    def __init__(self, job: dict):
+        self.job = job
+
+    def _warm(self) -> None:
+        from delens.sweep.chunk import compute_chunk
+
+        compute_chunk(worker_scene(self.job), -1, 0, 1)
+
+    async def setup(self, worker) -> None:
+        # In a thread: the worker's event loop keeps answering heartbeats while numba loads.
+        await asyncio.get_running_loop().run_in_executor(None, self._warm)
+
+
+def worker_state() -> dict:
+    """What a worker process holds (``client.run(worker_state)``): its pid, delens version, the
+    scenes it has parsed and how many compiled signatures the failure kernel has loaded."""
+    import os
+    import sys
+
+    state = {"pid": os.getpid(), "delens_version": delens.__version__, "scenes": list(_SCENES), "failure_kernel_signatures": 0}
+    continuation = sys.modules.get("delens._core.continuation")
+    if continuation is not None:
+        state["failure_kernel_signatures"] = len(continuation.failure_kernel.signatures)
+    return state
+
+
+def local_cluster_options(workers: int) -> dict:
+    """:class:`distributed.LocalCluster` options of ``local:N``: N processes of one thread, every
+    port (scheduler, workers, nannies, the scheduler's HTTP server) on 127.0.0.1, any free port,
+    no dashboard."""
+    return dict(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        scheduler_port=0,
+        dashboard_address=None,
+        worker_dashboard_address=None,
+        silence_logs=logging.ERROR,
+        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+    )
+
+
+@contextmanager
+def connect(address):
+    """A :class:`distributed.Client` for ``address`` (see :func:`parse_scheduler`), closed afterwards."""
+    kind, value = parse_scheduler(address)
+    distributed = require_distributed()
+    if kind == "local":
+        with (
+            distributed.LocalCluster(**local_cluster_options(value)) as cluster,
+            distributed.Client(cluster, set_as_default=False) as client,
+        ):
+            yield client
+        return
+    options = {"scheduler_file": str(value)} if kind == "file" else {"address": value}
+    try:
+        client = distributed.Client(**options, timeout=CONNECT_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError) as error:
+        raise ValueError(f"scheduler: could not connect to {value} within {CONNECT_TIMEOUT} s: {error}") from None
+    with client:
+        yield client
+
+
+def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRIES) -> int:
+    """Compute ``pending`` chunks ``(chunk, start, stop)`` on the cluster at ``scheduler``, calling
+    ``write(chunk, result)`` and ``update(designs)`` on this process as results arrive (each chunk
+    once). Returns the number of distinct worker processes that computed chunks."""
+    if not pending:
+        return 0
+    distributed = require_distributed()
+    work = job(scene)
+    token = uuid.uuid4().hex[:8]
+    plugin = f"delens-warmup-{token}"
+    workers: set[str] = set()
+    with connect(scheduler) as client:
+        futures = {}
+        try:
+            client.register_plugin(WarmUp(work), name=plugin)  # waits for the warm-up of every worker
+            submitted = client.map(
+                compute_task,
+                [work] * len(pending),
+                *zip(*pending),
+                key=[f"delens-chunk-{chunk:05d}-{token}" for chunk, _start, _stop in pending],
+                pure=False,
+                retries=retries,
+            )
+            futures = {future.key: (future, *spec) for future, spec in zip(submitted, pending)}
+            del submitted
+            written: set[int] = set()
+            # with_results: the results are gathered in the client's event loop as tasks finish
+            for future, result in distributed.as_completed(
+                [f[0] for f in futures.values()],
+                loop=client.loop,
+                with_results=True,
+                raise_errors=False,
+            ):
+                _future, chunk, start, stop = futures[future.key]
+                if future.status != "finished":  # error (after the retries) or cancelled
+                    try:
+                        future.result()  # raises the task's exception
+                        raise RuntimeError(f"task {future.key} ended {future.status}")
+                    except BaseException as error:
+                        error.add_note(
+                            f"delens: the Dask task of chunk {chunk} (designs {start}..{stop - 1}) failed; "
+                            "the finished chunks are on disk: rerun with --resume"
+                        )
+                        raise
+                del futures[future.key]
+                future.release()
+                _chunk, chunk_result, address = result
+                if chunk in written:  # pragma: no cover - a key completes once; guard the counts anyway
+                    continue
+                write(chunk, chunk_result)
+                written.add(chunk)
+                workers.add(address)
+                update(stop - start)
+        finally:
+            if futures:  # interrupted or failed: drop what is left (finished chunks are on disk)
+                client.cancel([f[0] for f in futures.values()])
+            try:
+                client.unregister_worker_plugin(plugin)
+            except Exception:  # noqa: BLE001 - the cluster may be going away, or the plugin never got there
+                pass
+    return len(workers)
+
+
+__all__ = [
+    "INSTALL",
+    "MIN_CHUNK",
+    "RETRIES",
+    "DaskUnavailable",
+    "WarmUp",
+    "check_scheduler",
+    "chunk_size",
+    "compute_task",
+    "connect",
+    "job",
+    "local_cluster_options",
+    "parse_scheduler",
+    "require_distributed",
+    "run_chunks",
+    "scene_text",
+    "worker_state",
+]

@@ -1,0 +1,372 @@
+"""Scene files: what a sweep computes, as a TOML file (shipped ones in ``delens/scenes/``, found by name) (read with ``tomllib``).
+
+Format (every section but ``[scene]`` and ``[grid]`` is optional)::
+
+    [scene]
+    name = "fig6a"                 # required: letters, digits, _ . -; output results/<name>.parquet
+    description = "..."            # optional free text
+    [grid]                         # the designs: the Cartesian product of the axes
+    prestretch = [2, 3, 4, 5, 6]   # b/B, each in (1, inf)             (required)
+    volume = [0.16]                # v/a^3, each in (0, inf)            (required)
+    size = {linspace = [1.5, 6, 10]}   # B/A, each in (1, inf)          (required)
+    jlim = [120]                   # Gent limit J_lim (eq 16), > 0, inf allowed; default [120]
+    breakdown_field = [7.042]      # over sqrt(mu/eps), in (0, inf); default [200e6/2.84e7]
+    [solver]                       # any delens.Settings field: steps, actuator_steps, grading,
+    steps = 24                     #   tolerance, max_iterations (defaults: delens.Settings())
+    [failure]
+    tension_loss = "anywhere"      # or "outer_edge" (see delens.failure_limit); default "anywhere"
+    both_modes = false             # also continue past the first failure to the other one
+    [outputs]                      # compute ONLY these (default, if the section is absent: table)
+    table = true                   # failure table, one row per design
+    curves = { points = 40, beyond = 0.0 }   # rho/a etc. at `points` voltages from 0 to
+                                   #   phi_fail (1 + beyond), one continuation per design
+    profiles = { voltages = [0.0, 0.1, 0.2] }  # or { fractions = [0.0, 0.5, 1.0] } of phi_fail
+    [plot]                         # free-form, ignored by the sweep driver (``delens figure``)
+    kind = "fig6"
+
+An axis is a list of numbers, a single number (an axis of one value), ``{linspace = [start,
+stop, n]}`` or ``{geomspace = [start, stop, n]}`` (numpy's, endpoints included). Values of an
+axis must be distinct. Profile voltages (or fractions) must be finite, >= 0 and strictly
+increasing (one continuation passes through them). An unknown section or key is a
+``ValueError`` naming it. The designs are numbered ``design_id`` in C order over the axes
+``prestretch, volume, size, jlim, breakdown_field`` (the last varies fastest). A combination
+the model rejects (``jlim`` not above the Gent invariant of the prestretch) is not an error of
+the scene: its row gets the status ``bad_input``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM
+from delens.solver import TENSION_READINGS, Settings
+
+#: Grid axes in design-id order (the last varies fastest).
+AXES = ("prestretch", "volume", "size", "jlim", "breakdown_field")
+REQUIRED_AXES = ("prestretch", "volume", "size")
+AXIS_DEFAULTS = {"jlim": DEFAULT_JLIM, "breakdown_field": DEFAULT_BREAKDOWN_FIELD}
+#: Open lower bound of each axis, and whether inf is allowed.
+AXIS_RANGES = {
+    "prestretch": (1.0, False),
+    "volume": (0.0, False),
+    "size": (1.0, False),
+    "jlim": (0.0, True),
+    "breakdown_field": (0.0, False),
+}
+SECTIONS = ("scene", "grid", "solver", "failure", "outputs", "plot")
+OUTPUTS = ("table", "curves", "lens_profiles", "actuator_profiles")
+_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+@dataclass(frozen=True)
+class Curves:
+    """``points`` voltages from 0 to ``phi_fail (1 + beyond)`` per design."""
+
+    points: int
+    beyond: float = 0.0
+
+
+@dataclass(frozen=True)
+class Profiles:
+    """Profiles at fixed ``voltages`` or at ``fractions`` of each design's phi_fail (one is None)."""
+
+    voltages: tuple[float, ...] | None = None
+    fractions: tuple[float, ...] | None = None
+
+    @property
+    def values(self) -> tuple[float, ...]:
+        return self.voltages if self.voltages is not None else self.fractions
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """A parsed, validated scene (see the module docstring for the file format)."""
+
+    name: str
+    description: str
+    axes: dict[str, np.ndarray]
+    settings: Settings
+    tension_loss: str
+    both_modes: bool
+    table: bool
+    curves: Curves | None
+    profiles: Profiles | None
+    plot: dict = field(default_factory=dict)
+    text: str = ""
+    path: Path | None = None
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(self.axes[a]) for a in AXES)
+
+    @property
+    def size(self) -> int:
+        """Number of designs."""
+        return int(np.prod(self.shape))
+
+    @property
+    def needs_failure(self) -> bool:
+        """Whether any output needs the failure limit (phi_fail) of each design."""
+        return self.table or self.curves is not None or (self.profiles is not None and self.profiles.fractions is not None)
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """The output keys this scene writes (a subset of :data:`OUTPUTS`)."""
+        keys = []
+        if self.table:
+            keys.append("table")
+        if self.curves is not None:
+            keys.append("curves")
+        if self.profiles is not None:
+            keys += ["lens_profiles", "actuator_profiles"]
+        return tuple(keys)
+
+    def grid_indices(self, design_ids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The axis indices ``(i_prestretch, ..., i_breakdown_field)`` of the designs."""
+        return np.unravel_index(np.asarray(design_ids, dtype=np.int64), self.shape)
+
+    def spec(self) -> dict:
+        """The computational content (what the results depend on), JSON-ready."""
+        return {
+            "axes": {a: [float(v) for v in self.axes[a]] for a in AXES},
+            "settings": asdict(self.settings),
+            "failure": {"tension_loss": self.tension_loss, "both_modes": self.both_modes},
+            "outputs": {
+                "table": self.table,
+                "curves": None if self.curves is None else asdict(self.curves),
+                "profiles": None if self.profiles is None else asdict(self.profiles),
+            },
+        }
+
+    def fingerprint(self) -> str:
+        """SHA-256 of :meth:`spec` (``inf`` as a string): a resumed sweep must match it."""
+        text = json.dumps(self.spec(), sort_keys=True, default=str, allow_nan=True)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _fail(where: str, message: str) -> None:
+    raise ValueError(f"scene {where}: {message}")
+
+
+def _check_keys(where: str, table: Any, allowed: tuple[str, ...]) -> None:
+    if not isinstance(table, dict):
+        _fail(where, f"must be a table, got {table!r}")
+    for key in table:
+        if key not in allowed:
+            _fail(where, f"unknown key {key!r} (valid keys: {', '.join(allowed)})")
+
+
+def _number(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(where, f"must be a number, got {value!r}")
+    return float(value)
+
+
+def _axis(name: str, value: Any) -> np.ndarray:
+    where = f"[grid] {name}"
+    if isinstance(value, dict):
+        if len(value) != 1 or next(iter(value)) not in ("linspace", "geomspace"):
+            _fail(where, f"a range must be {{linspace = [start, stop, n]}} or {{geomspace = [start, stop, n]}}, got {value!r}")
+        kind, spec = next(iter(value.items()))
+        if not isinstance(spec, list) or len(spec) != 3:
+            _fail(where, f"{kind} takes [start, stop, n], got {spec!r}")
+        start, stop = _number(f"{where} {kind} start", spec[0]), _number(f"{where} {kind} stop", spec[1])
+        n = spec[2]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            _fail(where, f"{kind} n must be an integer >= 1, got {n!r}")
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            _fail(where, f"{kind} start and stop must be finite, got {start}, {stop}")
+        if kind == "geomspace" and not (start > 0.0 and stop > 0.0):
+            _fail(where, f"geomspace start and stop must be > 0, got {start}, {stop}")
+        values = np.linspace(start, stop, n) if kind == "linspace" else np.geomspace(start, stop, n)
+    elif isinstance(value, list):
+        if not value:
+            _fail(where, "must not be empty")
+        values = np.array([_number(f"{where}[{i}]", v) for i, v in enumerate(value)], dtype=np.float64)
+    else:
+        values = np.array([_number(where, value)], dtype=np.float64)
+    low, allow_inf = AXIS_RANGES[name]
+    for v in values:
+        if math.isnan(v) or not (v > low) or (math.isinf(v) and not allow_inf):
+            upper = "inf]" if allow_inf else "inf)"
+            _fail(where, f"values must be in ({low:g}, {upper}, got {v}")
+    if len(np.unique(values)) != len(values):
+        _fail(where, f"values must be distinct, got {values.tolist()}")
+    return values.astype(np.float64)
+
+
+def _increasing(where: str, value: Any) -> tuple[float, ...]:
+    if not isinstance(value, list) or not value:
+        _fail(where, f"must be a non-empty list of numbers, got {value!r}")
+    values = tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
+    for v in values:
+        if not (math.isfinite(v) and v >= 0.0):
+            _fail(where, f"values must be finite and >= 0, got {v}")
+    if any(b <= a for a, b in zip(values, values[1:])):
+        _fail(where, f"values must be strictly increasing, got {list(values)}")
+    return values
+
+
+def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None) -> Scene:
+    """Validate a scene given as the dict ``tomllib`` reads; ``ValueError`` naming what is wrong."""
+    _check_keys("file", data, SECTIONS)
+    for section in ("scene", "grid"):
+        if section not in data:
+            _fail("file", f"missing section [{section}]")
+    head = data["scene"]
+    _check_keys("[scene]", head, ("name", "description"))
+    name = head.get("name")
+    if not isinstance(name, str) or not _NAME.match(name):
+        _fail("[scene] name", f"is required: letters, digits, '_', '.', '-' only, got {name!r}")
+    description = head.get("description", "")
+    if not isinstance(description, str):
+        _fail("[scene] description", f"must be a string, got {description!r}")
+
+    grid = data["grid"]
+    _check_keys("[grid]", grid, AXES)
+    for axis in REQUIRED_AXES:
+        if axis not in grid:
+            _fail("[grid]", f"missing required axis {axis!r}")
+    axes = {a: _axis(a, grid.get(a, [AXIS_DEFAULTS.get(a)])) for a in AXES}
+
+    solver = data.get("solver", {})
+    _check_keys("[solver]", solver, tuple(f.name for f in fields(Settings)))
+    try:
+        settings = Settings(**solver)
+    except ValueError as error:
+        _fail("[solver]", str(error))
+
+    failure = data.get("failure", {})
+    _check_keys("[failure]", failure, ("tension_loss", "both_modes"))
+    tension_loss = failure.get("tension_loss", "anywhere")
+    if tension_loss not in TENSION_READINGS:
+        _fail("[failure] tension_loss", f"must be one of {sorted(TENSION_READINGS)}, got {tension_loss!r}")
+    both_modes = failure.get("both_modes", False)
+    if not isinstance(both_modes, bool):
+        _fail("[failure] both_modes", f"must be true or false, got {both_modes!r}")
+
+    outputs = data.get("outputs", {"table": True})
+    _check_keys("[outputs]", outputs, ("table", "curves", "profiles"))
+    table = outputs.get("table", False)
+    if not isinstance(table, bool):
+        _fail("[outputs] table", f"must be true or false, got {table!r}")
+    curves = None
+    if "curves" in outputs:
+        spec = outputs["curves"]
+        _check_keys("[outputs] curves", spec, ("points", "beyond"))
+        points = spec.get("points")
+        if isinstance(points, bool) or not isinstance(points, int) or not (2 <= points <= 100_000):
+            _fail("[outputs] curves.points", f"is required, an integer in [2, 100000], got {points!r}")
+        beyond = _number("[outputs] curves.beyond", spec.get("beyond", 0.0))
+        if not (math.isfinite(beyond) and beyond >= 0.0):
+            _fail("[outputs] curves.beyond", f"must be finite and >= 0, got {beyond}")
+        curves = Curves(points=points, beyond=beyond)
+    profiles = None
+    if "profiles" in outputs:
+        spec = outputs["profiles"]
+        _check_keys("[outputs] profiles", spec, ("voltages", "fractions"))
+        if len(spec) != 1:
+            _fail("[outputs] profiles", "give exactly one of voltages or fractions")
+        key = next(iter(spec))
+        values = _increasing(f"[outputs] profiles.{key}", spec[key])
+        profiles = Profiles(**{key: values})
+    if not (table or curves or profiles):
+        _fail("[outputs]", "asks for nothing: set table = true, curves or profiles")
+
+    plot = data.get("plot", {})
+    if not isinstance(plot, dict):
+        _fail("[plot]", f"must be a table, got {plot!r}")
+    return Scene(
+        name=name,
+        description=description,
+        axes=axes,
+        settings=settings,
+        tension_loss=tension_loss,
+        both_modes=both_modes,
+        table=table,
+        curves=curves,
+        profiles=profiles,
+        plot=dict(plot),
+        text=text if text is not None else to_toml(data),
+        path=path,
+    )
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene file (``ValueError`` on a bad scene, ``FileNotFoundError`` if absent)."""
+    path = Path(path)
+    text = path.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"scene file {path}: not valid TOML: {error}") from None
+    return parse_scene(data, text=text, path=path)
+
+
+def as_scene(scene) -> Scene:
+    """A :class:`Scene` from a Scene, a scene dict or a path to a scene file."""
+    if isinstance(scene, Scene):
+        return scene
+    if isinstance(scene, dict):
+        return parse_scene(scene)
+    if isinstance(scene, (str, Path)):
+        return load_scene(scene)
+    raise ValueError(f"scene must be a path, a dict or a Scene, got {type(scene).__name__}")
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        if math.isnan(value):
+            return "nan"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    raise ValueError(f"cannot write {value!r} to TOML")
+
+
+def to_toml(data: dict) -> str:
+    """TOML text of a scene dict (sections of keys with scalar, list or inline-table values)."""
+    lines = []
+    for section, table in data.items():
+        if not isinstance(table, dict):
+            raise ValueError(f"scene section {section!r} must be a table")
+        lines.append(f"[{section}]")
+        lines += [f"{key} = {_toml_value(value)}" for key, value in table.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def find_scene(name_or_path) -> Path:
+    """A scene path: as given if that file exists, else the shipped scene of that name
+    (:mod:`delens.scenes`, package data)."""
+    from delens.scenes import names, scene_path
+
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    try:
+        return scene_path(path.name)
+    except FileNotFoundError:
+        raise FileNotFoundError(
+            f"scene {name_or_path} not found: not a file, and not a shipped scene ({', '.join(names())})"
+        ) from None
