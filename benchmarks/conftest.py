@@ -28,8 +28,8 @@ def record(name: str, seconds: float) -> None:
 
 def richardson_reference(design) -> dict:
     """Richardson extrapolation (order 5) of the fixed-step solver at N = 128/256."""
-    coarse = delens.failure_limit(design, settings=delens.Settings(steps=128, actuator_steps=128))
-    fine = delens.failure_limit(design, settings=delens.Settings(steps=256, actuator_steps=256))
+    coarse = delens.failure_limit(design, settings=delens.Settings(steps=128, actuator_steps=128, rtol=None))
+    fine = delens.failure_limit(design, settings=delens.Settings(steps=256, actuator_steps=256, rtol=None))
     if coarse.status != "converged" or fine.status != "converged":
         pytest.fail(f"no reference for {wp.cell_label(design)}: {fine.status}")
     return {q: getattr(fine, q) + (getattr(fine, q) - getattr(coarse, q)) / 31.0 for q in wp.QUANTITIES}
@@ -54,7 +54,7 @@ def matched_rtol(design, reference) -> float:
 def matched_settings(design, reference) -> delens.Settings:
     """The cheapest fixed-step settings of the ladder whose worst error is <= TARGET on this cell."""
     for n in FIXED_LADDER:
-        settings = delens.Settings(steps=n, actuator_steps=n)
+        settings = delens.Settings(steps=n, actuator_steps=n, rtol=None)
         if worst_error(delens.failure_limit(design, settings=settings), reference) <= TARGET:
             return settings
     pytest.fail(f"the fixed-step solver does not reach {TARGET:.0e} on {wp.cell_label(design)}")

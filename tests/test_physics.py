@@ -12,7 +12,7 @@ from delens._core.rk45 import NO_NODES, work_arrays
 from delens._core.shots import actuator_shot, lens_shot
 
 BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
-FINE = delens.Settings(steps=400, actuator_steps=400)
+FINE = delens.Settings(steps=400, actuator_steps=400, rtol=None)
 
 
 def test_no_liquid_no_voltage_is_the_homogeneous_prestretched_state():

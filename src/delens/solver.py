@@ -8,11 +8,12 @@ prestretched lens radius ``a``; stresses are nominal over ``mu``; fields are ove
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
+from delens import refine
 from delens._core import status as status_codes
 from delens._core.continuation import (
     E_APEX,
@@ -86,6 +87,14 @@ class Settings:
     over the 15 table cells (rho0/a, phi_fail, rho_min/a), and below 1e-6 on the stiff and
     extreme cases too (Gent lock-up at J_lim = 1.05 I: 1.9e-7; B/A = 10: 3.7e-7). The actuator
     error grows like ((B/A - 1)/actuator_steps)^5: for B/A well above 10 raise ``actuator_steps``.
+
+    ``rtol`` is the accuracy target of :func:`failure_limit` and of sweep table rows: the worst
+    relative error of rho0/a, phi_fail and rho_min/a. Each design starts at ``steps`` /
+    ``actuator_steps`` and the mesh is doubled until the error estimate is at most ``rtol``, up
+    to ``max_refinement`` times the starting mesh; beyond that the status is "inaccurate"
+    (:mod:`delens.refine`, ``docs/accuracy_contract.md``). ``rtol=None``: fixed steps, one solve
+    per design (the work-precision study). States (:func:`equilibrium`, curves, profiles) are
+    solved at the starting mesh.
     """
 
     steps: int = 20
@@ -93,6 +102,8 @@ class Settings:
     grading: float = 3.0
     tolerance: float = 1e-12
     max_iterations: int = 30
+    rtol: float | None = 1e-8
+    max_refinement: int = 8
 
     def __post_init__(self) -> None:
         for name in ("steps", "actuator_steps", "max_iterations"):
@@ -109,6 +120,21 @@ class Settings:
             raise ValueError(f"tolerance must be in (0, 1e-3), got {self.tolerance}")
         if not (1 <= self.max_iterations <= 1000):
             raise ValueError(f"max_iterations must be in [1, 1000], got {self.max_iterations}")
+        if self.rtol is not None:
+            if isinstance(self.rtol, bool) or not isinstance(self.rtol, (int, float, np.floating)):
+                raise ValueError(f"rtol must be a number in [1e-12, 1e-2] or None (fixed steps), got {self.rtol!r}")
+            if not (1e-12 <= float(self.rtol) <= 1e-2):
+                raise ValueError(f"rtol must be in [1e-12, 1e-2] or None (fixed steps), got {self.rtol}")
+        if (
+            not isinstance(self.max_refinement, (int, np.integer))
+            or isinstance(self.max_refinement, bool)
+            or self.max_refinement not in (1, 2, 4, 8, 16, 32, 64)
+        ):
+            raise ValueError(f"max_refinement must be a power of 2 in [1, 64], got {self.max_refinement!r}")
+
+    def refined(self, factor: int) -> Settings:
+        """The fixed-step settings at ``factor`` times this starting mesh."""
+        return replace(self, steps=int(self.steps) * factor, actuator_steps=int(self.actuator_steps) * factor, rtol=None)
 
     def kernel_arguments(self):
         return (int(self.steps), int(self.actuator_steps), float(self.grading), float(self.tolerance), int(self.max_iterations))
@@ -174,7 +200,12 @@ class FailureLimit:
     phi; ``radius`` the R/A where it happens. ``lt_voltage``/``eb_voltage`` are each
     condition's voltage where computed (NaN if not reached: then ``continuation_end`` names why
     the voltage ramp stopped, at ``continuation_end_voltage``; "converged" there means it stopped
-    because the failure was found). ``status`` is "converged" or the named reason.
+    because the failure was found). ``status`` is "converged" or the named reason; "inaccurate"
+    when the accuracy target ``Settings.rtol`` was not met by ``max_refinement`` (numbers at the
+    finest mesh, ``estimated_error`` says how far). ``steps``/``actuator_steps`` are the mesh
+    the result was solved at; ``estimated_error`` the estimated worst relative error of
+    rho0/a, phi_fail and rho_min/a (:mod:`delens.refine`); ``error_estimate`` the raw embedded
+    Dormand-Prince estimate of the final solve.
     """
 
     design: Design
@@ -202,6 +233,9 @@ class FailureLimit:
     error_estimate: float
     continuation_end: str
     continuation_end_voltage: float
+    steps: int = 0
+    actuator_steps: int = 0
+    estimated_error: float = math.nan
 
 
 def _settings(settings: Settings | None) -> Settings:
@@ -354,4 +388,36 @@ def failure_limit(
     """
     design = _check_design(design)
     tension_reading_code(tension_loss)
-    return failure_from_vector(design, tension_loss, failure_vector(design, tension_loss, both_modes, settings))
+    settings = _settings(settings)
+    if settings.rtol is None:
+        result = failure_from_vector(design, tension_loss, failure_vector(design, tension_loss, both_modes, settings))
+        estimate = refine.SAFETY * result.error_estimate if result.status == "converged" else math.nan
+        return replace(result, steps=settings.steps, actuator_steps=settings.actuator_steps, estimated_error=estimate)
+    results = {}
+
+    def solve(factor, rows):
+        result = failure_from_vector(
+            design, tension_loss, failure_vector(design, tension_loss, both_modes, settings.refined(factor))
+        )
+        results[factor] = result
+        return refine.LevelResult(
+            converged=np.array([result.status == "converged"]),
+            mode=np.array([result.mode]),
+            quantities=np.array([[result.rho0_over_a, result.voltage, result.rho_min_over_a]]),
+            embedded=np.array([result.error_estimate]),
+        )
+
+    plan = refine.refine(solve, 1, float(settings.rtol), int(settings.max_refinement))
+    factor = int(plan.factor[0])
+    result = results[factor]
+    estimate = float(plan.estimate[0])
+    status = result.status
+    if status == "converged" and not plan.accurate[0]:
+        status = "inaccurate"
+    return replace(
+        result,
+        status=status,
+        steps=settings.steps * factor,
+        actuator_steps=settings.actuator_steps * factor,
+        estimated_error=estimate if math.isfinite(estimate) else math.nan,
+    )

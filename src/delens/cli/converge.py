@@ -109,7 +109,7 @@ def _compare(text: str) -> list:
             lens, actuator = (int(v) for v in item.split("/"))
         except ValueError:
             raise ValueError(f"--compare takes LENS/ACTUATOR step counts like 20/12, got {item!r}") from None
-        settings.append(Settings(steps=lens, actuator_steps=actuator))
+        settings.append(Settings(steps=lens, actuator_steps=actuator, rtol=None))
     return settings
 
 

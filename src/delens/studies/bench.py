@@ -77,8 +77,8 @@ def _worst_error(values: dict, reference: dict) -> float:
 
 def measure_cell(design, target: float, repeats: int) -> dict:
     """Both solvers on one cell at matched error, plus the fixed-step solver at its defaults."""
-    coarse = delens.failure_limit(design, settings=Settings(steps=128, actuator_steps=128))
-    fine = delens.failure_limit(design, settings=Settings(steps=256, actuator_steps=256))
+    coarse = delens.failure_limit(design, settings=Settings(steps=128, actuator_steps=128, rtol=None))
+    fine = delens.failure_limit(design, settings=Settings(steps=256, actuator_steps=256, rtol=None))
     row = dict(cell=wp.cell_label(design), status="ok")
     if coarse.status != "converged" or fine.status != "converged":
         row["status"] = f"reference:{fine.status}"
@@ -91,7 +91,7 @@ def measure_cell(design, target: float, repeats: int) -> dict:
     )
     row["fixed_steps"] = -1
     for n in FIXED_LADDER:
-        settings = Settings(steps=n, actuator_steps=n)
+        settings = Settings(steps=n, actuator_steps=n, rtol=None)
         result = delens.failure_limit(design, settings=settings)
         if result.status == "converged" and _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference) <= target:
             row["fixed_steps"] = n

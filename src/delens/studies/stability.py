@@ -12,7 +12,7 @@ default settings, and every run's named status.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import pandas as pd
 
@@ -84,7 +84,8 @@ def run_stability(
     error table (one row per solver, setting, case and quantity) as in the study.
     ``extra_settings``: further Settings (e.g. proposed defaults) whose error is reported too."""
     cases = stability_cases() if cases is None else list(cases)
-    default_settings = DEFAULT_SETTINGS if default_settings is None else default_settings
+    # The fixed-step defaults (20/32): the column "error at 20/32" is one solve at that mesh.
+    default_settings = replace(DEFAULT_SETTINGS, rtol=None) if default_settings is None else default_settings
     steps = tuple(sorted({int(n) for n in steps}))
     failure_limit(cases[0].design)  # compile before timing
     designs = [c.design for c in cases]
@@ -100,6 +101,7 @@ def run_stability(
                     grading=default_settings.grading,
                     tolerance=default_settings.tolerance,
                     max_iterations=default_settings.max_iterations,
+                    rtol=None,
                 ),
                 cell=cell,
                 tension_loss=tension_loss,

@@ -367,7 +367,7 @@ def fixed_step_ladder(
     for cell, design in enumerate(designs):
         slow = False
         for n in steps:
-            settings = Settings(steps=int(n), actuator_steps=int(n), grading=grading)
+            settings = Settings(steps=int(n), actuator_steps=int(n), grading=grading, rtol=None)
             if slow:
                 rows.append(
                     _row(
@@ -851,7 +851,7 @@ def choose_defaults(
     for tolerance in tolerances:
         for lens in lens_candidates:
             for actuator in actuator_candidates:
-                settings = Settings(steps=lens, actuator_steps=actuator, tolerance=tolerance)
+                settings = Settings(steps=lens, actuator_steps=actuator, tolerance=tolerance, rtol=None)
                 worst, times, rhs, statuses, where = 0.0, [], 0, set(), ""
                 for cell, design in enumerate(designs):
                     row = run_fixed_step(design, settings, cell=cell, tension_loss=tension_loss, repeats=repeats)
@@ -1071,7 +1071,7 @@ def run_study(
     ]
     uniform = steps if uniform_steps is None else tuple(uniform_steps)
     if uniform:
-        failure_limit(designs[0], settings=Settings(grading=1.0))
+        failure_limit(designs[0], settings=Settings(grading=1.0, rtol=None))
         parts.append(
             fixed_step_ladder(
                 designs,

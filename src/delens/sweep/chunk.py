@@ -9,7 +9,7 @@ from collections import Counter
 import numpy as np
 
 from delens._core import status as status_codes
-from delens._core.batch import curve_batch, failure_batch, failure_batch_parallel, profile_batch
+from delens._core.batch import curve_batch, profile_batch
 from delens._core.continuation import (
     E_APEX,
     E_EDGE,
@@ -35,11 +35,11 @@ from delens._core.continuation import (
     F_STATUS,
     F_STEPS,
     F_VOLTAGE,
-    FAILURE_FIELDS,
 )
 from delens._core.newton import SCAN_FRAME_HOOP, SCAN_MAX_FIELD, SCAN_MIN_HOOP, TENSION_OUTER_EDGE
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
 from delens.design import Design
+from delens.refine import failure_batch_to_target
 from delens.solver import MODE_NAMES, design_vector, tension_reading_code
 from delens.sweep.scene import AXES, Scene
 from delens.sweep.schema import MODE_VALUES, STATUS_NAMES, _counter, _dictionary, _parameter_columns, _status_names, _table
@@ -100,10 +100,14 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
 
     failure = None
     if scene.needs_failure:
-        failure = np.empty((n, FAILURE_FIELDS))
-        kernel = failure_batch_parallel if parallel else failure_batch
-        kernel(designs, valid, tension_reading, scene.both_modes, *settings, failure)
+        # Refined per design to the scene's accuracy target (delens.refine; rtol = None: fixed).
+        failure, factor, estimated_error, accurate = failure_batch_to_target(
+            designs, valid, tension_reading, scene.both_modes, scene.settings, parallel
+        )
         failure_status = _status_names(failure[:, F_STATUS])
+        if scene.settings.rtol is not None:
+            failure_status = ["inaccurate" if s == "converged" and not ok else s for s, ok in zip(failure_status, accurate)]
+        solved = failure[:, F_STATUS] == status_codes.CONVERGED
         counts.update(failure_status)
         failure_mode = [MODE_NAMES[int(m)] for m in failure[:, F_MODE]]
         phi_fail = failure[:, F_VOLTAGE]
@@ -129,6 +133,9 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             eb_voltage=failure[:, F_EB_VOLTAGE],
             eb_radius=failure[:, F_EB_RADIUS],
             error_estimate=failure[:, F_ERROR_ESTIMATE],
+            estimated_error=np.where(solved & np.isfinite(estimated_error), estimated_error, np.nan),
+            steps=np.where(valid, scene.settings.steps * factor, 0).astype(np.int32),
+            actuator_steps=np.where(valid, scene.settings.actuator_steps * factor, 0).astype(np.int32),
             newton_iterations=_counter(failure[:, F_ITERATIONS]),
             lens_shots=_counter(failure[:, F_LENS_SHOTS]),
             actuator_shots=_counter(failure[:, F_ACTUATOR_SHOTS]),

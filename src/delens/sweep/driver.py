@@ -98,13 +98,14 @@ class SweepReport:
     notes: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
-        failures = {k: v for k, v in sorted(self.status_counts.items()) if k != "converged"}
+        failures = {k: v for k, v in sorted(self.status_counts.items()) if k not in ("converged", "inaccurate")}
         failed = ", ".join(f"{k} {v}" for k, v in failures.items()) or "none"
         rate = self.computed / self.wall_time if self.wall_time > 0 else math.nan
         resumed = f", {self.resumed} resumed" if self.resumed else ""
         return (
             f"{self.scene}: {self.designs} points ({self.computed} computed{resumed}), "
-            f"converged {self.status_counts.get('converged', 0)}, failures: {failed}; "
+            f"converged {self.status_counts.get('converged', 0)}, "
+            f"inaccurate {self.status_counts.get('inaccurate', 0)} (accuracy target not met), failures: {failed}; "
             f"wall time {self.wall_time:.2f} s ({rate:.1f} points/s, {self.workers} worker(s), {self.mechanism})"
         )
 

@@ -76,7 +76,22 @@ _TABLE = [
         "voltage where electrical breakdown is met; NaN if not met before the search stopped (with both_modes = false: at the first failure)",
     ),
     ("eb_radius", pa.float64(), "R/A of eb_voltage; NaN as eb_voltage"),
-    ("error_estimate", pa.float64(), f"summed local RK error estimate of the final solve at the failure state; {_NOT_CONVERGED}"),
+    (
+        "error_estimate",
+        pa.float64(),
+        f"summed local RK error estimate of the final solve at the failure state (raw, embedded); {_NOT_CONVERGED}",
+    ),
+    (
+        "estimated_error",
+        pa.float64(),
+        "estimated worst relative error of rho0_over_a, voltage and rho_min_over_a (delens.refine: calibrated embedded estimate, or the difference to the next coarser mesh); NaN unless status is converged or inaccurate",
+    ),
+    (
+        "steps",
+        pa.int32(),
+        "RK45 steps on the lens of the mesh the row was solved at (the starting mesh times the refinement factor; 0 for bad_input)",
+    ),
+    ("actuator_steps", pa.int32(), "RK45 steps on the actuator of the mesh the row was solved at (0 for bad_input)"),
     ("newton_iterations", pa.int32(), "Newton iterations over the whole search (0 where not reached)"),
     ("lens_shots", pa.int32(), "lens shots over the whole search"),
     ("actuator_shots", pa.int32(), "actuator shots over the whole search"),

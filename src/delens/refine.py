@@ -1,0 +1,163 @@
+"""Per-design mesh refinement to an accuracy target (the accuracy contract, issue 10).
+
+The fixed-step solver stays fixed-step within a solve; the mesh is chosen per design. A design
+is first solved at the starting mesh (``Settings.steps``, ``Settings.actuator_steps``: the cheap
+defaults). It is accepted when its error estimate is at most the target ``rtol``; otherwise the
+mesh is doubled (lens and actuator steps together) and the design solved again, up to
+``max_refinement`` times the starting mesh. What cannot be brought below the target there is
+reported as ``status = "inaccurate"`` with its estimate (numbers kept, at the finest mesh).
+
+The estimate of a level, for the reported quantities rho0/a, phi_fail and rho_min/a
+(worst relative error of the three):
+
+- ``SAFETY`` times the embedded Dormand-Prince estimate of the final solve (the screen: free);
+- where the level below was solved too, converged, with the same failure mode: the smaller of
+  the screen and the difference between the two levels (Richardson). The difference bounds the
+  finer level's error as long as the error at least halves when the mesh doubles (the observed
+  order is 4-5), so only the finer level's numbers are reported.
+
+A level that fails (no convergence, a shot that hit the Gent limit, ...) is retried at twice
+the mesh once; if that fails too, the finer level's status is the design's. The calibration of
+``SAFETY`` and the validation of both estimates against references (the scipy baseline at
+rtol 1e-12, and 16x finer delens solves) are in :mod:`delens.studies.accuracy` and
+``docs/accuracy_contract.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Factor on the embedded estimate (summed local errors of the final solve) that makes it an
+#: upper bound of the reported quantities' relative error over the census (calibrated in
+#: :mod:`delens.studies.accuracy`, see ``docs/accuracy_contract.md``).
+SAFETY = 10.0
+
+
+@dataclass(frozen=True)
+class LevelResult:
+    """What the refinement needs from the solves of one mesh level (arrays over designs):
+    ``converged`` (bool), ``mode`` (int), ``quantities`` ((n, 3): rho0, phi_fail, rho_min in any
+    fixed scale) and ``embedded`` (the embedded error estimate; NaN where not converged)."""
+
+    converged: np.ndarray
+    mode: np.ndarray
+    quantities: np.ndarray
+    embedded: np.ndarray
+
+
+def relative_difference(coarse: np.ndarray, fine: np.ndarray) -> np.ndarray:
+    """Worst relative difference over the columns, row by row (0 where both are 0)."""
+    scale = np.abs(fine)
+    diff = np.abs(coarse - fine)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(diff == 0.0, 0.0, diff / scale)
+    return np.max(rel, axis=1)
+
+
+def estimate(level: LevelResult, previous: LevelResult | None, safety: float = SAFETY) -> np.ndarray:
+    """The error estimate of each design at ``level`` (inf where it did not converge)."""
+    screen = np.where(level.converged, safety * level.embedded, math.inf)
+    screen = np.where(np.isfinite(screen), screen, math.inf)
+    if previous is None:
+        return screen
+    pair = level.converged & previous.converged & (level.mode == previous.mode)
+    difference = np.where(pair, relative_difference(previous.quantities, level.quantities), math.inf)
+    difference = np.where(np.isfinite(difference), difference, math.inf)
+    return np.minimum(screen, difference)
+
+
+@dataclass
+class Plan:
+    """The outcome of :func:`refine` per design: the mesh factor it stopped at, its estimate,
+    whether it met the target, and the factors that were solved (for the cost)."""
+
+    factor: np.ndarray
+    estimate: np.ndarray
+    accurate: np.ndarray
+    solved_levels: np.ndarray  # number of levels solved per design
+
+
+def refine(solve, n: int, rtol: float, max_refinement: int, safety: float = SAFETY) -> Plan:
+    """Drive the refinement: ``solve(factor, rows)`` solves the designs ``rows`` (an index
+    array) at ``factor`` times the starting mesh, keeps the full outputs itself and returns a
+    :class:`LevelResult` for those rows. Returns the :class:`Plan`; the caller then takes each
+    design's output at ``plan.factor``."""
+    factor = np.ones(n, dtype=np.int64)
+    best = np.full(n, math.inf)
+    accurate = np.zeros(n, dtype=np.bool_)
+    solved = np.zeros(n, dtype=np.int64)
+    rows = np.arange(n)
+    level = solve(1, rows)
+    solved[rows] += 1
+    est = estimate(level, None, safety)
+    best[rows] = est
+    accurate[rows] = est <= rtol
+    failed_before = ~level.converged
+    previous = level
+    current = 1
+    pending = ~accurate
+    while current * 2 <= max_refinement and np.any(pending[rows]):
+        keep = pending[rows]
+        # A design that failed at two successive levels stops (the failure is not the mesh's).
+        rows, previous, failed_before = rows[keep], _take(previous, keep), failed_before[keep]
+        current *= 2
+        level = solve(current, rows)
+        solved[rows] += 1
+        est = estimate(level, previous, safety)
+        factor[rows] = current
+        best[rows] = est
+        accurate[rows] = est <= rtol
+        stop = (~level.converged) & failed_before
+        pending[rows] = ~accurate[rows] & ~stop
+        failed_before = ~level.converged
+        previous = level
+    return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved)
+
+
+def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
+    return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep])
+
+
+def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bool, settings, parallel: bool = False):
+    """The failure kernel over a batch of design vectors, refined per design to ``settings.rtol``.
+
+    Returns ``(out, factor, estimate, accurate)``: the kernel outputs (rows at the mesh each
+    design stopped at), the mesh factor over the starting mesh, the estimated relative error
+    and whether it met the target. ``settings.rtol = None`` solves once at the starting mesh
+    (``estimate`` is then the calibrated screen). Rows with ``valid`` false get ``bad_input``.
+    """
+    from delens._core.batch import failure_batch, failure_batch_parallel
+    from delens._core.continuation import F_ERROR_ESTIMATE, F_MODE, F_REST_RHO, F_RHO, F_STATUS, F_VOLTAGE, FAILURE_FIELDS
+
+    kernel = failure_batch_parallel if parallel else failure_batch
+    n = designs.shape[0]
+    out = np.empty((n, FAILURE_FIELDS))
+
+    def level_of(rows_out):
+        return LevelResult(
+            converged=rows_out[:, F_STATUS] == 0,
+            mode=rows_out[:, F_MODE].copy(),
+            quantities=rows_out[:, [F_REST_RHO, F_VOLTAGE, F_RHO]].copy(),
+            embedded=rows_out[:, F_ERROR_ESTIMATE].copy(),
+        )
+
+    if settings.rtol is None:
+        kernel(designs, valid, tension_reading, both_modes, *settings.kernel_arguments(), out)
+        level = level_of(out)
+        est = estimate(level, None)
+        return out, np.ones(n, dtype=np.int64), est, np.zeros(n, dtype=np.bool_)
+
+    def solve(factor, rows):
+        part = np.empty((len(rows), FAILURE_FIELDS))
+        arguments = settings.refined(factor).kernel_arguments()
+        kernel(
+            np.ascontiguousarray(designs[rows]), np.ascontiguousarray(valid[rows]), tension_reading, both_modes, *arguments, part
+        )
+        out[rows] = part
+        return level_of(part)
+
+    plan = refine(solve, n, float(settings.rtol), int(settings.max_refinement))
+    return out, plan.factor, plan.estimate, plan.accurate

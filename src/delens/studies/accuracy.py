@@ -1,0 +1,320 @@
+"""The accuracy contract measured: error estimates against references over a wide domain.
+
+A census of random designs over the wide domain of issue 10 (b/B 1.1-8, v/a^3 0.002-5,
+B/A 1.05-20, J_lim 30..inf) is solved by the fixed-step solver on a ladder of meshes
+``(20 m lens, 32 m actuator steps)`` for ``m = 1, 2, 4, 8, 16`` and, on a subset, by the scipy
+baseline at rtol 1e-12. For each design and level the table holds the three reported
+quantities (rho0/a, phi_fail, rho_min/a), the status, the embedded error estimate and the work
+(lens and actuator shots), so that any error estimator can be checked against the true error
+(:func:`estimator_ratios`) and any refinement rule costed (:func:`replay`).
+
+The true error of a level is taken against the finest level that converged with the same
+mode (16x), whose own error is bounded by its difference to the 8x level; where the scipy
+baseline solved the design it is the reference instead (the two are compared too).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pandas as pd
+
+from delens.design import Design, prestretch_invariant
+from delens.solver import Settings, failure_limit
+
+#: The wide domain of issue 10.
+PRESTRETCH_RANGE = (1.1, 8.0)
+VOLUME_RANGE = (0.002, 5.0)
+SIZE_RANGE = (1.05, 20.0)
+JLIMS = (30.0, 60.0, 120.0, 300.0, 1000.0, math.inf)
+#: Mesh multipliers of the ladder over the default (20 lens, 32 actuator steps).
+LEVELS = (1, 2, 4, 8, 16)
+BASE_STEPS = (20, 32)
+QUANTITIES = ("rho0_over_a", "voltage", "rho_min_over_a")
+
+
+def census_designs(count: int, seed: int = 2013) -> pd.DataFrame:
+    """``count`` random designs over the wide domain: b/B uniform, v/a^3 and B/A log-uniform,
+    J_lim drawn from :data:`JLIMS` among the values above the Gent invariant of the prestretch
+    (J_lim = 30 is possible only below b/B = 4.06)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(count):
+        prestretch = float(rng.uniform(*PRESTRETCH_RANGE))
+        volume = float(math.exp(rng.uniform(math.log(VOLUME_RANGE[0]), math.log(VOLUME_RANGE[1]))))
+        size = float(math.exp(rng.uniform(math.log(SIZE_RANGE[0]), math.log(SIZE_RANGE[1]))))
+        allowed = [j for j in JLIMS if j > prestretch_invariant(prestretch)]
+        jlim = float(allowed[int(rng.integers(len(allowed)))])
+        rows.append(dict(design_id=i, prestretch=prestretch, volume=volume, size=size, jlim=jlim))
+    return pd.DataFrame(rows)
+
+
+def _design(row) -> Design:
+    return Design(prestretch=row.prestretch, volume=row.volume, size=row.size, jlim=row.jlim)
+
+
+def solve_level(row, level: int, tension_loss: str = "anywhere") -> dict:
+    """One fixed-step failure solve at ``level`` times the default mesh."""
+    settings = Settings(steps=BASE_STEPS[0] * level, actuator_steps=BASE_STEPS[1] * level, rtol=None)
+    began = time.perf_counter()
+    result = failure_limit(_design(row), tension_loss=tension_loss, settings=settings)
+    return dict(
+        design_id=int(row.design_id),
+        level=int(level),
+        steps=settings.steps,
+        actuator_steps=settings.actuator_steps,
+        status=result.status,
+        mode=result.mode,
+        rho0_over_a=result.rho0_over_a,
+        voltage=result.voltage,
+        rho_min_over_a=result.rho_min_over_a,
+        error_estimate=result.error_estimate,
+        lens_shots=result.lens_shots,
+        actuator_shots=result.actuator_shots,
+        newton_iterations=result.newton_iterations,
+        seconds=time.perf_counter() - began,
+    )
+
+
+def fixed_step_census(designs: pd.DataFrame, levels=LEVELS, *, workers: int = 2, progress=None) -> pd.DataFrame:
+    """Every design at every level (threads: the kernels release the GIL)."""
+    tasks = [(row, level) for row in designs.itertuples(index=False) for level in levels]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        rows = []
+        for k, out in enumerate(pool.map(lambda t: solve_level(*t), tasks)):
+            rows.append(out)
+            if progress and k % 500 == 0:
+                progress(k, len(tasks))
+    return pd.DataFrame(rows)
+
+
+def _baseline_one(args):
+    row, rtol, tension_loss = args
+    from delens.reference import scipy_baseline
+
+    began = time.perf_counter()
+    try:
+        result = scipy_baseline.failure_limit(_design(row), tension_loss=tension_loss, rtol=rtol)
+        out = dict(
+            status=result.status,
+            mode=result.mode or "none",
+            rho0_over_a=result.rho0_over_a,
+            voltage=result.voltage,
+            rho_min_over_a=result.rho_min_over_a,
+            detail=result.detail,
+        )
+    except Exception as exc:  # the baseline is a reference: record its failure, do not stop
+        out = dict(status="error", mode="none", rho0_over_a=math.nan, voltage=math.nan, rho_min_over_a=math.nan, detail=repr(exc))
+    out.update(design_id=int(row.design_id), seconds=time.perf_counter() - began)
+    return out
+
+
+def baseline_census(designs: pd.DataFrame, *, rtol: float = 1e-12, timeout: float = 120.0) -> pd.DataFrame:
+    """The scipy baseline on each design, each run in a worker process stopped after ``timeout``
+    wall seconds (status ``"timeout"``)."""
+    import multiprocessing
+    from types import SimpleNamespace
+
+    context = multiprocessing.get_context("spawn")
+    rows = []
+    pool = context.Pool(1)
+    try:
+        for record in designs.to_dict("records"):
+            row = SimpleNamespace(**record)
+            job = pool.apply_async(_baseline_one, ((row, rtol, "anywhere"),))
+            try:
+                rows.append(job.get(timeout))
+            except multiprocessing.TimeoutError:
+                rows.append(
+                    dict(
+                        design_id=int(row.design_id),
+                        status="timeout",
+                        mode="none",
+                        rho0_over_a=math.nan,
+                        voltage=math.nan,
+                        rho_min_over_a=math.nan,
+                        detail=f"stopped after {timeout:g} s",
+                        seconds=timeout,
+                    )
+                )
+                pool.terminate()
+                pool.join()
+                pool = context.Pool(1)
+    finally:
+        pool.terminate()
+        pool.join()
+    return pd.DataFrame(rows)
+
+
+def relative_error(a, b):
+    """Worst relative difference over :data:`QUANTITIES` of two frames aligned row by row."""
+    errors = [np.abs(np.asarray(a[q], float) - np.asarray(b[q], float)) / np.abs(np.asarray(b[q], float)) for q in QUANTITIES]
+    return np.fmax.reduce(errors) if errors else None
+
+
+def with_errors(fixed: pd.DataFrame, baseline: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Add to each fixed-step row its true error ``error`` against the reference, the reference's
+    own bound ``reference_bound`` and the Richardson difference ``difference`` to the next level.
+
+    Reference: the scipy baseline where it converged with the same mode, else the finest level
+    (16x) if it converged with the same mode as the row (``reference`` names which).
+    """
+    wide = fixed.pivot(index="design_id", columns="level")
+    finest = max(fixed.level.unique())
+    second = sorted(fixed.level.unique())[-2]
+    out = fixed.copy()
+    ref = pd.DataFrame(index=wide.index)
+    for q in QUANTITIES:
+        ref[q] = wide[q][finest]
+    ref["mode"] = wide["mode"][finest]
+    ref["ok"] = wide["status"][finest] == "converged"
+    ref["bound"] = relative_error(
+        pd.DataFrame({q: wide[q][second] for q in QUANTITIES}), pd.DataFrame({q: wide[q][finest] for q in QUANTITIES})
+    )
+    ref["bound"] = np.where(wide["status"][second] == "converged", ref["bound"], np.nan)
+    ref["source"] = np.where(ref["ok"], f"delens_{finest}x", "none")
+    if baseline is not None and len(baseline):
+        b = baseline.set_index("design_id")
+        good = b.status == "converged"
+        for design_id in b.index[good]:
+            for q in QUANTITIES:
+                ref.loc[design_id, q] = b.loc[design_id, q]
+            ref.loc[design_id, "mode"] = b.loc[design_id, "mode"]
+            ref.loc[design_id, "ok"] = True
+            ref.loc[design_id, "source"] = "scipy_1e-12"
+    r = ref.loc[out.design_id]
+    err = relative_error(out, r.reset_index(drop=True))
+    same_mode = (out["mode"].to_numpy() == r["mode"].to_numpy()) & r["ok"].to_numpy()
+    out["error"] = np.where(same_mode, err, np.inf)
+    out.loc[~r["ok"].to_numpy(), "error"] = np.nan
+    out["reference"] = r["source"].to_numpy()
+    out["reference_bound"] = r["bound"].to_numpy()
+    # Richardson difference between this level and the next finer one.
+    nxt = fixed.copy()
+    nxt["level"] = nxt["level"] // 2
+    merged = out.merge(
+        nxt[["design_id", "level", "status", "mode", *QUANTITIES]], on=["design_id", "level"], how="left", suffixes=("", "_fine")
+    )
+    fine = merged[[f"{q}_fine" for q in QUANTITIES]].rename(columns=lambda c: c[:-5])
+    diff = relative_error(merged, fine.reset_index(drop=True))
+    both = (merged["status"] == "converged") & (merged["status_fine"] == "converged") & (merged["mode"] == merged["mode_fine"])
+    out["difference"] = np.where(both.to_numpy(), diff, np.nan)
+    out["fine_status"] = merged["status_fine"].to_numpy()
+    return out
+
+
+def cost(rows: pd.DataFrame) -> np.ndarray:
+    """Work of a solve in right-hand-side-evaluation units: lens shots x lens steps plus
+    actuator shots x actuator steps (each step is 6 evaluations for both)."""
+    return rows.lens_shots.to_numpy() * rows.steps.to_numpy() + rows.actuator_shots.to_numpy() * rows.actuator_steps.to_numpy()
+
+
+def replay(table: pd.DataFrame, *, target: float = 1e-8, safety: float = 10.0, max_level: int = 8) -> pd.DataFrame:
+    """Replay the refinement rule of :mod:`delens.refine` on a census table (rows of
+    :func:`with_errors`): per design the level it stops at, its status, estimate, true error
+    and the work it cost (in the units of :func:`cost`, and relative to the default mesh).
+
+    The rule: accept a converged level if ``safety * embedded estimate <= target``, or if it and
+    the level below it converged with the same mode and differ by at most ``target``; otherwise
+    double the mesh, up to ``max_level``. A design whose first level fails is retried once at
+    twice the mesh and stops if that fails too. What is not accepted at ``max_level`` is
+    "inaccurate" (if the finest level converged) or the finest level's status.
+    """
+    table = table.assign(work=cost(table))
+    by = {k: g.set_index("level") for k, g in table.groupby("design_id")}
+    out = []
+    for design_id, g in by.items():
+        level, previous, spent = 1, None, 0.0
+        base_work = g.loc[1, "work"]
+        while True:
+            row = g.loc[level]
+            spent += row.work
+            estimate = math.inf
+            if row.status == "converged":
+                estimate = safety * row.error_estimate
+                if previous is not None and previous.status == "converged" and previous["mode"] == row["mode"]:
+                    estimate = min(estimate, previous.difference)
+            if estimate <= target:
+                status = "converged"
+                break
+            failed_twice = row.status != "converged" and previous is not None and previous.status != "converged"
+            if level >= max_level or failed_twice or (level * 2 not in g.index):
+                status = "inaccurate" if row.status == "converged" else row.status
+                break
+            previous, level = row, level * 2
+        out.append(
+            dict(
+                design_id=design_id,
+                level=level,
+                status=status,
+                mode=row["mode"],
+                estimate=estimate,
+                error=row.error,
+                reference=row.reference,
+                default_status=g.loc[1, "status"],
+                work=spent,
+                relative_work=spent / base_work if base_work > 0 else math.nan,
+            )
+        )
+    return pd.DataFrame(out)
+
+
+def summary(replayed: pd.DataFrame, target: float) -> str:
+    """Counts, refinement fraction, cost and the worst converged error of a replay."""
+    lines = []
+    n = len(replayed)
+    lines.append(f"designs: {n}; statuses: {dict(replayed.status.value_counts())}")
+    refined = replayed.level > 1
+    lines.append(
+        f"refined beyond the default mesh: {int(refined.sum())} ({100 * refined.mean():.1f} %); "
+        f"total work {replayed.work.sum() / replayed.work.sum() * 0 + replayed.relative_work.mean():.3f}x the default on average"
+    )
+    conv = replayed[replayed.status == "converged"]
+    known = conv[np.isfinite(conv.error)]
+    if len(known):
+        worst = known.loc[known.error.idxmax()]
+        lines.append(
+            f"converged with a reference: {len(known)} of {len(conv)}; worst error {worst.error:.2e} "
+            f"({worst.error / target:.2f} x target) at design {int(worst.design_id)} level {int(worst.level)}; "
+            f"above target: {int((known.error > target).sum())}"
+        )
+    return "\n".join(lines)
+
+
+def run_census(
+    count: int = 2000, seed: int = 2013, out_dir: str = "results/accuracy_census", chunk: int = 100, order=None
+) -> None:
+    """The fixed-step census in chunks of ``chunk`` designs, one Parquet file per chunk
+    (``out_dir/part-<first id>.parquet``; finished chunks are skipped when rerun)."""
+    from pathlib import Path
+
+    designs = census_designs(count, seed)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    starts = list(range(0, count, chunk)) if order is None else list(order)
+    for start in starts:
+        path = Path(out_dir) / f"part-{start:05d}.parquet"
+        if path.exists():
+            continue
+        began = time.perf_counter()
+        part = fixed_step_census(designs.iloc[start : start + chunk]).merge(designs, on="design_id")
+        part.to_parquet(path.with_suffix(".tmp"))
+        path.with_suffix(".tmp").rename(path)
+        print(
+            f"designs {start}-{start + chunk - 1}: {time.perf_counter() - began:.0f} s, load {os.getloadavg()[0]:.2f}", flush=True
+        )
+
+
+def read_census(out_dir: str = "results/accuracy_census") -> pd.DataFrame:
+    from pathlib import Path
+
+    return pd.concat([pd.read_parquet(p) for p in sorted(Path(out_dir).glob("part-*.parquet"))], ignore_index=True)
+
+
+if __name__ == "__main__":
+    import sys
+
+    run_census(order=[int(a) for a in sys.argv[1:]] or None)

@@ -1,0 +1,153 @@
+"""The accuracy contract (issue 10): refinement to ``Settings.rtol`` and what "converged" means.
+
+A design reported "converged" at the target must agree with an independent finer solution
+within the target; one that cannot get there says so ("inaccurate" or a named failure).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import delens
+from delens import refine
+from delens.design import Design
+
+
+def relative_error(result, reference) -> float:
+    pairs = [
+        (result.rho0_over_a, reference.rho0_over_a),
+        (result.voltage, reference.voltage),
+        (result.rho_min_over_a, reference.rho_min_over_a),
+    ]
+    return max(abs(a - b) / abs(b) for a, b in pairs)
+
+
+# ----------------------------------------------------------------------------- settings
+@pytest.mark.parametrize("rtol", [0.0, -1e-8, 1e-13, 0.5, "1e-8", True, math.nan])
+def test_bad_rtol_is_a_clear_error(rtol):
+    with pytest.raises(ValueError, match="rtol"):
+        delens.Settings(rtol=rtol)
+
+
+@pytest.mark.parametrize("cap", [0, 3, 128, 2.0, True])
+def test_bad_max_refinement_is_a_clear_error(cap):
+    with pytest.raises(ValueError, match="max_refinement"):
+        delens.Settings(max_refinement=cap)
+
+
+def test_refined_settings_are_fixed_step_multiples():
+    s = delens.Settings(steps=24, actuator_steps=40)
+    fine = s.refined(4)
+    assert (fine.steps, fine.actuator_steps, fine.rtol) == (96, 160, None)
+    assert fine.grading == s.grading and fine.tolerance == s.tolerance
+
+
+# ------------------------------------------------------------------ the refinement rule
+def _fake_solver(errors_by_factor, embedded_by_factor, converged_by_factor=None):
+    """A synthetic solve: quantity = 1 + error(factor), so level differences are known."""
+    calls = []
+
+    def solve(factor, rows):
+        calls.append((factor, list(rows)))
+        n = len(rows)
+        err = np.array([errors_by_factor[r][factor] for r in rows])
+        conv = np.ones(n, dtype=bool) if converged_by_factor is None else np.array([converged_by_factor[r][factor] for r in rows])
+        return refine.LevelResult(
+            converged=conv,
+            mode=np.zeros(n),
+            quantities=np.column_stack([1.0 + err, 0.5 * (1.0 + err), 2.0 + 0 * err]),
+            embedded=np.array([embedded_by_factor[r][factor] for r in rows]),
+        )
+
+    return solve, calls
+
+
+def test_screen_accepts_without_a_second_solve():
+    solve, calls = _fake_solver([{1: 1e-10}], [{1: 1e-10}])
+    plan = refine.refine(solve, 1, 1e-8, 8, safety=10.0)
+    assert plan.factor[0] == 1 and plan.accurate[0] and calls == [(1, [0])]
+    assert plan.estimate[0] == pytest.approx(1e-9)
+
+
+def test_refines_until_the_level_difference_meets_the_target():
+    # error 2e-6 at 1x falling 32x per doubling; the screen never accepts (embedded large).
+    errors = {f: 2e-6 / 32 ** math.log2(f) for f in (1, 2, 4, 8)}
+    solve, calls = _fake_solver([errors], [{f: 1.0 for f in errors}])
+    plan = refine.refine(solve, 1, 1e-8, 8, safety=10.0)
+    # |q1-q2| ~ 1.9e-6, |q2-q4| ~ 6.1e-8, |q4-q8| ~ 1.9e-9 <= 1e-8: accepted at 8x.
+    assert plan.factor[0] == 8 and plan.accurate[0]
+    assert plan.estimate[0] == pytest.approx(abs(errors[4] - errors[8]) / (1 + errors[8]), rel=1e-6)
+    assert [c[0] for c in calls] == [1, 2, 4, 8]
+
+
+def test_cap_reached_is_not_accurate_and_keeps_its_estimate():
+    errors = {f: 1e-3 / 2 ** math.log2(f) for f in (1, 2, 4)}
+    solve, _ = _fake_solver([errors], [{f: 1.0 for f in errors}])
+    plan = refine.refine(solve, 1, 1e-8, 4, safety=10.0)
+    assert plan.factor[0] == 4 and not plan.accurate[0]
+    assert plan.estimate[0] > 1e-8
+
+
+def test_two_successive_failures_stop_the_ladder():
+    errors = {f: 0.0 for f in (1, 2, 4, 8)}
+    conv = {1: False, 2: False, 4: True, 8: True}
+    solve, calls = _fake_solver([errors], [{f: math.nan for f in errors}], [conv])
+    plan = refine.refine(solve, 1, 1e-8, 8, safety=10.0)
+    assert not plan.accurate[0] and plan.factor[0] == 2 and [c[0] for c in calls] == [1, 2]
+
+
+def test_only_pending_designs_are_solved_again():
+    errors = [{1: 0.0, 2: 0.0}, {1: 1e-5, 2: 1e-10}]
+    embedded = [{1: 1e-12, 2: 1e-12}, {1: 1.0, 2: 1e-12}]
+    solve, calls = _fake_solver(errors, embedded)
+    plan = refine.refine(solve, 2, 1e-8, 8, safety=10.0)
+    assert calls == [(1, [0, 1]), (2, [1])]
+    assert list(plan.factor) == [1, 2] and plan.accurate.all()
+
+
+# --------------------------------------------------------------- the contract, end to end
+HARD = [
+    Design(prestretch=2.03, volume=2.87, size=4.68, jlim=30.0),  # issue 10: 5.5e-3 off at the defaults
+    Design(prestretch=2.238, volume=2.460, size=3.164, jlim=60.0),  # issue 10: false LT at the defaults
+    Design(prestretch=7.947, volume=3.389, size=5.605, jlim=1000.0),  # issue 10: false EB at the defaults
+    Design(prestretch=4.0, volume=0.16, size=20.0),  # long actuator
+    Design(prestretch=3.0, volume=1.5, size=8.0, jlim=30.0),  # deep cap, lock-up, long actuator
+    Design(prestretch=4.0, volume=0.16, size=2.76, jlim=30.45),  # Gent lock-up, J_lim = 1.05 I
+]
+
+
+@pytest.mark.parametrize("design", HARD, ids=lambda d: f"bB{d.prestretch}-v{d.volume}-BA{d.size}-J{d.jlim}")
+def test_converged_at_the_target_is_within_it_of_a_4x_finer_solve(design):
+    result = delens.failure_limit(design)
+    assert result.status in delens._core.status.ALL_NAMES
+    if result.status not in ("converged", "inaccurate"):
+        assert math.isnan(result.estimated_error) or result.estimated_error > 0.0
+        return
+    assert result.steps >= 20 and result.actuator_steps >= 32
+    fine = delens.failure_limit(
+        design, settings=delens.Settings(steps=4 * result.steps, actuator_steps=4 * result.actuator_steps, rtol=None)
+    )
+    if result.status == "converged":
+        assert fine.status == "converged" and fine.mode == result.mode
+        assert result.estimated_error <= 1e-8
+        assert relative_error(result, fine) <= 1e-8, (result, fine)
+    else:
+        assert result.estimated_error > 1e-8
+
+
+def test_fixed_steps_stay_available_and_unrefined():
+    design = Design(prestretch=4.0, volume=0.16, size=20.0)
+    fixed = delens.failure_limit(design, settings=delens.Settings(rtol=None))
+    assert (fixed.steps, fixed.actuator_steps) == (20, 32)
+    assert fixed.status == "converged"
+
+
+def test_the_base_cell_is_not_refined():
+    result = delens.failure_limit(Design(prestretch=4.0, volume=0.16, size=2.76))
+    fixed = delens.failure_limit(Design(prestretch=4.0, volume=0.16, size=2.76), settings=delens.Settings(rtol=None))
+    assert result.status == "converged" and (result.steps, result.actuator_steps) == (20, 32)
+    assert result.voltage == fixed.voltage and result.rho_min_over_a == fixed.rho_min_over_a
+    assert result.lens_shots == fixed.lens_shots
