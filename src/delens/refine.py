@@ -31,9 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 
 #: Factor on the embedded estimate (summed local errors of the final solve) that makes it an
-#: upper bound of the reported quantities' relative error over the census (calibrated in
-#: :mod:`delens.studies.accuracy`, see ``docs/accuracy_contract.md``).
-SAFETY = 10.0
+#: upper bound of the reported quantities' relative error where it is used as the screen
+#: (calibrated on the census of :mod:`delens.studies.accuracy`, see ``docs/accuracy_contract.md``:
+#: the embedded estimate over-estimates the error 40x in the median, but by as little as 0.6x
+#: (EB-limited designs, J_lim 30-60) where it is below 1e-8).
+SAFETY = 1.0
 
 
 @dataclass(frozen=True)

@@ -102,7 +102,7 @@ class Settings:
     grading: float = 3.0
     tolerance: float = 1e-12
     max_iterations: int = 30
-    rtol: float | None = 1e-8
+    rtol: float | None = 1e-6
     max_refinement: int = 8
 
     def __post_init__(self) -> None:

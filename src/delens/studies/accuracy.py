@@ -80,6 +80,20 @@ def solve_level(row, level: int, tension_loss: str = "anywhere") -> dict:
     )
 
 
+def design_ladder(row) -> list[dict]:
+    """Levels 1, 2, 4 of one design, and 8, 16 only where needed: where a level failed or the
+    2x and 4x levels differ by more than 1e-10 (elsewhere the 4x level is the reference of the
+    1x and 2x levels, to within that difference over 2^4 - 1)."""
+    rows = [solve_level(row, level) for level in (1, 2, 4)]
+    easy = all(r["status"] == "converged" for r in rows) and rows[1]["mode"] == rows[2]["mode"]
+    if easy:
+        diff = max(abs(rows[1][q] - rows[2][q]) / abs(rows[2][q]) if rows[2][q] != 0 else 0.0 for q in QUANTITIES)
+        easy = diff <= 1e-10
+    if not easy:
+        rows += [solve_level(row, level) for level in (8, 16)]
+    return rows
+
+
 def fixed_step_census(designs: pd.DataFrame, levels=LEVELS, *, workers: int = 2, progress=None) -> pd.DataFrame:
     """Every design at every level (threads: the kernels release the GIL)."""
     tasks = [(row, level) for row in designs.itertuples(index=False) for level in levels]
@@ -157,50 +171,57 @@ def relative_error(a, b):
 
 
 def with_errors(fixed: pd.DataFrame, baseline: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Add to each fixed-step row its true error ``error`` against the reference, the reference's
-    own bound ``reference_bound`` and the Richardson difference ``difference`` to the next level.
+    """Add to each fixed-step row its true error ``error`` against the reference, the factor
+    by which the reference is finer (``reference_factor``), the reference's own error bound
+    ``reference_bound`` and the difference ``difference`` to the next finer level.
 
-    Reference: the scipy baseline where it converged with the same mode, else the finest level
-    (16x) if it converged with the same mode as the row (``reference`` names which).
+    Reference of a design: its finest level, if it converged with the same mode as the row
+    (else the row's error is inf: a different failure mode, a false result), bounded by its
+    difference to the level below over 2^4 - 1; or the scipy baseline at rtol 1e-12 where that
+    converged (``reference`` says which). Rows at the finest level have no reference (NaN).
     """
-    wide = fixed.pivot(index="design_id", columns="level")
-    finest = max(fixed.level.unique())
-    second = sorted(fixed.level.unique())[-2]
-    out = fixed.copy()
-    ref = pd.DataFrame(index=wide.index)
-    for q in QUANTITIES:
-        ref[q] = wide[q][finest]
-    ref["mode"] = wide["mode"][finest]
-    ref["ok"] = wide["status"][finest] == "converged"
-    ref["bound"] = relative_error(
-        pd.DataFrame({q: wide[q][second] for q in QUANTITIES}), pd.DataFrame({q: wide[q][finest] for q in QUANTITIES})
-    )
-    ref["bound"] = np.where(wide["status"][second] == "converged", ref["bound"], np.nan)
-    ref["source"] = np.where(ref["ok"], f"delens_{finest}x", "none")
+    out = fixed.sort_values(["design_id", "level"]).reset_index(drop=True)
+    finest = out.groupby("design_id")["level"].transform("max")
+    ref = out[out["level"] == finest].set_index("design_id")
+    below = out[out["level"] == finest // 2].set_index("design_id")
+    ref_q = ref.loc[out.design_id, list(QUANTITIES)].reset_index(drop=True)
+    ok = ref.loc[out.design_id, "status"].to_numpy() == "converged"
+    mode = ref.loc[out.design_id, "mode"].to_numpy()
+    source = np.where(ok, "delens_" + (ref.loc[out.design_id, "level"].astype(str).to_numpy()) + "x", "none")
+    factor = (ref.loc[out.design_id, "level"].to_numpy() / out["level"].to_numpy()).astype(float)
+    bq = below.reindex(ref.index)
+    bound = relative_error(bq[list(QUANTITIES)], ref[list(QUANTITIES)]) / 15.0
+    bound = pd.Series(np.where((bq.status == "converged") & (bq["mode"] == ref["mode"]), bound, np.nan), index=ref.index)
     if baseline is not None and len(baseline):
         b = baseline.set_index("design_id")
-        good = b.status == "converged"
-        for design_id in b.index[good]:
-            for q in QUANTITIES:
-                ref.loc[design_id, q] = b.loc[design_id, q]
-            ref.loc[design_id, "mode"] = b.loc[design_id, "mode"]
-            ref.loc[design_id, "ok"] = True
-            ref.loc[design_id, "source"] = "scipy_1e-12"
-    r = ref.loc[out.design_id]
-    err = relative_error(out, r.reset_index(drop=True))
-    same_mode = (out["mode"].to_numpy() == r["mode"].to_numpy()) & r["ok"].to_numpy()
-    out["error"] = np.where(same_mode, err, np.inf)
-    out.loc[~r["ok"].to_numpy(), "error"] = np.nan
-    out["reference"] = r["source"].to_numpy()
-    out["reference_bound"] = r["bound"].to_numpy()
-    # Richardson difference between this level and the next finer one.
-    nxt = fixed.copy()
+        good = b.index[b.status == "converged"]
+        take = out.design_id.isin(good).to_numpy()
+        if take.any():
+            ids = out.design_id[take]
+            ref_q.loc[take, list(QUANTITIES)] = b.loc[ids, list(QUANTITIES)].to_numpy()
+            mode = mode.copy()
+            mode[take] = b.loc[ids, "mode"].to_numpy()
+            ok = ok.copy()
+            ok[take] = True
+            source = source.copy()
+            source[take] = "scipy_1e-12"
+            factor[take] = np.inf
+    err = relative_error(out, ref_q)
+    same = (out["mode"].to_numpy() == mode) & ok
+    converged = out["status"].to_numpy() == "converged"
+    error = np.where(converged & same, err, np.where(converged & ok, np.inf, np.nan))
+    error = np.where((factor > 1.0) | (source == "scipy_1e-12"), error, np.nan)
+    out["error"] = error
+    out["reference"] = source
+    out["reference_factor"] = factor
+    out["reference_bound"] = bound.loc[out.design_id].to_numpy()
+    nxt = out[["design_id", "level", "status", "mode", *QUANTITIES]].copy()
     nxt["level"] = nxt["level"] // 2
-    merged = out.merge(
-        nxt[["design_id", "level", "status", "mode", *QUANTITIES]], on=["design_id", "level"], how="left", suffixes=("", "_fine")
+    merged = out[["design_id", "level", "status", "mode", *QUANTITIES]].merge(
+        nxt, on=["design_id", "level"], how="left", suffixes=("", "_fine")
     )
     fine = merged[[f"{q}_fine" for q in QUANTITIES]].rename(columns=lambda c: c[:-5])
-    diff = relative_error(merged, fine.reset_index(drop=True))
+    diff = relative_error(merged, fine)
     both = (merged["status"] == "converged") & (merged["status_fine"] == "converged") & (merged["mode"] == merged["mode_fine"])
     out["difference"] = np.where(both.to_numpy(), diff, np.nan)
     out["fine_status"] = merged["status_fine"].to_numpy()
@@ -300,7 +321,10 @@ def run_census(
         if path.exists():
             continue
         began = time.perf_counter()
-        part = fixed_step_census(designs.iloc[start : start + chunk]).merge(designs, on="design_id")
+        chunk_designs = list(designs.iloc[start : start + chunk].itertuples(index=False))
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            part = pd.DataFrame([r for rows in pool.map(design_ladder, chunk_designs) for r in rows])
+        part = part.merge(designs, on="design_id")
         part.to_parquet(path.with_suffix(".tmp"))
         path.with_suffix(".tmp").rename(path)
         print(
