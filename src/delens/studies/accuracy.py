@@ -80,18 +80,37 @@ def solve_level(row, level: int, tension_loss: str = "anywhere") -> dict:
     )
 
 
-def design_ladder(row) -> list[dict]:
-    """Levels 1, 2, 4 of one design, and 8, 16 only where needed: where a level failed or the
-    2x and 4x levels differ by more than 1e-10 (elsewhere the 4x level is the reference of the
-    1x and 2x levels, to within that difference over 2^4 - 1)."""
-    rows = [solve_level(row, level) for level in (1, 2, 4)]
-    easy = all(r["status"] == "converged" for r in rows) and rows[1]["mode"] == rows[2]["mode"]
-    if easy:
-        diff = max(abs(rows[1][q] - rows[2][q]) / abs(rows[2][q]) if rows[2][q] != 0 else 0.0 for q in QUANTITIES)
-        easy = diff <= 1e-10
-    if not easy:
-        rows += [solve_level(row, level) for level in (8, 16)]
-    return rows
+#: The target the census ladder is planned for (the default ``Settings.rtol``).
+LADDER_TARGET = 1e-6
+
+
+def _accepted(rows, target: float) -> bool:
+    """The refinement rule of :mod:`delens.refine` (factor 1 on the embedded screen) on the
+    last of ``rows``, given the one before it."""
+    last = rows[-1]
+    if last["status"] != "converged":
+        return False
+    if last["error_estimate"] <= target:
+        return True
+    if len(rows) > 1 and rows[-2]["status"] == "converged" and rows[-2]["mode"] == last["mode"]:
+        diff = max(abs(rows[-2][q] - last[q]) / abs(last[q]) if last[q] != 0 else 0.0 for q in QUANTITIES)
+        return diff <= target
+    return False
+
+
+def design_ladder(row, target: float = LADDER_TARGET) -> list[dict]:
+    """The levels of one design that the refinement rule at ``target`` solves, plus a reference
+    4x finer than the level it stops at (levels up to 16: a design not accepted at 4x gets 8x
+    and 16x, the 16x as the reference of 4x and the 8x decision)."""
+    rows = [solve_level(row, 1)]
+    if _accepted(rows, target):
+        return rows + [solve_level(row, 4)]
+    rows.append(solve_level(row, 2))
+    if rows[0]["status"] != "converged" and rows[1]["status"] != "converged":
+        return rows  # the rule stops: two failures in a row
+    if _accepted(rows, target):
+        return rows + [solve_level(row, 4), solve_level(row, 8)]
+    return rows + [solve_level(row, 4), solve_level(row, 8), solve_level(row, 16)]
 
 
 def fixed_step_census(designs: pd.DataFrame, levels=LEVELS, *, workers: int = 2, progress=None) -> pd.DataFrame:
@@ -322,7 +341,7 @@ def run_census(
             continue
         began = time.perf_counter()
         chunk_designs = list(designs.iloc[start : start + chunk].itertuples(index=False))
-        with ThreadPoolExecutor(max_workers=2) as pool:
+        with ThreadPoolExecutor(max_workers=3) as pool:
             part = pd.DataFrame([r for rows in pool.map(design_ladder, chunk_designs) for r in rows])
         part = part.merge(designs, on="design_id")
         part.to_parquet(path.with_suffix(".tmp"))
