@@ -12,9 +12,10 @@ The estimate of a level, for the reported quantities rho0/a, phi_fail and rho_mi
 
 - ``SAFETY`` times the embedded Dormand-Prince estimate of the final solve (the screen: free);
 - where the level below was solved too, converged, with the same failure mode: the smaller of
-  the screen and the difference between the two levels (Richardson). The difference bounds the
-  finer level's error as long as the error at least halves when the mesh doubles (the observed
-  order is 4-5), so only the finer level's numbers are reported.
+  the screen and ``DIFFERENCE_FACTOR`` times the difference between the two levels. The
+  difference bounds the finer level's error where the error at least halves when the mesh
+  doubles (observed order 4-5: then it over-estimates ~20x), but the census has designs where
+  it does not (see ``DIFFERENCE_FACTOR``). Only the finer level's numbers are reported.
 
 A level that fails (no convergence, a shot that hit the Gent limit, ...) is retried at twice
 the mesh once; if that fails too, the finer level's status is the design's. The calibration of
@@ -36,6 +37,11 @@ import numpy as np
 #: the embedded estimate over-estimates the error 40x in the median, but by as little as 0.6x
 #: (EB-limited designs, J_lim 30-60) where it is below 1e-8).
 SAFETY = 1.0
+#: Factor on the difference between two levels as the finer level's estimate. The error at
+#: least halves per doubling on most designs (then the difference bounds the finer level's
+#: error), but not on all: where loss of tension moves between an interior minimum and an end
+#: of the actuator, the finer level's error was up to 3.3x the difference on the census.
+DIFFERENCE_FACTOR = 4.0
 
 
 @dataclass(frozen=True)
@@ -59,14 +65,16 @@ def relative_difference(coarse: np.ndarray, fine: np.ndarray) -> np.ndarray:
     return np.max(rel, axis=1)
 
 
-def estimate(level: LevelResult, previous: LevelResult | None, safety: float = SAFETY) -> np.ndarray:
+def estimate(
+    level: LevelResult, previous: LevelResult | None, safety: float = SAFETY, difference_factor: float = DIFFERENCE_FACTOR
+) -> np.ndarray:
     """The error estimate of each design at ``level`` (inf where it did not converge)."""
     screen = np.where(level.converged, safety * level.embedded, math.inf)
     screen = np.where(np.isfinite(screen), screen, math.inf)
     if previous is None:
         return screen
     pair = level.converged & previous.converged & (level.mode == previous.mode)
-    difference = np.where(pair, relative_difference(previous.quantities, level.quantities), math.inf)
+    difference = np.where(pair, difference_factor * relative_difference(previous.quantities, level.quantities), math.inf)
     difference = np.where(np.isfinite(difference), difference, math.inf)
     return np.minimum(screen, difference)
 

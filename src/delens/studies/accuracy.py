@@ -94,7 +94,7 @@ def _accepted(rows, target: float) -> bool:
         return True
     if len(rows) > 1 and rows[-2]["status"] == "converged" and rows[-2]["mode"] == last["mode"]:
         diff = max(abs(rows[-2][q] - last[q]) / abs(last[q]) if last[q] != 0 else 0.0 for q in QUANTITIES)
-        return diff <= target
+        return 4.0 * diff <= target
     return False
 
 
@@ -253,7 +253,9 @@ def cost(rows: pd.DataFrame) -> np.ndarray:
     return rows.lens_shots.to_numpy() * rows.steps.to_numpy() + rows.actuator_shots.to_numpy() * rows.actuator_steps.to_numpy()
 
 
-def replay(table: pd.DataFrame, *, target: float = 1e-8, safety: float = 10.0, max_level: int = 8) -> pd.DataFrame:
+def replay(
+    table: pd.DataFrame, *, target: float = 1e-8, safety: float = 1.0, difference_factor: float = 4.0, max_level: int = 8
+) -> pd.DataFrame:
     """Replay the refinement rule of :mod:`delens.refine` on a census table (rows of
     :func:`with_errors`): per design the level it stops at, its status, estimate, true error
     and the work it cost (in the units of :func:`cost`, and relative to the default mesh).
@@ -277,7 +279,7 @@ def replay(table: pd.DataFrame, *, target: float = 1e-8, safety: float = 10.0, m
             if row.status == "converged":
                 estimate = safety * row.error_estimate
                 if previous is not None and previous.status == "converged" and previous["mode"] == row["mode"]:
-                    estimate = min(estimate, previous.difference)
+                    estimate = min(estimate, difference_factor * previous.difference)
             if estimate <= target:
                 status = "converged"
                 break
@@ -297,6 +299,7 @@ def replay(table: pd.DataFrame, *, target: float = 1e-8, safety: float = 10.0, m
                 reference=row.reference,
                 default_status=g.loc[1, "status"],
                 work=spent,
+                base_work=base_work,
                 relative_work=spent / base_work if base_work > 0 else math.nan,
             )
         )
@@ -311,7 +314,8 @@ def summary(replayed: pd.DataFrame, target: float) -> str:
     refined = replayed.level > 1
     lines.append(
         f"refined beyond the default mesh: {int(refined.sum())} ({100 * refined.mean():.1f} %); "
-        f"total work {replayed.work.sum() / replayed.work.sum() * 0 + replayed.relative_work.mean():.3f}x the default on average"
+        f"work {replayed.work.sum() / replayed.base_work.sum():.3f}x that of the default mesh alone "
+        f"(sum of lens shots x lens steps + actuator shots x actuator steps)"
     )
     conv = replayed[replayed.status == "converged"]
     known = conv[np.isfinite(conv.error)]
@@ -357,7 +361,90 @@ def read_census(out_dir: str = "results/accuracy_census") -> pd.DataFrame:
     return pd.concat([pd.read_parquet(p) for p in sorted(Path(out_dir).glob("part-*.parquet"))], ignore_index=True)
 
 
+def estimator_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Ratios true error / estimate per level: embedded (``error/error_estimate``), the level
+    difference as the coarse level's estimate (``error/difference``) and as the fine level's
+    (``fine_error/difference``). Rows with a true error above 1e-13 (the roundoff floor) only."""
+    t = table[(table["status"] == "converged") & np.isfinite(table["error"]) & (table["error"] > 1e-13)].copy()
+    fine = table[["design_id", "level", "error"]].copy()
+    fine["level"] = fine["level"] // 2
+    t = t.merge(fine.rename(columns={"error": "fine_error"}), on=["design_id", "level"], how="left")
+    rows = []
+    for level, g in t.groupby("level"):
+        for name, ratio in (
+            ("error / embedded", g["error"] / g["error_estimate"]),
+            ("error / difference", g["error"] / g["difference"]),
+            ("fine error / difference", g["fine_error"] / g["difference"]),
+        ):
+            r = ratio[np.isfinite(ratio)]
+            if len(r):
+                q = np.quantile(r, [0.5, 0.9, 0.99, 1.0])
+                rows.append(dict(level=level, ratio=name, n=len(r), median=q[0], p90=q[1], p99=q[2], max=q[3]))
+    return pd.DataFrame(rows)
+
+
+def report(census_dir: str = "results/accuracy_census", grid_path: str = "results/accuracy_grid_sample.parquet") -> str:
+    """The accuracy report (``results/accuracy_report.txt``)."""
+    from pathlib import Path
+
+    from delens.refine import DIFFERENCE_FACTOR, SAFETY
+
+    lines = []
+    census = with_errors(read_census(census_dir))
+    n = census.design_id.nunique()
+    first = census[census["level"] == 1]
+    lines.append(f"Census: {n} designs (seed 2013; b/B 1.1-8, v/a^3 0.002-5 log, B/A 1.05-20 log, J_lim {JLIMS})")
+    lines.append(f"  status at the default mesh 20/32: {dict(first.status.value_counts())}")
+    worst1 = first[np.isfinite(first.error)]
+    lines.append(
+        f"  fixed default mesh: converged with error > 1e-6: {int((worst1.error > 1e-6).sum())}, > 1e-8: "
+        f"{int((worst1.error > 1e-8).sum())} of {len(worst1)} with a reference; worst {worst1.error.max():.2e}"
+    )
+    target = LADDER_TARGET
+    r = replay(census, target=target, safety=SAFETY, difference_factor=DIFFERENCE_FACTOR, max_level=8)
+    lines.append(f"Refinement at the default target rtol = {target:g} (screen factor {SAFETY:g}, max_refinement 8):")
+    lines += ["  " + x for x in summary(r, target).splitlines()]
+    conv = r[r.status == "converged"]
+    lines.append(
+        f"  converged designs by the factor they stopped at: {dict(conv.level.value_counts().sort_index())}; "
+        f"false results (converged, reference in another mode): {int(np.isinf(conv.error).sum())}"
+    )
+    lines.append(
+        f"  rescued (no result at the default mesh, converged after refinement): {int(((r.default_status != 'converged') & (r.status == 'converged')).sum())}"
+    )
+    top = conv[np.isfinite(conv.error)].nlargest(5, "error")
+    for row in top.itertuples():
+        d = census[(census.design_id == row.design_id) & (census["level"] == 1)].iloc[0]
+        lines.append(
+            f"    design {row.design_id}: b/B {d.prestretch:.3f} v/a^3 {d.volume:.4g} B/A {d['size']:.3f} J_lim {d.jlim:g} "
+            f"{row.mode} at {row.level}x: error {row.error:.2e} ({row.error / target:.3f} x target), estimate {row.estimate:.2e}, reference {row.reference}"
+        )
+    full = census.groupby("design_id")["level"].transform("nunique") == 5
+    sub = census[full]
+    if len(sub):
+        for t8 in (1e-7, 1e-8):
+            r8 = replay(sub, target=t8, safety=SAFETY, difference_factor=DIFFERENCE_FACTOR, max_level=8)
+            lines.append(f"At rtol = {t8:g}, on the {sub.design_id.nunique()} census designs solved at every level 1x-16x:")
+            lines += ["  " + x for x in summary(r8, t8).splitlines()]
+    lines.append("Estimators (true error / estimate; converged rows with error > 1e-13):")
+    lines.append(estimator_table(census).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    if Path(grid_path).exists():
+        grid = with_errors(pd.read_parquet(grid_path))
+        lines.append(f"Grid scene sample: {grid.design_id.nunique()} random designs of the 16 000 (levels 1x, 2x, 4x):")
+        for t in (1e-6, 1e-7, 1e-8):
+            rg = replay(grid, target=t, safety=SAFETY, difference_factor=DIFFERENCE_FACTOR, max_level=2)
+            lines.append(f"  rtol {t:g}:")
+            lines += ["    " + x for x in summary(rg, t).splitlines()]
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
     import sys
 
-    run_census(order=[int(a) for a in sys.argv[1:]] or None)
+    if sys.argv[1:2] == ["report"]:
+        text = report()
+        Path = __import__("pathlib").Path
+        Path("results/accuracy_report.txt").write_text(text + "\n")
+        print(text)
+    else:
+        run_census(order=[int(a) for a in sys.argv[1:]] or None)
