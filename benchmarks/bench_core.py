@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import delens
 from conftest import TARGET, matched_rtol, matched_settings, record, richardson_reference, worst_error
-from delens.solver import DEFAULT_SETTINGS, design_vector
+from delens.solver import DEFAULT_SETTINGS, design_parameters
 from delens.studies.bench import grid_designs, run_grid
 
 
@@ -55,7 +55,7 @@ def bench_table(benchmark, table_cells):
 
 
 def bench_grid_1000(benchmark):
-    vectors = [design_vector(d) for d in grid_designs(1000)]
+    vectors = [design_parameters(d) for d in grid_designs(1000)]
     converged = benchmark.pedantic(run_grid, args=(vectors, DEFAULT_SETTINGS), rounds=3, iterations=1)
     assert converged > 0
     record("grid_1000", _best(benchmark))

@@ -127,15 +127,20 @@ def test_cli_reports_bad_input_without_traceback(capsys):
 def _scaled_residual(design, apex_stretch, pressure, frame_stretch, voltage, settings=delens.Settings()):
     from delens._core.material import gent_stresses
     from delens._core.newton import _residual, actuator_part, lens_part, make_workspace
-    from delens.solver import design_vector
+    from delens.solver import design_parameters
 
-    vector = design_vector(design)
+    parameters = design_parameters(design)
+    kernel_settings = settings.kernel_settings()
     work = make_workspace(settings.actuator_steps)
-    lens_out, act_out, residual = np.empty(4), np.empty(3), np.empty(3)
-    assert lens_part(apex_stretch, pressure, vector, settings.steps, settings.grading, work[0], work[1], work[4], lens_out) == 0
-    assert actuator_part(frame_stretch, voltage, vector, settings.actuator_steps, work[0], work[1], work[3][:0], act_out) == 0
+    code, lens_radius, lens_force, volume, _error = lens_part(apex_stretch, pressure, parameters, kernel_settings, work)
+    assert code == 0
+    code, actuator_radius, actuator_force, _error = actuator_part(
+        frame_stretch, voltage, parameters, kernel_settings, work, work.no_nodes
+    )
+    assert code == 0
     prestress = gent_stresses(design.prestretch, design.prestretch, design.inverse_jlim)[0]
-    return _residual(lens_out, act_out, vector, prestress, residual)
+    residual = np.empty(3)
+    return _residual(lens_radius, lens_force, volume, actuator_radius, actuator_force, parameters, prestress, residual)
 
 
 def test_a_failed_line_search_is_not_reported_as_converged():

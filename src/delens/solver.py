@@ -14,65 +14,24 @@ from typing import Literal
 import numpy as np
 
 from delens._core import status as status_codes
-from delens._core.continuation import (
-    E_APEX,
-    E_EDGE,
-    E_ERROR_ESTIMATE,
-    E_FRAME,
-    E_ITERATIONS,
-    E_PRESSURE,
-    E_RHO,
-    E_SCAN,
-    E_STATUS,
-    EQUILIBRIUM_FIELDS,
-    F_ACTUATOR_SHOTS,
-    F_APEX,
-    F_EB_RADIUS,
-    F_EB_VOLTAGE,
-    F_EDGE,
-    F_END_STATUS,
-    F_END_VOLTAGE,
-    F_ERROR_ESTIMATE,
-    F_FRAME,
-    F_ITERATIONS,
-    F_LENS_SHOTS,
-    F_LT_RADIUS,
-    F_LT_VOLTAGE,
-    F_MODE,
-    F_PRESSURE,
-    F_RADIUS,
-    F_REST_EDGE,
-    F_REST_RHO,
-    F_RHO,
-    F_STATUS,
-    F_STEPS,
-    F_VOLTAGE,
-    FAILURE_FIELDS,
-    MODE_EB,
-    MODE_EMI,
-    MODE_LT,
-    curve_kernel,
-    equilibrium_kernel,
-    failure_kernel,
+from delens._core.continuation import curve_kernel, equilibrium_kernel
+from delens._core.failure import MODE_EB, MODE_EMI, MODE_LT, MODE_NONE, NOT_STARTED, failure_kernel
+from delens._core.newton import TENSION_ANYWHERE, TENSION_OUTER_EDGE
+from delens._core.profiles import profile_kernel
+from delens._core.records import (
+    ACTUATOR_ROW_DTYPE,
+    EQUILIBRIUM_DTYPE,
+    FAILURE_DTYPE,
+    LENS_ROW_DTYPE,
+    DesignParameters,
+    SolverSettings,
+    columns,
 )
-from delens._core.newton import (
-    SCAN_FRAME_FIELD,
-    SCAN_FRAME_HOOP,
-    SCAN_MAX_FIELD,
-    SCAN_MAX_FIELD_RADIUS,
-    SCAN_MAX_GENT_RATIO,
-    SCAN_MIN_HOOP,
-    SCAN_MIN_HOOP_RADIUS,
-    SCAN_MIN_STIFFNESS,
-    TENSION_ANYWHERE,
-    TENSION_OUTER_EDGE,
-)
-from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS, profile_kernel
 from delens.design import Design, check_voltage
 
 TensionReading = Literal["anywhere", "outer_edge"]
 TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE}
-MODE_NAMES = {MODE_LT: "LT", MODE_EB: "EB", MODE_EMI: "EMI", -1: "none"}
+MODE_NAMES = {MODE_LT: "LT", MODE_EB: "EB", MODE_EMI: "EMI", MODE_NONE: "none"}
 
 
 @dataclass(frozen=True)
@@ -110,16 +69,25 @@ class Settings:
         if not (1 <= self.max_iterations <= 1000):
             raise ValueError(f"max_iterations must be in [1, 1000], got {self.max_iterations}")
 
-    def kernel_arguments(self):
-        return (int(self.steps), int(self.actuator_steps), float(self.grading), float(self.tolerance), int(self.max_iterations))
+    def kernel_settings(self) -> SolverSettings:
+        """The settings as the kernels take them (:class:`delens._core.records.SolverSettings`)."""
+        return SolverSettings(
+            int(self.steps), int(self.actuator_steps), float(self.grading), float(self.tolerance), int(self.max_iterations)
+        )
 
 
 DEFAULT_SETTINGS = Settings()
 
 
-def design_vector(design: Design) -> np.ndarray:
-    """The design as the kernels take it (layout ``delens._core.newton.D_*``)."""
-    return np.array([design.prestretch, design.cap_volume, design.size, design.inverse_jlim, design.breakdown_field])
+def design_parameters(design: Design) -> DesignParameters:
+    """The design as the kernels take it (:class:`delens._core.records.DesignParameters`)."""
+    return DesignParameters(
+        float(design.prestretch),
+        float(design.cap_volume),
+        float(design.size),
+        float(design.inverse_jlim),
+        float(design.breakdown_field),
+    )
 
 
 def tension_reading_code(tension_loss: str) -> int:
@@ -127,6 +95,26 @@ def tension_reading_code(tension_loss: str) -> int:
         return TENSION_READINGS[tension_loss]
     except KeyError:
         raise ValueError(f"tension_loss must be one of {sorted(TENSION_READINGS)}, got {tension_loss!r}") from None
+
+
+def classify_states(equilibria: np.ndarray, breakdown_field, tension_loss: str = "anywhere") -> list[str]:
+    """Status names of equilibria (EQUILIBRIUM_DTYPE records), the one classifier of the API
+    and the sweep: a converged state whose hoop stress has reached 0 (the minimum over the
+    actuator, or at the frame for ``tension_loss="outer_edge"``) is "loss_of_tension", else one
+    whose maximum field has reached ``breakdown_field`` is "electrical_breakdown" (solved, but
+    beyond that failure); any other status is the kernel's."""
+    equilibria = np.atleast_1d(equilibria)
+    hoop_field = "frame_hoop_stress" if tension_reading_code(tension_loss) == TENSION_OUTER_EDGE else "min_hoop_stress"
+    breakdown = np.broadcast_to(np.asarray(breakdown_field, dtype=np.float64), equilibria.shape)
+    names = []
+    for code, hoop, field_max, limit in zip(equilibria["status"], equilibria[hoop_field], equilibria["max_field"], breakdown):
+        if code == status_codes.CONVERGED and hoop <= 0.0:
+            names.append("loss_of_tension")
+        elif code == status_codes.CONVERGED and field_max >= limit:
+            names.append("electrical_breakdown")
+        else:
+            names.append(status_codes.name(code))
+    return names
 
 
 @dataclass(frozen=True)
@@ -159,6 +147,7 @@ class State:
     error_estimate: float
     lens_profile: dict | None = field(default=None, repr=False)
     actuator_profile: dict | None = field(default=None, repr=False)
+    tension_loss: str = "anywhere"
 
     @property
     def solved(self) -> bool:
@@ -218,124 +207,142 @@ def _check_design(design: Design) -> Design:
     return design
 
 
-def _state(design: Design, voltage: float, out: np.ndarray, x: np.ndarray, profiles: bool, settings: Settings) -> State:
-    code = int(out[E_STATUS])
-    name = status_codes.name(code)
-    scan = out[E_SCAN:]
-    if code == status_codes.CONVERGED:
-        if scan[SCAN_MIN_HOOP] <= 0.0:
-            name = "loss_of_tension"
-        elif scan[SCAN_MAX_FIELD] >= design.breakdown_field:
-            name = "electrical_breakdown"
+def _state(design: Design, voltage: float, out, x: np.ndarray, profiles: bool, settings: Settings, tension_loss: str) -> State:
+    code = int(out["status"])
+    name = classify_states(out, design.breakdown_field, tension_loss)[0]
     lens_profile = actuator_profile = None
     if profiles and code == status_codes.CONVERGED:
-        steps, actuator_steps, grading = settings.steps, settings.actuator_steps, settings.grading
-        lens = np.empty((steps, len(LENS_COLUMNS)))
-        act = np.empty((actuator_steps + 1, len(ACTUATOR_COLUMNS)))
-        profile_kernel(x, voltage, design_vector(design), steps, actuator_steps, grading, lens, act)
-        lens_profile = {c: lens[:, i].copy() for i, c in enumerate(LENS_COLUMNS)}
-        actuator_profile = {c: act[:, i].copy() for i, c in enumerate(ACTUATOR_COLUMNS)}
+        lens = np.empty(settings.steps, LENS_ROW_DTYPE)
+        act = np.empty(settings.actuator_steps + 1, ACTUATOR_ROW_DTYPE)
+        profile_kernel(x, voltage, design_parameters(design), settings.kernel_settings(), lens, act)
+        lens_profile = columns(lens)
+        actuator_profile = columns(act)
     a = design.prestretch
     return State(
         design=design,
         voltage=float(voltage),
         status=name,
-        rho_over_a=float(out[E_RHO] / a),
-        lens_radius_over_a=float(out[E_EDGE] / a),
-        pressure=float(out[E_PRESSURE]),
-        apex_stretch=float(out[E_APEX]),
-        frame_stretch=float(out[E_FRAME]),
-        min_hoop_stress=float(scan[SCAN_MIN_HOOP]),
-        min_hoop_stress_radius=float(scan[SCAN_MIN_HOOP_RADIUS]),
-        frame_hoop_stress=float(scan[SCAN_FRAME_HOOP]),
-        max_field=float(scan[SCAN_MAX_FIELD]),
-        max_field_radius=float(scan[SCAN_MAX_FIELD_RADIUS]),
-        frame_field=float(scan[SCAN_FRAME_FIELD]),
-        min_stiffness=float(scan[SCAN_MIN_STIFFNESS]),
-        max_gent_ratio=float(scan[SCAN_MAX_GENT_RATIO]),
-        newton_iterations=int(out[E_ITERATIONS]),
-        error_estimate=float(out[E_ERROR_ESTIMATE]),
+        rho_over_a=float(out["rho"] / a),
+        lens_radius_over_a=float(out["lens_radius"] / a),
+        pressure=float(out["pressure"]),
+        apex_stretch=float(out["apex_stretch"]),
+        frame_stretch=float(out["frame_stretch"]),
+        min_hoop_stress=float(out["min_hoop_stress"]),
+        min_hoop_stress_radius=float(out["min_hoop_stress_radius"]),
+        frame_hoop_stress=float(out["frame_hoop_stress"]),
+        max_field=float(out["max_field"]),
+        max_field_radius=float(out["max_field_radius"]),
+        frame_field=float(out["frame_field"]),
+        min_stiffness=float(out["min_stiffness"]),
+        max_gent_ratio=float(out["max_gent_ratio"]),
+        newton_iterations=int(out["newton_iterations"]),
+        error_estimate=float(out["error_estimate"]),
         lens_profile=lens_profile,
         actuator_profile=actuator_profile,
+        tension_loss=tension_loss,
     )
 
 
-def equilibrium(design: Design, voltage: float, *, profiles: bool = False, settings: Settings | None = None) -> State:
+def equilibrium(
+    design: Design,
+    voltage: float,
+    *,
+    profiles: bool = False,
+    settings: Settings | None = None,
+    tension_loss: TensionReading = "anywhere",
+) -> State:
     """The equilibrium at voltage ``phi``, by continuation from the rest state.
 
     With ``profiles=True`` the result carries ``lens_profile`` (columns ``LENS_COLUMNS``; ``z``
     with ``z(A) = 0``) and ``actuator_profile`` (``ACTUATOR_COLUMNS``), dicts of arrays along R/A.
+    ``tension_loss`` is the reading of loss of tension that labels a solved state (see
+    :func:`classify_states`, :func:`failure_limit`).
     """
     design = _check_design(design)
     voltage = check_voltage(voltage)
     settings = _settings(settings)
-    out = np.empty(EQUILIBRIUM_FIELDS)
+    tension_reading_code(tension_loss)
+    out = np.empty(1, EQUILIBRIUM_DTYPE)
     x = np.empty(3)
-    equilibrium_kernel(design_vector(design), voltage, *settings.kernel_arguments(), out, x)
-    return _state(design, voltage, out, x, profiles, settings)
+    equilibrium_kernel(design_parameters(design), voltage, settings.kernel_settings(), out[0], x)
+    return _state(design, voltage, out[0], x, profiles, settings, tension_loss)
 
 
-def characteristic_curve(design: Design, voltages, *, profiles: bool = False, settings: Settings | None = None) -> list[State]:
+def characteristic_curve(
+    design: Design,
+    voltages,
+    *,
+    profiles: bool = False,
+    settings: Settings | None = None,
+    tension_loss: TensionReading = "anywhere",
+) -> list[State]:
     """Equilibria at increasing ``voltages`` (one continuation from rest, not one per point)."""
     design = _check_design(design)
     settings = _settings(settings)
+    tension_reading_code(tension_loss)
     voltages = np.asarray([check_voltage(v) for v in np.atleast_1d(voltages)], dtype=float)
     if np.any(np.diff(voltages) < 0.0):
         raise ValueError("voltages must be non-decreasing")
-    out = np.empty((len(voltages), EQUILIBRIUM_FIELDS))
+    out = np.empty(len(voltages), EQUILIBRIUM_DTYPE)
     unknowns = np.empty((len(voltages), 3))
-    curve_kernel(design_vector(design), voltages, *settings.kernel_arguments(), out, unknowns)
-    return [_state(design, v, out[j], unknowns[j], profiles, settings) for j, v in enumerate(voltages)]
+    curve_kernel(design_parameters(design), voltages, settings.kernel_settings(), out, unknowns)
+    return [_state(design, v, out[j], unknowns[j], profiles, settings, tension_loss) for j, v in enumerate(voltages)]
 
 
-def rest_state(design: Design, *, profiles: bool = False, settings: Settings | None = None) -> State:
+def rest_state(
+    design: Design, *, profiles: bool = False, settings: Settings | None = None, tension_loss: TensionReading = "anywhere"
+) -> State:
     """The rest state (no voltage) at the prescribed liquid volume."""
-    return equilibrium(design, 0.0, profiles=profiles, settings=settings)
+    return equilibrium(design, 0.0, profiles=profiles, settings=settings, tension_loss=tension_loss)
 
 
-def failure_vector(
+def failure_record(
     design: Design, tension_loss: str = "anywhere", both_modes: bool = False, settings: Settings | None = None
 ) -> np.ndarray:
-    """The raw failure kernel output (layout ``delens._core.continuation.F_*``) for one design."""
+    """The raw failure kernel output for one design: a FAILURE_DTYPE record (0-d array)."""
     settings = _settings(settings)
-    out = np.empty(FAILURE_FIELDS)
-    failure_kernel(design_vector(design), tension_reading_code(tension_loss), bool(both_modes), *settings.kernel_arguments(), out)
-    return out
+    out = np.empty(1, FAILURE_DTYPE)
+    failure_kernel(
+        design_parameters(design), tension_reading_code(tension_loss), bool(both_modes), settings.kernel_settings(), out[0]
+    )
+    return out[0]
 
 
-def failure_from_vector(design: Design, tension_loss: str, out: np.ndarray) -> FailureLimit:
-    """Wrap a failure kernel output as a :class:`FailureLimit`."""
-    out = [float(v) for v in out]
+def _end_name(code: int) -> str:
+    return "not_started" if code == NOT_STARTED else status_codes.name(code)
+
+
+def failure_from_record(design: Design, tension_loss: str, out) -> FailureLimit:
+    """Wrap a failure kernel output (a FAILURE_DTYPE record) as a :class:`FailureLimit`."""
     a = design.prestretch
-    code = int(out[F_STATUS])
-    rho0 = out[F_REST_RHO] / a
-    rho = out[F_RHO] / a
+    rho0 = float(out["rest_rho"]) / a
+    rho = float(out["rho"]) / a
     return FailureLimit(
         design=design,
         tension_loss=tension_loss,
-        status=status_codes.name(code),
-        mode=MODE_NAMES[int(out[F_MODE])],
-        voltage=out[F_VOLTAGE],
-        radius=out[F_RADIUS],
+        status=status_codes.name(int(out["status"])),
+        mode=MODE_NAMES[int(out["mode"])],
+        voltage=float(out["voltage"]),
+        radius=float(out["radius"]),
         rho0_over_a=rho0,
-        rest_lens_radius_over_a=out[F_REST_EDGE] / a,
+        rest_lens_radius_over_a=float(out["rest_lens_radius"]) / a,
         rho_min_over_a=rho,
         rho_min_over_rho0=rho / rho0 if math.isfinite(rho0) else math.nan,
-        lens_radius_over_a=out[F_EDGE] / a,
-        apex_stretch=out[F_APEX],
-        pressure=out[F_PRESSURE],
-        frame_stretch=out[F_FRAME],
-        lt_voltage=out[F_LT_VOLTAGE],
-        lt_radius=out[F_LT_RADIUS],
-        eb_voltage=out[F_EB_VOLTAGE],
-        eb_radius=out[F_EB_RADIUS],
-        newton_iterations=int(out[F_ITERATIONS]) if math.isfinite(out[F_ITERATIONS]) else 0,
-        lens_shots=int(out[F_LENS_SHOTS]) if math.isfinite(out[F_LENS_SHOTS]) else 0,
-        actuator_shots=int(out[F_ACTUATOR_SHOTS]) if math.isfinite(out[F_ACTUATOR_SHOTS]) else 0,
-        continuation_steps=int(out[F_STEPS]) if math.isfinite(out[F_STEPS]) else 0,
-        error_estimate=out[F_ERROR_ESTIMATE],
-        continuation_end=status_codes.name(out[F_END_STATUS]) if math.isfinite(out[F_END_STATUS]) else "not_started",
-        continuation_end_voltage=out[F_END_VOLTAGE],
+        lens_radius_over_a=float(out["lens_radius"]) / a,
+        apex_stretch=float(out["apex_stretch"]),
+        pressure=float(out["pressure"]),
+        frame_stretch=float(out["frame_stretch"]),
+        lt_voltage=float(out["lt_voltage"]),
+        lt_radius=float(out["lt_radius"]),
+        eb_voltage=float(out["eb_voltage"]),
+        eb_radius=float(out["eb_radius"]),
+        newton_iterations=int(out["newton_iterations"]),
+        lens_shots=int(out["lens_shots"]),
+        actuator_shots=int(out["actuator_shots"]),
+        continuation_steps=int(out["continuation_steps"]),
+        error_estimate=float(out["error_estimate"]),
+        continuation_end=_end_name(int(out["end_status"])),
+        continuation_end_voltage=float(out["end_voltage"]),
     )
 
 
@@ -354,4 +361,4 @@ def failure_limit(
     """
     design = _check_design(design)
     tension_reading_code(tension_loss)
-    return failure_from_vector(design, tension_loss, failure_vector(design, tension_loss, both_modes, settings))
+    return failure_from_record(design, tension_loss, failure_record(design, tension_loss, both_modes, settings))

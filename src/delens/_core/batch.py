@@ -1,19 +1,14 @@
-"""The core kernels of :mod:`delens._core.continuation` over many designs.
+"""The core kernels over many designs (record arrays in, record arrays out).
 
 Each design is solved independently from its own rest-state guess (no warm start from a
 neighbour, see :mod:`delens.sweep`), so a batch gives bit-identical results however it is
 split into chunks or spread over workers.
 
-The serial batches are Python loops over the core's cached kernels, not jitted wrappers:
-numba's ``cache=True`` keys a cached function on its own source file only, so a cached
-wrapper here would keep (and link into the process) stale copies of the core kernels after
-the core changes, which can crash the process. The loop costs a few microseconds per design
-against milliseconds of kernel, and the kernels release the GIL (``nogil``), so Python
-threads running these loops run in parallel.
-
-:func:`failure_batch_parallel` is the same loop under numba's ``prange`` (numba's threads in
-one process). For the reason above it is compiled once per process (``cache=False``), on
-first use, from the cached core kernels.
+``designs`` is a record array of :data:`delens._core.records.DESIGN_DTYPE`; rows with
+``valid[i]`` false get the ``bad_input`` status. The batches are cached like every kernel
+(the cache directory is keyed to the core's source, :mod:`delens._core`), release the GIL,
+and :func:`failure_batch_parallel` runs its loop under numba's ``prange`` (numba's threads in
+one process).
 """
 
 from __future__ import annotations
@@ -24,85 +19,78 @@ import numba
 import numpy as np
 
 from delens._core import status
-from delens._core.continuation import (
-    E_STATUS,
-    EQUILIBRIUM_FIELDS,
-    F_MODE,
-    F_STATUS,
-    FAILURE_FIELDS,
-    MODE_NONE,
-    curve_kernel,
-    failure_kernel,
-)
+from delens._core.continuation import clear_equilibrium, curve_kernel
+from delens._core.failure import clear_failure, failure_kernel
+from delens._core.material import jit
 from delens._core.profiles import profile_kernel
+from delens._core.records import DesignParameters
 
-__all__ = ["EQUILIBRIUM_FIELDS", "FAILURE_FIELDS", "curve_batch", "failure_batch", "failure_batch_parallel", "profile_batch"]
-
-
-def _bad_input(out: np.ndarray) -> None:
-    out[:] = math.nan
-    out[F_STATUS] = status.BAD_INPUT
-    out[F_MODE] = MODE_NONE
+__all__ = ["curve_batch", "design_parameters", "failure_batch", "failure_batch_parallel", "profile_batch"]
 
 
-def failure_batch(designs, valid, tension_reading, both_modes, steps, actuator_steps, grading, tolerance, max_iterations, out):
-    """:func:`delens._core.continuation.failure_kernel` on each row of ``designs`` into ``out[i]``
-    (rows with ``valid[i]`` false get the ``bad_input`` status)."""
+@jit
+def design_parameters(record):
+    """One record of a DESIGN_DTYPE array as the kernels' :class:`DesignParameters`."""
+    return DesignParameters(record.prestretch, record.cap_volume, record.size, record.inverse_jlim, record.breakdown_field)
+
+
+@jit
+def failure_batch(designs, valid, tension_reading, both_modes, settings, out):
+    """:func:`delens._core.failure.failure_kernel` on each design into the record ``out[i]``."""
     for i in range(designs.shape[0]):
         if valid[i]:
-            failure_kernel(
-                designs[i], tension_reading, both_modes, steps, actuator_steps, grading, tolerance, max_iterations, out[i]
-            )
+            failure_kernel(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
         else:
-            _bad_input(out[i])
+            clear_failure(out[i])
 
 
-@numba.njit(cache=False, nogil=True, parallel=True)
-def failure_batch_parallel(
-    designs, valid, tension_reading, both_modes, steps, actuator_steps, grading, tolerance, max_iterations, out
-):
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def failure_batch_parallel(designs, valid, tension_reading, both_modes, settings, out):
     """:func:`failure_batch` with the loop under ``prange`` (numba threads in one process)."""
     for i in numba.prange(designs.shape[0]):
         if valid[i]:
-            failure_kernel(
-                designs[i], tension_reading, both_modes, steps, actuator_steps, grading, tolerance, max_iterations, out[i]
-            )
+            failure_kernel(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
         else:
-            out[i, :] = math.nan
-            out[i, F_STATUS] = status.BAD_INPUT
-            out[i, F_MODE] = MODE_NONE
+            clear_failure(out[i])
 
 
-def curve_batch(designs, valid, voltages, steps, actuator_steps, grading, tolerance, max_iterations, out, unknowns):
-    """One continuation (:func:`delens._core.continuation.curve_kernel`) per design along its row of
-    non-decreasing ``voltages``: ``out[i, j]`` in the ``E_*`` layout, ``unknowns[i, j]`` the
-    solution x. A row with a NaN voltage (no failure voltage to scale by) or an invalid
-    design is left NaN with ``E_STATUS`` = ``bad_input`` (the driver names the real reason)."""
+@jit
+def curve_batch(designs, valid, voltages, settings, out, unknowns):
+    """One continuation (:func:`delens._core.continuation.curve_kernel`) per design along its row
+    of non-decreasing ``voltages``: ``out[i, j]`` an EQUILIBRIUM_DTYPE record, ``unknowns[i, j]``
+    the solution x. A row with a NaN voltage (no failure voltage to scale by) or an invalid
+    design is left NaN with status ``bad_input`` (the caller names the real reason)."""
     for i in range(designs.shape[0]):
-        if valid[i] and np.all(np.isfinite(voltages[i])):
-            curve_kernel(designs[i], voltages[i], steps, actuator_steps, grading, tolerance, max_iterations, out[i], unknowns[i])
+        finite = True
+        for j in range(voltages.shape[1]):
+            if not math.isfinite(voltages[i, j]):
+                finite = False
+        if valid[i] and finite:
+            curve_kernel(design_parameters(designs[i]), voltages[i], settings, out[i], unknowns[i])
         else:
-            out[i] = math.nan
-            unknowns[i] = math.nan
-            out[i, :, E_STATUS] = status.BAD_INPUT
+            for j in range(voltages.shape[1]):
+                clear_equilibrium(out[i, j])
+                out[i, j].status = status.BAD_INPUT
+                unknowns[i, j, :] = math.nan
 
 
-def profile_batch(designs, voltages, equilibria, unknowns, steps, actuator_steps, grading, lens_out, actuator_out):
+def profile_batch(designs, voltages, equilibria, unknowns, settings, lens_out, actuator_out):
     """Profiles (:func:`delens._core.profiles.profile_kernel`) at each solved point of a
     :func:`curve_batch` result; other points are left NaN.
 
-    ``lens_out[i, j]``: ``steps`` rows of ``LENS_COLUMNS``; ``actuator_out[i, j]``:
-    ``actuator_steps + 1`` rows of ``ACTUATOR_COLUMNS``. Returns the status codes ``[i, j]``.
+    ``lens_out[i, j]``: ``steps`` LENS_ROW_DTYPE records; ``actuator_out[i, j]``:
+    ``actuator_steps + 1`` ACTUATOR_ROW_DTYPE records. Returns the status codes ``[i, j]``.
     """
     codes = np.full(voltages.shape, status.BAD_INPUT, dtype=np.int64)
-    lens_out[:] = math.nan
-    actuator_out[:] = math.nan
+    for profile in (lens_out, actuator_out):
+        for name in profile.dtype.names:
+            profile[name] = math.nan
     for i in range(designs.shape[0]):
         for j in range(voltages.shape[1]):
-            code = int(equilibria[i, j, E_STATUS])
+            code = int(equilibria[i, j]["status"])
             if code == status.CONVERGED:
                 code = profile_kernel(
-                    unknowns[i, j], voltages[i, j], designs[i], steps, actuator_steps, grading, lens_out[i, j], actuator_out[i, j]
+                    unknowns[i, j], voltages[i, j], design_parameters(designs[i]), settings, lens_out[i, j], actuator_out[i, j]
                 )
             codes[i, j] = code
     return codes

@@ -20,7 +20,10 @@ import math
 
 import numba
 
-jit = numba.njit(cache=True, fastmath=False, nogil=True)
+#: The decorator of every kernel: cached, GIL released, and ``error_model="numpy"`` so that a
+#: division by zero gives inf/NaN (then a ``non_finite`` status) instead of raising
+#: ZeroDivisionError out of compiled code (extreme designs, e.g. B/A = 1e20).
+jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 
 
 @jit

@@ -19,79 +19,92 @@ import numpy as np
 
 from delens._core import status
 from delens._core.material import actuator_stresses, gent_stresses, jit
+from delens._core.records import COUNTERS_DTYPE, Workspace
 from delens._core.rk45 import MAX_STATE, STAGES
 from delens._core.shots import actuator_shot, lens_shot
-
-# Layout of the design vector handed to the kernels.
-D_PRESTRETCH, D_CAP_VOLUME, D_SIZE, D_INVERSE_JLIM, D_BREAKDOWN = 0, 1, 2, 3, 4
-DESIGN_FIELDS = 5
-
-# Layout of the scan vector (see delens._core.shots.scan_actuator).
-SCAN_MIN_HOOP, SCAN_MIN_HOOP_RADIUS, SCAN_FRAME_HOOP = 0, 1, 2
-SCAN_MAX_FIELD, SCAN_MAX_FIELD_RADIUS, SCAN_FRAME_FIELD = 3, 4, 5
-SCAN_MIN_STIFFNESS, SCAN_MAX_GENT_RATIO = 6, 7
-SCAN_FIELDS = 8
 
 # Tension-loss readings.
 TENSION_ANYWHERE = 0
 TENSION_OUTER_EDGE = 1
+#: Newton iterations one kernel call may spend in all (every solve of a continuation counts):
+#: past it every solve ends at once with ``status.WORK_LIMIT``. The committed tables need <= 40.
+NEWTON_BUDGET = 20_000
 
 
 @jit
 def make_workspace(actuator_steps):
-    """Scratch arrays: stages k, four state vectors, actuator nodes, Newton 3x3 buffers."""
-    k = np.zeros((STAGES, MAX_STATE))
-    vectors = np.zeros((4, MAX_STATE))  # y_stage, y, y_start, y_try ... and dy below
-    dy = np.zeros(MAX_STATE)
-    nodes = np.zeros((actuator_steps + 1, MAX_STATE + 1))
-    no_nodes = np.zeros((0, MAX_STATE + 1))
-    return k, vectors, dy, nodes, no_nodes
+    """Scratch arrays of one kernel call (:class:`delens._core.records.Workspace`)."""
+    return Workspace(
+        np.zeros((STAGES, MAX_STATE)),
+        np.zeros(MAX_STATE),
+        np.zeros(MAX_STATE),
+        np.zeros(MAX_STATE),
+        np.zeros(MAX_STATE),
+        np.zeros(MAX_STATE),
+        np.zeros((actuator_steps + 1, MAX_STATE + 1)),
+        np.zeros((0, MAX_STATE + 1)),
+    )
 
 
 @jit
-def lens_part(apex_stretch, pressure, design, steps, grading, k, vectors, no_nodes, out):
-    """Shoot the lens; ``out = (r(1), s1 cos(theta) at R = 1, V, error estimate)``."""
-    y = vectors[1]
-    code, error = lens_shot(apex_stretch, pressure, design[D_INVERSE_JLIM], steps, grading, k, vectors[0], y, no_nodes)
+def make_counters():
+    """Zeroed work counters: a one-record array of :data:`delens._core.records.COUNTERS_DTYPE`.
+
+    Scratch records are kept as one-record arrays and read as ``counters[0].field`` where used:
+    a numba record taken from an array does not keep the array alive.
+    """
+    return np.zeros(1, COUNTERS_DTYPE)
+
+
+@jit
+def lens_part(apex_stretch, pressure, design, settings, work):
+    """Shoot the lens: ``(status, r(1), s1 cos(theta) at R = 1, V, error estimate)``."""
+    y = work.y
+    code, error = lens_shot(
+        apex_stretch, pressure, design.inverse_jlim, settings.steps, settings.grading, work.k, work.y_stage, y, work.no_nodes
+    )
     if code != status.CONVERGED:
-        return code
+        return code, math.nan, math.nan, math.nan, math.nan
     l1 = y[0]
     l2 = y[1]
     if not (l1 > 0.0 and l2 > 0.0):
-        return status.NON_FINITE
-    s1, _s2, _a, _b, _c, q = gent_stresses(l1, l2, design[D_INVERSE_JLIM])
+        return status.NON_FINITE, math.nan, math.nan, math.nan, math.nan
+    s1, _s2, _a, _b, _c, q = gent_stresses(l1, l2, design.inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
-    out[0] = l2
-    out[1] = s1 * math.cos(y[2])
-    out[2] = y[4]
-    out[3] = error
-    return status.CONVERGED
+        return status.GENT_LIMIT, math.nan, math.nan, math.nan, math.nan
+    return status.CONVERGED, l2, s1 * math.cos(y[2]), y[4], error
 
 
 @jit
-def actuator_part(frame_stretch, voltage, design, steps, k, vectors, nodes, out):
-    """Shoot the actuator; ``out = (l2(1), s1(1), error estimate)``."""
-    y = vectors[1]
+def actuator_part(frame_stretch, voltage, design, settings, work, nodes):
+    """Shoot the actuator (recording into ``nodes`` if it has rows):
+    ``(status, l2(1), s1(1), error estimate)``."""
+    y = work.y
     code, error = actuator_shot(
-        frame_stretch, design[D_PRESTRETCH], design[D_SIZE], voltage, design[D_INVERSE_JLIM], steps, k, vectors[0], y, nodes
+        frame_stretch,
+        design.prestretch,
+        design.size,
+        voltage,
+        design.inverse_jlim,
+        settings.actuator_steps,
+        work.k,
+        work.y_stage,
+        y,
+        nodes,
     )
     if code != status.CONVERGED:
-        return code
-    s1, _s2, _a, _b, _c, q = actuator_stresses(y[0], y[1], voltage, design[D_INVERSE_JLIM])
+        return code, math.nan, math.nan, math.nan
+    s1, _s2, _a, _b, _c, q = actuator_stresses(y[0], y[1], voltage, design.inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
-    out[0] = y[1]
-    out[1] = s1
-    out[2] = error
-    return status.CONVERGED
+        return status.GENT_LIMIT, math.nan, math.nan, math.nan
+    return status.CONVERGED, y[1], s1, error
 
 
 @jit
-def _residual(lens_out, act_out, design, prestress, residual):
-    residual[0] = (lens_out[0] - act_out[0]) / design[D_PRESTRETCH]
-    residual[1] = (lens_out[1] - act_out[1]) / prestress
-    residual[2] = (lens_out[2] - design[D_CAP_VOLUME]) / design[D_CAP_VOLUME]
+def _residual(lens_radius, lens_force, volume, actuator_radius, actuator_force, design, prestress, residual):
+    residual[0] = (lens_radius - actuator_radius) / design.prestretch
+    residual[1] = (lens_force - actuator_force) / prestress
+    residual[2] = (volume - design.cap_volume) / design.cap_volume
     return max(abs(residual[0]), abs(residual[1]), abs(residual[2]))
 
 
@@ -135,66 +148,68 @@ def _det3(J):
 
 
 @jit
-def newton(x, voltage, design, steps, actuator_steps, grading, tolerance, max_iterations, work, stats):
+def newton(x, voltage, design, settings, work, counters):
     """Damped Newton on ``F(x) = 0`` at fixed voltage, starting from and updating ``x``.
 
     The Jacobian is by forward differences (two extra lens shots, one extra actuator shot);
-    the step is halved until the residual norm decreases. ``stats`` accumulates
-    ``[iterations, lens shots, actuator shots, determinant of the last Jacobian, error estimate]``.
-    Returns a status code.
+    the step is halved until the residual norm decreases. ``counters`` (see
+    :func:`make_counters`) accumulates the iterations and shots
+    and receives the determinant of the last Jacobian and the error estimate at convergence.
+    Returns a status code; ``WORK_LIMIT`` once the call's :data:`NEWTON_BUDGET` is spent.
     """
-    k, vectors, dy, nodes, no_nodes = work
-    prestretch = design[D_PRESTRETCH]
-    prestress = gent_stresses(prestretch, prestretch, design[D_INVERSE_JLIM])[0]
-    lens_out = np.empty(4)
-    act_out = np.empty(3)
-    lens_trial = np.empty(4)
-    act_trial = np.empty(3)
+    if counters[0].newton_iterations >= NEWTON_BUDGET:
+        return status.WORK_LIMIT
+    tolerance = settings.tolerance
+    max_iterations = settings.max_iterations
+    prestretch = design.prestretch
+    prestress = gent_stresses(prestretch, prestretch, design.inverse_jlim)[0]
     residual = np.empty(3)
     trial = np.empty(3)
     jacobian = np.empty((3, 3))
     step = np.empty(3)
     x_trial = np.empty(3)
-    no_nodes_act = nodes[:0]
+    no_nodes = work.no_nodes
 
-    code = lens_part(x[0], x[1], design, steps, grading, k, vectors, no_nodes, lens_out)
-    stats[1] += 1
+    code, lens_radius, lens_force, volume, lens_error = lens_part(x[0], x[1], design, settings, work)
+    counters[0].lens_shots += 1
     if code != status.CONVERGED:
         return code
-    code = actuator_part(x[2], voltage, design, actuator_steps, k, vectors, no_nodes_act, act_out)
-    stats[2] += 1
+    code, actuator_radius, actuator_force, actuator_error = actuator_part(x[2], voltage, design, settings, work, no_nodes)
+    counters[0].actuator_shots += 1
     if code != status.CONVERGED:
         return code
-    norm = _residual(lens_out, act_out, design, prestress, residual)
+    norm = _residual(lens_radius, lens_force, volume, actuator_radius, actuator_force, design, prestress, residual)
     for iteration in range(max_iterations + 1):
         if norm <= tolerance:
-            stats[4] = lens_out[3] + act_out[2]
+            counters[0].error_estimate = lens_error + actuator_error
             return status.CONVERGED
         if iteration == max_iterations:
             break
-        stats[0] += 1
+        if counters[0].newton_iterations >= NEWTON_BUDGET:
+            return status.WORK_LIMIT
+        counters[0].newton_iterations += 1
         # Forward-difference Jacobian; the lens depends on (l0, P), the actuator on l1(B) only.
         for column in range(3):
             delta = 1e-7 * abs(x[column]) + 1e-12
             if column < 2:
                 l0 = x[0] + (delta if column == 0 else 0.0)
                 pressure = x[1] + (delta if column == 1 else 0.0)
-                code = lens_part(l0, pressure, design, steps, grading, k, vectors, no_nodes, lens_trial)
-                stats[1] += 1
+                code, radius_trial, force_trial, volume_trial, _e = lens_part(l0, pressure, design, settings, work)
+                counters[0].lens_shots += 1
                 if code != status.CONVERGED:
                     return code
-                jacobian[0, column] = (lens_trial[0] - lens_out[0]) / (prestretch * delta)
-                jacobian[1, column] = (lens_trial[1] - lens_out[1]) / (prestress * delta)
-                jacobian[2, column] = (lens_trial[2] - lens_out[2]) / (design[D_CAP_VOLUME] * delta)
+                jacobian[0, column] = (radius_trial - lens_radius) / (prestretch * delta)
+                jacobian[1, column] = (force_trial - lens_force) / (prestress * delta)
+                jacobian[2, column] = (volume_trial - volume) / (design.cap_volume * delta)
             else:
-                code = actuator_part(x[2] + delta, voltage, design, actuator_steps, k, vectors, no_nodes_act, act_trial)
-                stats[2] += 1
+                code, radius_trial, force_trial, _e = actuator_part(x[2] + delta, voltage, design, settings, work, no_nodes)
+                counters[0].actuator_shots += 1
                 if code != status.CONVERGED:
                     return code
-                jacobian[0, 2] = -(act_trial[0] - act_out[0]) / (prestretch * delta)
-                jacobian[1, 2] = -(act_trial[1] - act_out[1]) / (prestress * delta)
+                jacobian[0, 2] = -(radius_trial - actuator_radius) / (prestretch * delta)
+                jacobian[1, 2] = -(force_trial - actuator_force) / (prestress * delta)
                 jacobian[2, 2] = 0.0
-        stats[3] = _det3(jacobian)
+        counters[0].determinant = _det3(jacobian)
         for i in range(3):
             trial[i] = -residual[i]
         if not _solve3(jacobian, trial, step):
@@ -203,17 +218,32 @@ def newton(x, voltage, design, steps, actuator_steps, grading, tolerance, max_it
         t = 1.0
         accepted = False
         last_code = status.NO_CONVERGENCE
+        new_norm = norm
+        lens_trial = (math.nan, math.nan, math.nan, math.nan)
+        actuator_trial = (math.nan, math.nan, math.nan)
         for _ in range(12):
             for i in range(3):
                 x_trial[i] = x[i] + t * step[i]
             if x_trial[0] > 0.0 and x_trial[1] > 0.0 and x_trial[2] > 0.0:
-                code = lens_part(x_trial[0], x_trial[1], design, steps, grading, k, vectors, no_nodes, lens_trial)
-                stats[1] += 1
+                code, r_l, f_l, v_l, e_l = lens_part(x_trial[0], x_trial[1], design, settings, work)
+                counters[0].lens_shots += 1
                 if code == status.CONVERGED:
-                    code = actuator_part(x_trial[2], voltage, design, actuator_steps, k, vectors, no_nodes_act, act_trial)
-                    stats[2] += 1
+                    code, r_a, f_a, e_a = actuator_part(x_trial[2], voltage, design, settings, work, no_nodes)
+                    counters[0].actuator_shots += 1
+                    if code == status.CONVERGED:
+                        lens_trial = (r_l, f_l, v_l, e_l)
+                        actuator_trial = (r_a, f_a, e_a)
                 if code == status.CONVERGED:
-                    new_norm = _residual(lens_trial, act_trial, design, prestress, trial)
+                    new_norm = _residual(
+                        lens_trial[0],
+                        lens_trial[1],
+                        lens_trial[2],
+                        actuator_trial[0],
+                        actuator_trial[1],
+                        design,
+                        prestress,
+                        trial,
+                    )
                     if new_norm < norm or new_norm <= tolerance:
                         accepted = True
                         break
@@ -228,13 +258,11 @@ def newton(x, voltage, design, steps, actuator_steps, grading, tolerance, max_it
                 small_step = False
             x[i] = x_trial[i]
             residual[i] = trial[i]
-        for i in range(4):
-            lens_out[i] = lens_trial[i]
-        for i in range(3):
-            act_out[i] = act_trial[i]
+        lens_radius, lens_force, volume, lens_error = lens_trial
+        actuator_radius, actuator_force, actuator_error = actuator_trial
         norm = new_norm
         if small_step and norm <= 1e3 * tolerance:
             # At the roundoff floor of the shots: the step no longer changes x.
-            stats[4] = lens_out[3] + act_out[2]
+            counters[0].error_estimate = lens_error + actuator_error
             return status.CONVERGED
     return status.NO_CONVERGENCE

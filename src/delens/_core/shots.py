@@ -139,10 +139,11 @@ def refine_minimum(quantity, radius, h, y_start, slope_start, slope_end, voltage
 def scan_actuator(nodes, steps, voltage, inverse_jlim, k, y_stage, y_start, y_try, dy, out):
     """Extremes over a recorded actuator shot (``nodes[j]`` is the state after j steps).
 
-    Fills ``out`` with: [0] min hoop stress s2, [1] its R; [2] s2 at the frame; [3] max true
-    field e, [4] its R; [5] e at the frame; [6] min ds1/dl1 over the nodes (the EMI margin);
-    [7] max I/J_lim. Interior extrema are refined between nodes (:func:`refine_minimum`), so the
-    extremes keep the integrator's order instead of the mesh's.
+    Fills the record ``out`` (fields :data:`delens._core.records.SCAN_FIELDS`): the minimum hoop
+    stress s2 and its R, s2 at the frame, the maximum true field e and its R, e at the frame,
+    the minimum ds1/dl1 over the nodes (the EMI margin) and the maximum I/J_lim. Interior
+    extrema are refined between nodes (:func:`refine_minimum`), so the extremes keep the
+    integrator's order instead of the mesh's.
     """
     min_s11 = math.inf
     max_ratio = 0.0
@@ -160,7 +161,10 @@ def scan_actuator(nodes, steps, voltage, inverse_jlim, k, y_stage, y_start, y_tr
                 max_ratio = max(max_ratio, 1.0 - q)
             value = _value(quantity, y_try, voltage, inverse_jlim)
             if j == 0:
-                out[2 + 3 * quantity] = value if quantity == 0 else -value
+                if quantity == 0:
+                    out.frame_hoop_stress = value
+                else:
+                    out.frame_field = -value
             if value < best:
                 best = value
                 where = radius
@@ -191,10 +195,10 @@ def scan_actuator(nodes, steps, voltage, inverse_jlim, k, y_stage, y_start, y_tr
                     where = radius_min
             previous_slope = slope
         if quantity == 0:
-            out[0] = best
-            out[1] = where
+            out.min_hoop_stress = best
+            out.min_hoop_stress_radius = where
         else:
-            out[3] = -best
-            out[4] = where
-    out[6] = min_s11
-    out[7] = max_ratio
+            out.max_field = -best
+            out.max_field_radius = where
+    out.min_stiffness = min_s11
+    out.max_gent_ratio = max_ratio

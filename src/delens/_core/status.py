@@ -11,6 +11,7 @@ BAD_INPUT = 5
 NO_FAILURE = 6
 ELECTRICAL_BREAKDOWN = 7
 NON_FINITE = 8
+WORK_LIMIT = 9  # a kernel call spent its work budget (continuation steps or Newton iterations)
 
 NAMES = {
     CONVERGED: "converged",
@@ -22,6 +23,7 @@ NAMES = {
     NO_FAILURE: "no_failure_found",
     ELECTRICAL_BREAKDOWN: "electrical_breakdown",
     NON_FINITE: "non_finite",
+    WORK_LIMIT: "work_limit",
 }
 
 #: Every status name a result or a table row can carry.

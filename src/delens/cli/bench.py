@@ -7,7 +7,7 @@ import os
 import time
 
 import delens
-from delens.solver import DEFAULT_SETTINGS, design_vector
+from delens.solver import DEFAULT_SETTINGS, design_parameters
 from delens.studies import workprecision as wp
 from delens.studies.bench import GOAL, best_time, grid_designs, measure_cell, run_grid
 from delens.sweep.provenance import machine_line
@@ -52,7 +52,7 @@ def run(args) -> int:
     )
     if args.grid:
         designs = grid_designs(args.grid)
-        vectors = [design_vector(d) for d in designs]
+        vectors = [design_parameters(d) for d in designs]
         start = time.perf_counter()
         converged = run_grid(vectors, DEFAULT_SETTINGS)
         elapsed = time.perf_counter() - start

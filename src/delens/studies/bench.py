@@ -20,7 +20,8 @@ import os
 import numpy as np
 
 import delens
-from delens._core.continuation import F_STATUS, FAILURE_FIELDS, failure_kernel
+from delens._core.failure import failure_kernel
+from delens._core.records import FAILURE_DTYPE
 from delens.reference import scipy_baseline
 from delens.solver import Settings
 from delens.studies import workprecision as wp
@@ -55,14 +56,15 @@ def grid_designs(count: int) -> list[delens.Design]:
     return designs[:count] if len(designs) >= count else designs
 
 
-def run_grid(vectors, settings: Settings) -> int:
-    """The failure kernel over the design vectors; returns the number of converged designs."""
-    out = np.empty(FAILURE_FIELDS)
+def run_grid(designs, settings: Settings) -> int:
+    """The failure kernel over the designs (:func:`delens.solver.design_parameters`); returns the
+    number of converged designs."""
+    out = np.empty(1, FAILURE_DTYPE)
     converged = 0
-    arguments = settings.kernel_arguments()
-    for vector in vectors:
-        failure_kernel(vector, 0, False, *arguments, out)
-        converged += int(out[F_STATUS]) == 0
+    kernel_settings = settings.kernel_settings()
+    for design in designs:
+        failure_kernel(design, 0, False, kernel_settings, out[0])
+        converged += int(out[0]["status"]) == 0
     return converged
 
 

@@ -10,39 +10,12 @@ import numpy as np
 
 from delens._core import status as status_codes
 from delens._core.batch import curve_batch, failure_batch, failure_batch_parallel, profile_batch
-from delens._core.continuation import (
-    E_APEX,
-    E_EDGE,
-    E_PRESSURE,
-    E_RHO,
-    E_SCAN,
-    E_STATUS,
-    EQUILIBRIUM_FIELDS,
-    F_ACTUATOR_SHOTS,
-    F_EB_RADIUS,
-    F_EB_VOLTAGE,
-    F_EDGE,
-    F_ERROR_ESTIMATE,
-    F_ITERATIONS,
-    F_LENS_SHOTS,
-    F_LT_RADIUS,
-    F_LT_VOLTAGE,
-    F_MODE,
-    F_RADIUS,
-    F_REST_EDGE,
-    F_REST_RHO,
-    F_RHO,
-    F_STATUS,
-    F_STEPS,
-    F_VOLTAGE,
-    FAILURE_FIELDS,
-)
-from delens._core.newton import SCAN_FRAME_HOOP, SCAN_MAX_FIELD, SCAN_MIN_HOOP, TENSION_OUTER_EDGE
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
+from delens._core.records import ACTUATOR_ROW_DTYPE, DESIGN_DTYPE, EQUILIBRIUM_DTYPE, FAILURE_DTYPE, LENS_ROW_DTYPE, nan_records
 from delens.design import Design
-from delens.solver import MODE_NAMES, design_vector, tension_reading_code
+from delens.solver import MODE_NAMES, classify_states, design_parameters, tension_reading_code
 from delens.sweep.scene import AXES, Scene
-from delens.sweep.schema import MODE_VALUES, STATUS_NAMES, _counter, _dictionary, _parameter_columns, _status_names, _table
+from delens.sweep.schema import MODE_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _status_names, _table
 
 _SOLVED_NAMES = ("converged", "loss_of_tension", "electrical_breakdown")
 
@@ -55,24 +28,6 @@ def default_chunk_size(designs: int) -> int:
     return int(min(512, max(1, math.ceil(designs / 32))))
 
 
-def _point_status(equilibria: np.ndarray, designs: np.ndarray, tension_reading: int) -> list[str]:
-    """Status names of states (rows ``E_*``) in the scene's reading of loss of tension."""
-    names = []
-    hoop_index = E_SCAN + (SCAN_FRAME_HOOP if tension_reading == TENSION_OUTER_EDGE else SCAN_MIN_HOOP)
-    for row, design in zip(equilibria, designs):
-        code = int(row[E_STATUS])
-        if code == status_codes.CONVERGED:
-            if row[hoop_index] <= 0.0:
-                names.append("loss_of_tension")
-            elif row[E_SCAN + SCAN_MAX_FIELD] >= design[4]:
-                names.append("electrical_breakdown")
-            else:
-                names.append("converged")
-        else:
-            names.append(status_codes.name(code))
-    return names
-
-
 def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: bool = False):
     """Compute designs ``start..stop-1`` of the scene: ``(tables by output, status counts, seconds)``.
 
@@ -83,16 +38,16 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
     ids = np.arange(start, stop, dtype=np.int64)
     n = len(ids)
     params = _parameter_columns(scene, ids)
-    designs = np.full((n, 5), np.nan)
+    designs = nan_records(n, DESIGN_DTYPE)
     valid = np.zeros(n, dtype=np.bool_)
     for i in range(n):
         try:
             design = Design(**{a: float(params[a][i]) for a in AXES})
         except ValueError:
             continue
-        designs[i] = design_vector(design)
+        designs[i] = design_parameters(design)
         valid[i] = True
-    settings = scene.settings.kernel_arguments()
+    settings = scene.settings.kernel_settings()
     tension_reading = tension_reading_code(scene.tension_loss)
     tables = {}
     counts: Counter = Counter()
@@ -100,49 +55,47 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
 
     failure = None
     if scene.needs_failure:
-        failure = np.empty((n, FAILURE_FIELDS))
+        failure = np.empty(n, FAILURE_DTYPE)
         kernel = failure_batch_parallel if parallel else failure_batch
-        kernel(designs, valid, tension_reading, scene.both_modes, *settings, failure)
-        failure_status = _status_names(failure[:, F_STATUS])
+        kernel(designs, valid, tension_reading, scene.both_modes, settings, failure)
+        failure_status = _status_names(failure["status"])
         counts.update(failure_status)
-        failure_mode = [MODE_NAMES[int(m)] for m in failure[:, F_MODE]]
-        phi_fail = failure[:, F_VOLTAGE]
+        failure_mode = [MODE_NAMES[int(m)] for m in failure["mode"]]
+        phi_fail = failure["voltage"]
 
     if scene.table:
-        rho0 = failure[:, F_REST_RHO] / prestretch
-        rho = failure[:, F_RHO] / prestretch
+        rho0 = failure["rest_rho"] / prestretch
+        rho = failure["rho"] / prestretch
         with np.errstate(invalid="ignore", divide="ignore"):
             ratio = np.where(np.isfinite(rho0), rho / rho0, np.nan)
         columns = dict(params)
         columns.update(
             status=_dictionary(failure_status, STATUS_NAMES),
             mode=_dictionary(failure_mode, MODE_VALUES),
-            voltage=failure[:, F_VOLTAGE],
-            radius=failure[:, F_RADIUS],
+            voltage=np.array(failure["voltage"]),
+            radius=np.array(failure["radius"]),
             rho0_over_a=rho0,
-            rest_lens_radius_over_a=failure[:, F_REST_EDGE] / prestretch,
+            rest_lens_radius_over_a=failure["rest_lens_radius"] / prestretch,
             rho_min_over_a=rho,
             rho_min_over_rho0=ratio,
-            lens_radius_over_a=failure[:, F_EDGE] / prestretch,
-            lt_voltage=failure[:, F_LT_VOLTAGE],
-            lt_radius=failure[:, F_LT_RADIUS],
-            eb_voltage=failure[:, F_EB_VOLTAGE],
-            eb_radius=failure[:, F_EB_RADIUS],
-            error_estimate=failure[:, F_ERROR_ESTIMATE],
-            newton_iterations=_counter(failure[:, F_ITERATIONS]),
-            lens_shots=_counter(failure[:, F_LENS_SHOTS]),
-            actuator_shots=_counter(failure[:, F_ACTUATOR_SHOTS]),
-            continuation_steps=_counter(failure[:, F_STEPS]),
+            lens_radius_over_a=failure["lens_radius"] / prestretch,
+            lt_voltage=np.array(failure["lt_voltage"]),
+            lt_radius=np.array(failure["lt_radius"]),
+            eb_voltage=np.array(failure["eb_voltage"]),
+            eb_radius=np.array(failure["eb_radius"]),
+            error_estimate=np.array(failure["error_estimate"]),
+            newton_iterations=failure["newton_iterations"].astype(np.int32),
+            lens_shots=failure["lens_shots"].astype(np.int32),
+            actuator_shots=failure["actuator_shots"].astype(np.int32),
+            continuation_steps=failure["continuation_steps"].astype(np.int32),
         )
         tables["table"] = _table("table", columns, chunk)
 
     def states(voltages):
-        equilibria = np.empty(voltages.shape + (EQUILIBRIUM_FIELDS,))
+        equilibria = np.empty(voltages.shape, EQUILIBRIUM_DTYPE)
         unknowns = np.empty(voltages.shape + (3,))
-        curve_batch(designs, valid, voltages, *settings, equilibria, unknowns)
-        names = [
-            _point_status(equilibria[i], np.repeat(designs[i : i + 1], voltages.shape[1], 0), tension_reading) for i in range(n)
-        ]
+        curve_batch(designs, valid, voltages, settings, equilibria, unknowns)
+        names = [classify_states(equilibria[i], designs[i]["breakdown_field"], scene.tension_loss) for i in range(n)]
         for i in range(n):
             if not valid[i]:
                 names[i] = ["bad_input"] * voltages.shape[1]
@@ -158,19 +111,19 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
                 voltages[i] = np.linspace(0.0, phi_fail[i] * (1.0 + beyond), points)
         equilibria, _unknowns, names = states(voltages)
         a = np.repeat(prestretch, points)
-        flat = equilibria.reshape(n * points, EQUILIBRIUM_FIELDS)
+        flat = equilibria.reshape(n * points)
         columns = _parameter_columns(scene, ids, repeat=points)
         failure_voltage = np.repeat(phi_fail, points)
         flat_voltages = voltages.reshape(-1)
         columns.update(
             point=np.tile(np.arange(points, dtype=np.int32), n),
             voltage=flat_voltages,
-            rho_over_a=flat[:, E_RHO] / a,
-            lens_radius_over_a=flat[:, E_EDGE] / a,
-            pressure=flat[:, E_PRESSURE],
-            apex_stretch=flat[:, E_APEX],
-            min_hoop_stress=flat[:, E_SCAN + SCAN_MIN_HOOP],
-            max_field=flat[:, E_SCAN + SCAN_MAX_FIELD],
+            rho_over_a=flat["rho"] / a,
+            lens_radius_over_a=flat["lens_radius"] / a,
+            pressure=np.array(flat["pressure"]),
+            apex_stretch=np.array(flat["apex_stretch"]),
+            min_hoop_stress=np.array(flat["min_hoop_stress"]),
+            max_field=np.array(flat["max_field"]),
             status=_dictionary([s for row in names for s in row], STATUS_NAMES),
             failure_mode=_dictionary(np.repeat(failure_mode, points), MODE_VALUES),
             failure_voltage=failure_voltage,
@@ -191,10 +144,10 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
         equilibria, unknowns, names = states(voltages)
         if failure is None:
             counts.update(s for row in names for s in row)
-        steps, actuator_steps, grading = scene.settings.steps, scene.settings.actuator_steps, scene.settings.grading
-        lens = np.empty((n, m, steps, len(LENS_COLUMNS)))
-        actuator = np.empty((n, m, actuator_steps + 1, len(ACTUATOR_COLUMNS)))
-        codes = profile_batch(designs, voltages, equilibria, unknowns, steps, actuator_steps, grading, lens, actuator)
+        steps, actuator_steps = scene.settings.steps, scene.settings.actuator_steps
+        lens = np.empty((n, m, steps), LENS_ROW_DTYPE)
+        actuator = np.empty((n, m, actuator_steps + 1), ACTUATOR_ROW_DTYPE)
+        codes = profile_batch(designs, voltages, equilibria, unknowns, settings, lens, actuator)
         for profile, profile_columns, output in (
             (lens, LENS_COLUMNS, "lens_profiles"),
             (actuator, ACTUATOR_COLUMNS, "actuator_profiles"),
@@ -203,7 +156,7 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             for i in range(n):
                 for j in range(m):
                     solved = codes[i, j] == status_codes.CONVERGED
-                    block = profile[i, j] if solved else np.full((1, profile.shape[3]), np.nan)
+                    block = profile[i, j] if solved else nan_records(1, profile.dtype)
                     name = names[i][j]
                     if not solved and name in _SOLVED_NAMES:  # solved state, but its profile failed
                         name = status_codes.name(codes[i, j])
@@ -212,12 +165,12 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
                     point_index += [j] * len(block)
                     point_voltage += [voltages[i, j]] * len(block)
                     point_status += [name] * len(block)
-            data = np.vstack(blocks)
+            data = np.concatenate(blocks)
             columns = {k: np.repeat(np.repeat(v, m), counts_per_point) for k, v in params.items()}
             columns["design_id"] = np.repeat(np.repeat(ids, m), counts_per_point)
             columns.update(point=np.array(point_index, dtype=np.int32), voltage=np.array(point_voltage, dtype=np.float64))
-            for c, name in enumerate(profile_columns):
-                columns[name] = data[:, c]
+            for name in profile_columns:
+                columns[name] = np.array(data[name])
             columns["status"] = _dictionary(point_status, STATUS_NAMES)
             tables[output] = _table(output, columns, chunk)
     return tables, dict(counts), time.perf_counter() - began

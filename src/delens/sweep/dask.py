@@ -221,9 +221,9 @@ def worker_state() -> dict:
     import sys
 
     state = {"pid": os.getpid(), "delens_version": delens.__version__, "scenes": list(_SCENES), "failure_kernel_signatures": 0}
-    continuation = sys.modules.get("delens._core.continuation")
-    if continuation is not None:
-        state["failure_kernel_signatures"] = len(continuation.failure_kernel.signatures)
+    failure = sys.modules.get("delens._core.failure")
+    if failure is not None:
+        state["failure_kernel_signatures"] = len(failure.failure_kernel.signatures)
     return state
 
 

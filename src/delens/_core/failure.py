@@ -1,0 +1,332 @@
+"""The failure voltage of a design as a root, along a voltage ramp from the rest state.
+
+Failure (Sec. V of the paper): loss of tension (LT), the hoop stress ``s2`` of the actuator
+(with its Maxwell term) reaching 0, anywhere in the actuator or only at the frame; electrical
+breakdown (EB), the true field ``e = phi l1 l2`` reaching the breakdown strength anywhere.
+Each condition is a continuous function of the voltage; the failure voltage is its root, found
+by the Illinois method inside the bracket the continuation brings, not read off a grid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from delens._core import status
+from delens._core.continuation import (
+    MAX_CONTINUATION_STEPS,
+    evaluate,
+    lens_edge,
+    make_scan,
+    solve_rest,
+    voltage_scale,
+)
+from delens._core.lens import apex_radius_of_curvature
+from delens._core.material import gent_stresses, jit
+from delens._core.newton import TENSION_OUTER_EDGE, make_counters, make_workspace, newton
+
+#: The failure mode of a failure-limited state (``mode`` of a FAILURE_DTYPE record).
+MODE_NONE, MODE_LT, MODE_EB, MODE_EMI = -1, 0, 1, 2
+#: The two failure conditions.
+LOSS_OF_TENSION, ELECTRICAL_BREAKDOWN = 0, 1
+#: ``rest_status``/``end_status`` of a stage that did not run.
+NOT_STARTED = -1
+
+
+@jit
+def margin(condition, tension_reading, design, scan):
+    """Safety margin of a condition, positive while safe: LT (0) hoop stress, EB (1) field gap."""
+    if condition == LOSS_OF_TENSION:
+        if tension_reading == TENSION_OUTER_EDGE:
+            return scan[0].frame_hoop_stress
+        return scan[0].min_hoop_stress
+    return design.breakdown_field - scan[0].max_field
+
+
+@jit
+def margin_radius(condition, tension_reading, design, scan):
+    """Where the margin of the condition is smallest (R/A)."""
+    if condition == LOSS_OF_TENSION:
+        if tension_reading == TENSION_OUTER_EDGE:
+            return design.size
+        return scan[0].min_hoop_stress_radius
+    return scan[0].max_field_radius
+
+
+@jit
+def voltage_ceiling(design):
+    """Where the ramp gives up looking for a failure: 50 times the larger rough estimate."""
+    prestretch = design.prestretch
+    prestress = gent_stresses(prestretch, prestretch, design.inverse_jlim)[0]
+    return 50.0 * max(math.sqrt(prestress / prestretch**3), design.breakdown_field / prestretch**2)
+
+
+@jit
+def failure_root(condition, tension_reading, voltage_a, margin_a, x_a, voltage_b, margin_b, x_b, problem, x_root, scan):
+    """The voltage where ``margin`` of ``condition`` vanishes inside ``[voltage_a, voltage_b]``.
+
+    Illinois (modified regula falsi) on the voltage; each trial is a Newton solve warm-started
+    by linear interpolation of the bracketing solutions. ``problem`` is the tuple
+    ``(design, settings, work, counters)`` of the kernel call. Returns
+    ``(status, voltage, radius)``; ``x_root`` receives the solution there.
+    """
+    design, settings, work, counters = problem
+    a, fa = voltage_a, margin_a
+    b, fb = voltage_b, margin_b
+    xa = x_a.copy()
+    xb = x_b.copy()
+    side = 0
+    c = b
+    radius = math.nan
+    for _ in range(100):
+        c_new = b - fb * (b - a) / (fb - fa)
+        if not (min(a, b) < c_new < max(a, b)):
+            c_new = 0.5 * (a + b)
+        weight = (c_new - a) / (b - a)
+        for i in range(3):
+            x_root[i] = xa[i] + weight * (xb[i] - xa[i])
+        code = newton(x_root, c_new, design, settings, work, counters)
+        if code == status.CONVERGED:
+            code = evaluate(x_root, c_new, design, settings, work, scan)
+        if code != status.CONVERGED:
+            return code, c_new, math.nan
+        fc = margin(condition, tension_reading, design, scan)
+        radius = margin_radius(condition, tension_reading, design, scan)
+        done = abs(c_new - c) <= 1e-13 * (1.0 + abs(c_new)) or fc == 0.0
+        c = c_new
+        if done:
+            return status.CONVERGED, c, radius
+        if (fc > 0.0) == (fb > 0.0):
+            b, fb = c, fc
+            xb[:] = x_root
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = b, fb
+            xa[:] = xb
+            b, fb = c, fc
+            xb[:] = x_root
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        if abs(b - a) <= 1e-14 * (1.0 + abs(b)):
+            return status.CONVERGED, c, radius
+    return status.NO_CONVERGENCE, c, radius
+
+
+@jit
+def clear_failure(out):
+    """The record before a solve: NaN numbers, zero counters, nothing found, nothing run."""
+    out.status = status.BAD_INPUT
+    out.mode = MODE_NONE
+    out.voltage = math.nan
+    out.radius = math.nan
+    out.rest_apex_stretch = math.nan
+    out.rest_pressure = math.nan
+    out.rest_frame_stretch = math.nan
+    out.rest_rho = math.nan
+    out.rest_lens_radius = math.nan
+    out.apex_stretch = math.nan
+    out.pressure = math.nan
+    out.frame_stretch = math.nan
+    out.rho = math.nan
+    out.lens_radius = math.nan
+    out.lt_voltage = math.nan
+    out.lt_radius = math.nan
+    out.eb_voltage = math.nan
+    out.eb_radius = math.nan
+    out.newton_iterations = 0
+    out.lens_shots = 0
+    out.actuator_shots = 0
+    out.continuation_steps = 0
+    out.error_estimate = math.nan
+    out.rest_status = NOT_STARTED
+    out.end_status = NOT_STARTED
+    out.end_voltage = math.nan
+
+
+@jit
+def _store_failure_state(x, design, out):
+    out.apex_stretch = x[0]
+    out.pressure = x[1]
+    out.frame_stretch = x[2]
+    out.rho = apex_radius_of_curvature(x[0], x[1], design.inverse_jlim)
+
+
+@jit
+def _store_counters(counters, out):
+    out.newton_iterations = counters[0].newton_iterations
+    out.lens_shots = counters[0].lens_shots
+    out.actuator_shots = counters[0].actuator_shots
+
+
+@jit
+def failure_kernel(design, tension_reading, both_modes, settings, out):
+    """Rest state, continuation in voltage and the failure-limited state; fills the record
+    ``out`` (:data:`delens._core.records.FAILURE_DTYPE`).
+
+    With ``both_modes`` the continuation goes on after the first failure until the other
+    condition is met too (both voltages are then reported; the failure is still the first).
+    """
+    clear_failure(out)
+    work = make_workspace(settings.actuator_steps)
+    counters = make_counters()
+    problem = (design, settings, work, counters)
+    x = np.empty(3)
+    scan = make_scan()
+    code = solve_rest(x, design, settings, work, counters)
+    out.rest_status = code
+    if code == status.CONVERGED:
+        code = evaluate(x, 0.0, design, settings, work, scan)
+    if code != status.CONVERGED:
+        out.status = code
+        _store_counters(counters, out)
+        return
+    out.rest_apex_stretch = x[0]
+    out.rest_pressure = x[1]
+    out.rest_frame_stretch = x[2]
+    out.rest_rho = apex_radius_of_curvature(x[0], x[1], design.inverse_jlim)
+    out.rest_lens_radius = lens_edge(x, design, settings, work)
+    margins = np.array([margin(0, tension_reading, design, scan), margin(1, tension_reading, design, scan)])
+    rest_stiffness = scan[0].min_stiffness
+    last_stiffness = rest_stiffness
+    found = np.zeros(2, dtype=np.bool_)
+    found_voltage = np.full(2, math.inf)
+    found_radius = np.full(2, math.nan)
+    found_x = np.zeros((2, 3))
+    if margins[0] <= 0.0:
+        out.status = status.LOSS_OF_TENSION
+        out.mode = MODE_LT
+        out.voltage = 0.0
+        out.radius = margin_radius(0, tension_reading, design, scan)
+        _store_failure_state(x, design, out)
+        return
+    scale = voltage_scale(design)
+    ceiling = voltage_ceiling(design)
+    voltage = 0.0
+    previous_voltage = -1.0
+    x_previous = x.copy()
+    previous_margins = margins.copy()
+    x_trial = np.empty(3)
+    x_root = np.empty(3)
+    trial_margins = np.empty(2)
+    step = scale / 8.0
+    continuation_steps = 0
+    final_code = status.CONVERGED
+    root_failed = False
+    while True:
+        trial_voltage = voltage + step
+        for i in range(3):
+            if previous_voltage >= 0.0:
+                slope = (x[i] - x_previous[i]) / (voltage - previous_voltage)
+                x_trial[i] = x[i] + slope * step
+            else:
+                x_trial[i] = x[i]
+        iterations_before = counters[0].newton_iterations
+        code = newton(x_trial, trial_voltage, design, settings, work, counters)
+        if code == status.CONVERGED:
+            code = evaluate(x_trial, trial_voltage, design, settings, work, scan)
+        if code == status.WORK_LIMIT:
+            final_code = code
+            break
+        if code != status.CONVERGED:
+            step *= 0.5
+            if step < 1e-9 * scale:
+                final_code = code
+                break
+            continue
+        continuation_steps += 1
+        trial_stiffness = scan[0].min_stiffness
+        for condition in range(2):
+            trial_margins[condition] = margin(condition, tension_reading, design, scan)
+        for condition in range(2):
+            if not found[condition] and trial_margins[condition] <= 0.0:
+                root_code, root_voltage, root_radius = failure_root(
+                    condition,
+                    tension_reading,
+                    voltage,
+                    margins[condition],
+                    x,
+                    trial_voltage,
+                    trial_margins[condition],
+                    x_trial,
+                    problem,
+                    x_root,
+                    scan,
+                )
+                if root_code != status.CONVERGED:
+                    final_code = root_code
+                    root_failed = True
+                    break
+                found[condition] = True
+                found_voltage[condition] = root_voltage
+                found_radius[condition] = root_radius
+                found_x[condition, :] = x_root
+        if final_code != status.CONVERGED:
+            break
+        if found[0] and found[1]:
+            break
+        if (found[0] or found[1]) and not both_modes:
+            break
+        if trial_voltage > ceiling:
+            final_code = status.NO_FAILURE
+            break
+        if continuation_steps >= MAX_CONTINUATION_STEPS:
+            final_code = status.WORK_LIMIT
+            break
+        x_previous[:] = x
+        previous_voltage = voltage
+        previous_margins[:] = margins
+        x[:] = x_trial
+        voltage = trial_voltage
+        margins[:] = trial_margins
+        last_stiffness = trial_stiffness
+        if counters[0].newton_iterations - iterations_before <= 3:
+            step = min(1.5 * step, 0.5 * scale)
+        # Aim the next step just past the predicted crossing, so the bracket is tight.
+        for condition in range(2):
+            if not found[condition] and margins[condition] < previous_margins[condition]:
+                slope = (margins[condition] - previous_margins[condition]) / (voltage - previous_voltage)
+                distance = -margins[condition] / slope
+                if distance < step:
+                    step = max(1.02 * distance + 1e-6 * scale, 1e-3 * scale)
+    _store_counters(counters, out)
+    out.continuation_steps = continuation_steps
+    if (final_code == status.NO_CONVERGENCE or final_code == status.NON_FINITE) and last_stiffness < 0.05 * rest_stiffness:
+        # The ramp stalled where ds1/dl1 of eq 19 had nearly vanished: a limit point in phi.
+        final_code = status.ELECTROMECHANICAL_INSTABILITY
+    out.end_status = final_code
+    out.end_voltage = voltage
+    if found[0]:
+        out.lt_voltage = found_voltage[0]
+        out.lt_radius = found_radius[0]
+    if found[1]:
+        out.eb_voltage = found_voltage[1]
+        out.eb_radius = found_radius[1]
+    if root_failed:
+        # A failure root did not converge: a mode found in the same step may not be the first.
+        out.status = final_code
+        out.mode = MODE_NONE
+        return
+    if not (found[0] or found[1]):
+        if final_code == status.ELECTROMECHANICAL_INSTABILITY:
+            out.status = status.ELECTROMECHANICAL_INSTABILITY
+            out.mode = MODE_EMI
+            out.voltage = voltage
+            _store_failure_state(x, design, out)
+            out.lens_radius = lens_edge(x, design, settings, work)
+        else:
+            out.status = final_code
+        return
+    first = 0 if found_voltage[0] <= found_voltage[1] else 1
+    out.status = status.CONVERGED
+    out.mode = MODE_LT if first == 0 else MODE_EB
+    out.voltage = found_voltage[first]
+    out.radius = found_radius[first]
+    x[:] = found_x[first]
+    _store_failure_state(x, design, out)
+    out.lens_radius = lens_edge(x, design, settings, work)
+    newton(x, found_voltage[first], design, settings, work, counters)
+    out.error_estimate = counters[0].error_estimate

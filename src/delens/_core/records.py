@@ -1,0 +1,129 @@
+"""The kernels' typed inputs and outputs: numpy record dtypes and namedtuples, by field name.
+
+Inside the kernels a design, the solver settings and the scratch workspace are namedtuples; a
+kernel's result is a record (``out.voltage = ...``) of one of the dtypes below, and a batch of
+results a record array, read in Python by column (``out["voltage"]``). Counters and status codes
+are integer fields. A change of a layout is a change of a type: numba compiles anew.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+#: A design as the kernels take it: b/B, v/A^3 (the volume over the frame-free radius A, that is
+#: ``volume * prestretch^3``), B/A, 1/J_lim (0 = neo-Hookean) and the breakdown field.
+DesignParameters = namedtuple("DesignParameters", ("prestretch", "cap_volume", "size", "inverse_jlim", "breakdown_field"))
+#: A batch of designs (one record per design, the fields of :class:`DesignParameters`).
+DESIGN_DTYPE = np.dtype([(name, np.float64) for name in DesignParameters._fields])
+
+#: The fixed-step solver's settings (see :class:`delens.solver.Settings`).
+SolverSettings = namedtuple("SolverSettings", ("steps", "actuator_steps", "grading", "tolerance", "max_iterations"))
+
+#: Scratch arrays of one kernel call: Dormand-Prince stages, state vectors, recorded actuator
+#: nodes (``actuator_steps + 1`` rows) and the empty node table of an unrecorded shot.
+Workspace = namedtuple("Workspace", ("k", "y_stage", "y", "y_start", "y_try", "dy", "nodes", "no_nodes"))
+
+#: Work done in one kernel call (accumulated over every Newton solve of the call), with the
+#: determinant of the last Jacobian and the error estimate of the last converged solve.
+COUNTERS_DTYPE = np.dtype(
+    [
+        ("newton_iterations", np.int64),
+        ("lens_shots", np.int64),
+        ("actuator_shots", np.int64),
+        ("determinant", np.float64),
+        ("error_estimate", np.float64),
+    ]
+)
+
+#: Extremes over the actuator at a solved state (:func:`delens._core.shots.scan_actuator`):
+#: the minimum hoop stress s2 and its R/A, s2 at the frame, the maximum true field e and its
+#: R/A, e at the frame, the minimum ds1/dl1 (the EMI margin of eq 19), the maximum I/J_lim.
+SCAN_FIELDS = (
+    "min_hoop_stress",
+    "min_hoop_stress_radius",
+    "frame_hoop_stress",
+    "max_field",
+    "max_field_radius",
+    "frame_field",
+    "min_stiffness",
+    "max_gent_ratio",
+)
+SCAN_DTYPE = np.dtype([(name, np.float64) for name in SCAN_FIELDS])
+
+#: An equilibrium at one voltage (equilibrium_kernel, curve_kernel): status code, unknowns
+#: ``(apex_stretch, pressure, frame_stretch)``, apex radius of curvature ``rho`` and lens radius
+#: ``r(A)`` (both over A), work counters, error estimate, Jacobian determinant, then the scan.
+EQUILIBRIUM_DTYPE = np.dtype(
+    [
+        ("status", np.int64),
+        ("apex_stretch", np.float64),
+        ("pressure", np.float64),
+        ("frame_stretch", np.float64),
+        ("rho", np.float64),
+        ("lens_radius", np.float64),
+        ("newton_iterations", np.int64),
+        ("lens_shots", np.int64),
+        ("actuator_shots", np.int64),
+        ("continuation_steps", np.int64),
+        ("error_estimate", np.float64),
+        ("determinant", np.float64),
+    ]
+    + [(name, np.float64) for name in SCAN_FIELDS]
+)
+
+#: The failure-limited state of a design (failure_kernel). ``mode`` is a ``MODE_*`` code of
+#: :mod:`delens._core.failure`; ``rest_*`` is the rest state, the unprefixed state fields the
+#: failure state (rho, lens radius over A); ``lt_*``/``eb_*`` each condition's root where found;
+#: ``end_status``/``end_voltage`` how and where the voltage ramp stopped (``NOT_STARTED`` = -1
+#: in ``rest_status``/``end_status`` when the stage did not run).
+FAILURE_DTYPE = np.dtype(
+    [
+        ("status", np.int64),
+        ("mode", np.int64),
+        ("voltage", np.float64),
+        ("radius", np.float64),
+        ("rest_apex_stretch", np.float64),
+        ("rest_pressure", np.float64),
+        ("rest_frame_stretch", np.float64),
+        ("rest_rho", np.float64),
+        ("rest_lens_radius", np.float64),
+        ("apex_stretch", np.float64),
+        ("pressure", np.float64),
+        ("frame_stretch", np.float64),
+        ("rho", np.float64),
+        ("lens_radius", np.float64),
+        ("lt_voltage", np.float64),
+        ("lt_radius", np.float64),
+        ("eb_voltage", np.float64),
+        ("eb_radius", np.float64),
+        ("newton_iterations", np.int64),
+        ("lens_shots", np.int64),
+        ("actuator_shots", np.int64),
+        ("continuation_steps", np.int64),
+        ("error_estimate", np.float64),
+        ("rest_status", np.int64),
+        ("end_status", np.int64),
+        ("end_voltage", np.float64),
+    ]
+)
+
+#: One row of the lens profile: material radius R/A, stretches, slope theta, position r, z
+#: (z(A) = 0), nominal stresses.
+LENS_ROW_DTYPE = np.dtype([(name, np.float64) for name in ("R", "l1", "l2", "theta", "r", "z", "s1", "s2")])
+#: One row of the actuator profile; ``e`` is the true field ``phi l1 l2`` over sqrt(mu/eps).
+ACTUATOR_ROW_DTYPE = np.dtype([(name, np.float64) for name in ("R", "l1", "l2", "r", "s1", "s2", "e")])
+
+
+def nan_records(shape, dtype: np.dtype) -> np.ndarray:
+    """A record array of ``shape`` with NaN in every field (float fields only in these dtypes)."""
+    records = np.empty(shape, dtype)
+    for name in dtype.names:
+        records[name] = np.nan
+    return records
+
+
+def columns(records: np.ndarray) -> dict:
+    """A record array as a dict of (copied) column arrays, in field order."""
+    return {name: np.array(records[name]) for name in records.dtype.names}
