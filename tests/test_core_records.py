@@ -142,3 +142,25 @@ def test_extreme_designs_end_with_a_named_status(size, volume):
     # guess already meets the tolerance: "converged" with 0 Newton iterations).
     for state in (delens.rest_state(design), delens.equilibrium(design, 0.1)):
         assert state.status in ALL_NAMES
+
+
+def test_a_chunk_with_extreme_designs_gives_rows_with_named_statuses():
+    """One extreme design no longer stops a chunk: each is a row with its status (curves too)."""
+    from delens.sweep.chunk import compute_chunk
+    from delens.sweep.scene import parse_scene
+
+    scene = parse_scene(
+        {
+            "scene": {"name": "extreme"},
+            "grid": {"prestretch": [4.0], "volume": [1e-7, 0.16], "size": [2.76, 1e20, 1e60]},
+            "outputs": {"table": True, "curves": {"points": 3}},
+        }
+    )
+    tables, counts, _seconds = compute_chunk(scene, 0, 0, 6)
+    table = tables["table"].to_pandas()
+    assert len(table) == 6 and set(table.status.astype(str)) <= set(ALL_NAMES)
+    extreme = table[table["size"] > 1e10]
+    assert (extreme.status.astype(str) == "non_finite").all()
+    assert (table[table["size"] < 10].status.astype(str) == "converged").all()
+    assert sum(counts.values()) == 6
+    assert set(tables["curves"].to_pandas().status.astype(str)) <= set(ALL_NAMES)

@@ -216,14 +216,15 @@ class WarmUp(_WorkerPlugin):
 
 def worker_state() -> dict:
     """What a worker process holds (``client.run(worker_state)``): its pid, delens version, the
-    scenes it has parsed and how many compiled signatures the failure kernel has loaded."""
+    scenes it has parsed and how many compiled signatures of the failure batches (which hold the
+    failure kernel) it has loaded."""
     import os
     import sys
 
     state = {"pid": os.getpid(), "delens_version": delens.__version__, "scenes": list(_SCENES), "failure_kernel_signatures": 0}
-    failure = sys.modules.get("delens._core.failure")
-    if failure is not None:
-        state["failure_kernel_signatures"] = len(failure.failure_kernel.signatures)
+    batch = sys.modules.get("delens._core.batch")  # the compiled batches that hold the failure kernel
+    if batch is not None:
+        state["failure_kernel_signatures"] = len(batch.failure_batch.signatures) + len(batch.failure_batch_parallel.signatures)
     return state
 
 
