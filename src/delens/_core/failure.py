@@ -202,6 +202,7 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
         out.voltage = 0.0
         out.radius = margin_radius(0, tension_reading, design, scan)
         _store_failure_state(x, design, out)
+        _store_counters(counters, out)  # the rest state's work (the ramp did not start)
         return
     scale = voltage_scale(design)
     ceiling = voltage_ceiling(design)
