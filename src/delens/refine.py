@@ -132,39 +132,42 @@ def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
 
 
 def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bool, settings, parallel: bool = False):
-    """The failure kernel over a batch of design vectors, refined per design to ``settings.rtol``.
+    """The failure kernel over a batch of designs (``DESIGN_DTYPE`` records), refined per design
+    to ``settings.rtol``.
 
-    Returns ``(out, factor, estimate, accurate)``: the kernel outputs (rows at the mesh each
-    design stopped at), the mesh factor over the starting mesh, the estimated relative error
-    and whether it met the target. ``settings.rtol = None`` solves once at the starting mesh
-    (``estimate`` is then the calibrated screen). Rows with ``valid`` false get ``bad_input``.
+    Returns ``(out, factor, estimate, accurate)``: the ``FAILURE_DTYPE`` records (each at the
+    mesh its design stopped at), the mesh factor over the starting mesh, the estimated relative
+    error and whether it met the target. ``settings.rtol = None`` solves once at the starting
+    mesh (``estimate`` is then the calibrated screen). Rows with ``valid`` false get ``bad_input``.
     """
     from delens._core.batch import failure_batch, failure_batch_parallel
-    from delens._core.continuation import F_ERROR_ESTIMATE, F_MODE, F_REST_RHO, F_RHO, F_STATUS, F_VOLTAGE, FAILURE_FIELDS
+    from delens._core.records import FAILURE_DTYPE
 
     kernel = failure_batch_parallel if parallel else failure_batch
     n = designs.shape[0]
-    out = np.empty((n, FAILURE_FIELDS))
+    out = np.empty(n, FAILURE_DTYPE)
 
-    def level_of(rows_out):
+    def level_of(part):
         return LevelResult(
-            converged=rows_out[:, F_STATUS] == 0,
-            mode=rows_out[:, F_MODE].copy(),
-            quantities=rows_out[:, [F_REST_RHO, F_VOLTAGE, F_RHO]].copy(),
-            embedded=rows_out[:, F_ERROR_ESTIMATE].copy(),
+            converged=np.asarray(part["status"]) == 0,
+            mode=np.array(part["mode"]),
+            quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
+            embedded=np.array(part["error_estimate"]),
         )
 
     if settings.rtol is None:
-        kernel(designs, valid, tension_reading, both_modes, *settings.kernel_arguments(), out)
-        level = level_of(out)
-        est = estimate(level, None)
-        return out, np.ones(n, dtype=np.int64), est, np.zeros(n, dtype=np.bool_)
+        kernel(designs, valid, tension_reading, both_modes, settings.kernel_settings(), out)
+        return out, np.ones(n, dtype=np.int64), estimate(level_of(out), None), np.zeros(n, dtype=np.bool_)
 
     def solve(factor, rows):
-        part = np.empty((len(rows), FAILURE_FIELDS))
-        arguments = settings.refined(factor).kernel_arguments()
+        part = np.empty(len(rows), FAILURE_DTYPE)
         kernel(
-            np.ascontiguousarray(designs[rows]), np.ascontiguousarray(valid[rows]), tension_reading, both_modes, *arguments, part
+            designs[rows],
+            np.ascontiguousarray(valid[rows]),
+            tension_reading,
+            both_modes,
+            settings.refined(factor).kernel_settings(),
+            part,
         )
         out[rows] = part
         return level_of(part)

@@ -11,8 +11,9 @@ BAD_INPUT = 5
 NO_FAILURE = 6
 ELECTRICAL_BREAKDOWN = 7
 NON_FINITE = 8
+WORK_LIMIT = 9  # a kernel call spent its work budget (continuation steps or Newton iterations)
 #: Solved, but the accuracy target was not met at the finest mesh allowed (delens.refine).
-INACCURATE = 9
+INACCURATE = 10
 
 NAMES = {
     CONVERGED: "converged",
@@ -24,6 +25,7 @@ NAMES = {
     NO_FAILURE: "no_failure_found",
     ELECTRICAL_BREAKDOWN: "electrical_breakdown",
     NON_FINITE: "non_finite",
+    WORK_LIMIT: "work_limit",
     INACCURATE: "inaccurate",
 }
 
