@@ -73,14 +73,25 @@ def test_screen_accepts_without_a_second_solve():
 
 
 def test_refines_until_the_level_difference_meets_the_target():
-    # error 2e-6 at 1x falling 32x per doubling; the screen never accepts (embedded large).
+    # error 2e-6 at 1x falling 32x per doubling; the screen never accepts (embedded 5e-8 >
+    # 1e-8) but is within the gate (10 x target) that lets the level difference count.
     errors = {f: 2e-6 / 32 ** math.log2(f) for f in (1, 2, 4, 8)}
-    solve, calls = _fake_solver([errors], [{f: 1.0 for f in errors}])
+    solve, calls = _fake_solver([errors], [{f: 5e-8 for f in errors}])
     plan = refine.refine(solve, 1, 1e-8, 8, safety=10.0)
-    # |q1-q2| ~ 1.9e-6, |q2-q4| ~ 6.1e-8, |q4-q8| ~ 1.9e-9 <= 1e-8: accepted at 8x.
+    # |q1-q2| ~ 1.9e-6, |q2-q4| ~ 6.1e-8, 4 |q4-q8| ~ 7.6e-9 <= 1e-8: accepted at 8x.
     assert plan.factor[0] == 8 and plan.accurate[0]
-    assert plan.estimate[0] == pytest.approx(abs(errors[4] - errors[8]) / (1 + errors[8]), rel=1e-6)
+    expected = refine.DIFFERENCE_FACTOR * abs(errors[4] - errors[8]) / (1 + errors[8])
+    assert plan.estimate[0] == pytest.approx(expected, rel=1e-6)
     assert [c[0] for c in calls] == [1, 2, 4, 8]
+
+
+def test_a_level_difference_does_not_count_far_above_the_target():
+    # Two coarse levels that agree while the embedded estimate is far above the target (the
+    # non-monotone long-actuator case): no acceptance on the difference alone.
+    errors = {1: 2e-7, 2: 2e-7 + 1e-10, 4: 1e-12}
+    solve, _ = _fake_solver([errors], [{1: 4e-5, 2: 1.4e-6, 4: 1e-9}])
+    plan = refine.refine(solve, 1, 1e-7, 8, safety=1.0)
+    assert plan.factor[0] == 4 and plan.accurate[0]
 
 
 def test_cap_reached_is_not_accurate_and_keeps_its_estimate():

@@ -157,7 +157,9 @@ def test_a_failed_line_search_is_not_reported_as_converged():
 
 def test_converged_failure_states_satisfy_the_equations():
     for design in (BASE, delens.Design(prestretch=2.096717663465707, volume=2.665749802669284, size=5.071099937674241, jlim=60)):
-        failure = delens.failure_limit(design)
+        # At the fixed default mesh (the residual is that mesh's); the second design is one the
+        # accuracy target refines, where the 2x mesh ends in an electromechanical instability.
+        failure = delens.failure_limit(design, settings=delens.Settings(rtol=None))
         assert failure.status == "converged"
         residual = _scaled_residual(design, failure.apex_stretch, failure.pressure, failure.frame_stretch, failure.voltage)
         assert residual <= 1e-9

@@ -16,6 +16,7 @@ import pytest
 
 import delens
 from delens import cli
+from delens._core import batch as core_batch
 from delens.scenes import scene_path
 from delens.sweep import chunk as sweep_chunk
 from delens.sweep import driver as sweep_driver
@@ -225,8 +226,9 @@ def test_scene_computes_only_what_it_asks_for(tmp_path, monkeypatch):
     paths = run_scene(MIXED, tmp_path / "table.parquet", progress=False)
     assert set(paths) == {"table"}
     monkeypatch.undo()
-    monkeypatch.setattr(sweep_chunk, "failure_batch", forbidden)
-    monkeypatch.setattr(sweep_chunk, "failure_batch_parallel", forbidden)
+    # The failure batches are called by delens.refine (the per-design accuracy target).
+    monkeypatch.setattr(core_batch, "failure_batch", forbidden)
+    monkeypatch.setattr(core_batch, "failure_batch_parallel", forbidden)
     fixed = {
         "scene": {"name": "fixed"},
         "grid": {"prestretch": [4.0], "volume": [0.16], "size": [2.76]},

@@ -11,14 +11,16 @@ The estimate of a level, for the reported quantities rho0/a, phi_fail and rho_mi
 (worst relative error of the three):
 
 - ``SAFETY`` times the embedded Dormand-Prince estimate of the final solve (the screen: free);
-- where the level below was solved too, converged, with the same failure mode: the smaller of
+- where the level below was solved too, converged, with the same failure mode, and the
+  screen is within ``DIFFERENCE_GATE`` of the target: the smaller of
   the screen and ``DIFFERENCE_FACTOR`` times the difference between the two levels. The
   difference bounds the finer level's error where the error at least halves when the mesh
   doubles (observed order 4-5: then it over-estimates ~20x), but the census has designs where
   it does not (see ``DIFFERENCE_FACTOR``). Only the finer level's numbers are reported.
 
 A level that fails (no convergence, a shot that hit the Gent limit, ...) is retried at twice
-the mesh once; if that fails too, the finer level's status is the design's. The calibration of
+the mesh; a design that fails at two successive levels and never converged stops there with
+the finer level's status. One that converged at a coarser level is refined up to the cap. The calibration of
 ``SAFETY`` and the validation of both estimates against references (the scipy baseline at
 rtol 1e-12, and 16x finer delens solves) are in :mod:`delens.studies.accuracy` and
 ``docs/accuracy_contract.md``.
@@ -42,6 +44,10 @@ SAFETY = 1.0
 #: error), but not on all: where loss of tension moves between an interior minimum and an end
 #: of the actuator, the finer level's error was up to 3.3x the difference on the census.
 DIFFERENCE_FACTOR = 4.0
+#: The difference counts only where the finer level's embedded estimate is at most this many
+#: times the target: on long actuators (B/A 10-19, LT) two coarse levels can agree while both
+#: are off (census: the 2x error 69x the 1x-2x difference, both with embedded estimates > 1e-6).
+DIFFERENCE_GATE = 10.0
 
 
 @dataclass(frozen=True)
@@ -66,14 +72,20 @@ def relative_difference(coarse: np.ndarray, fine: np.ndarray) -> np.ndarray:
 
 
 def estimate(
-    level: LevelResult, previous: LevelResult | None, safety: float = SAFETY, difference_factor: float = DIFFERENCE_FACTOR
+    level: LevelResult,
+    previous: LevelResult | None,
+    safety: float = SAFETY,
+    difference_factor: float = DIFFERENCE_FACTOR,
+    rtol: float = math.inf,
+    difference_gate: float = DIFFERENCE_GATE,
 ) -> np.ndarray:
-    """The error estimate of each design at ``level`` (inf where it did not converge)."""
+    """The error estimate of each design at ``level`` (inf where it did not converge); the
+    level difference is used only where ``level.embedded <= difference_gate * rtol``."""
     screen = np.where(level.converged, safety * level.embedded, math.inf)
     screen = np.where(np.isfinite(screen), screen, math.inf)
     if previous is None:
         return screen
-    pair = level.converged & previous.converged & (level.mode == previous.mode)
+    pair = level.converged & previous.converged & (level.mode == previous.mode) & (level.embedded <= difference_gate * rtol)
     difference = np.where(pair, difference_factor * relative_difference(previous.quantities, level.quantities), math.inf)
     difference = np.where(np.isfinite(difference), difference, math.inf)
     return np.minimum(screen, difference)
@@ -90,7 +102,9 @@ class Plan:
     solved_levels: np.ndarray  # number of levels solved per design
 
 
-def refine(solve, n: int, rtol: float, max_refinement: int, safety: float = SAFETY) -> Plan:
+def refine(
+    solve, n: int, rtol: float, max_refinement: int, safety: float = SAFETY, difference_factor: float = DIFFERENCE_FACTOR
+) -> Plan:
     """Drive the refinement: ``solve(factor, rows)`` solves the designs ``rows`` (an index
     array) at ``factor`` times the starting mesh, keeps the full outputs itself and returns a
     :class:`LevelResult` for those rows. Returns the :class:`Plan`; the caller then takes each
@@ -102,27 +116,32 @@ def refine(solve, n: int, rtol: float, max_refinement: int, safety: float = SAFE
     rows = np.arange(n)
     level = solve(1, rows)
     solved[rows] += 1
-    est = estimate(level, None, safety)
+    est = estimate(level, None, safety, difference_factor, rtol)
     best[rows] = est
     accurate[rows] = est <= rtol
     failed_before = ~level.converged
+    ever_converged = level.converged.copy()
     previous = level
     current = 1
     pending = ~accurate
     while current * 2 <= max_refinement and np.any(pending[rows]):
         keep = pending[rows]
-        # A design that failed at two successive levels stops (the failure is not the mesh's).
-        rows, previous, failed_before = rows[keep], _take(previous, keep), failed_before[keep]
+        rows, previous = rows[keep], _take(previous, keep)
+        failed_before, ever_converged = failed_before[keep], ever_converged[keep]
         current *= 2
         level = solve(current, rows)
         solved[rows] += 1
-        est = estimate(level, previous, safety)
+        est = estimate(level, previous, safety, difference_factor, rtol)
         factor[rows] = current
         best[rows] = est
         accurate[rows] = est <= rtol
-        stop = (~level.converged) & failed_before
+        # A design that failed at two successive levels and never converged stops (the failure
+        # is not the mesh's); one that converged at a coarser level goes on to the cap (census:
+        # converged LT at 1x, gent_limit at 2x, electromechanical_instability at 4x, LT at 8x).
+        stop = (~level.converged) & failed_before & ~ever_converged
         pending[rows] = ~accurate[rows] & ~stop
         failed_before = ~level.converged
+        ever_converged = ever_converged | level.converged
         previous = level
     return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved)
 

@@ -94,7 +94,7 @@ def _accepted(rows, target: float) -> bool:
         return True
     if len(rows) > 1 and rows[-2]["status"] == "converged" and rows[-2]["mode"] == last["mode"]:
         diff = max(abs(rows[-2][q] - last[q]) / abs(last[q]) if last[q] != 0 else 0.0 for q in QUANTITIES)
-        return 4.0 * diff <= target
+        return 4.0 * diff <= target and last["error_estimate"] <= 10.0 * target
     return False
 
 
@@ -254,7 +254,13 @@ def cost(rows: pd.DataFrame) -> np.ndarray:
 
 
 def replay(
-    table: pd.DataFrame, *, target: float = 1e-8, safety: float = 1.0, difference_factor: float = 4.0, max_level: int = 8
+    table: pd.DataFrame,
+    *,
+    target: float = 1e-8,
+    safety: float = 1.0,
+    difference_factor: float = 4.0,
+    difference_gate: float = 10.0,
+    max_level: int = 8,
 ) -> pd.DataFrame:
     """Replay the refinement rule of :mod:`delens.refine` on a census table (rows of
     :func:`with_errors`): per design the level it stops at, its status, estimate, true error
@@ -270,7 +276,7 @@ def replay(
     by = {k: g.set_index("level") for k, g in table.groupby("design_id")}
     out = []
     for design_id, g in by.items():
-        level, previous, spent = 1, None, 0.0
+        level, previous, spent, ever = 1, None, 0.0, False
         base_work = g.loc[1, "work"]
         while True:
             row = g.loc[level]
@@ -278,12 +284,14 @@ def replay(
             estimate = math.inf
             if row.status == "converged":
                 estimate = safety * row.error_estimate
-                if previous is not None and previous.status == "converged" and previous["mode"] == row["mode"]:
+                gated = row.error_estimate <= difference_gate * target
+                if gated and previous is not None and previous.status == "converged" and previous["mode"] == row["mode"]:
                     estimate = min(estimate, difference_factor * previous.difference)
             if estimate <= target:
                 status = "converged"
                 break
-            failed_twice = row.status != "converged" and previous is not None and previous.status != "converged"
+            ever = ever or row.status == "converged"
+            failed_twice = row.status != "converged" and previous is not None and previous.status != "converged" and not ever
             if level >= max_level or failed_twice or (level * 2 not in g.index):
                 status = "inaccurate" if row.status == "converged" else row.status
                 break
