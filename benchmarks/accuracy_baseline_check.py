@@ -4,7 +4,8 @@ Takes the converged census designs (:mod:`delens.studies.accuracy`) with the lar
 at the default target, plus a random sample, runs the scipy baseline on each (stopped after
 ``timeout`` s), and writes ``results/accuracy_census_baseline.parquet``; the report then uses
 the baseline as the reference where it converged. Run:
-``.venv/bin/python benchmarks/accuracy_baseline_check.py [worst] [random] [timeout]``.
+``.venv/bin/python benchmarks/accuracy_baseline_check.py [worst] [random] [timeout] [seed]``
+(seed 1 writes ``accuracy_census_baseline.parquet``, others ``..._<seed>.parquet``).
 """
 
 from __future__ import annotations
@@ -19,20 +20,21 @@ from delens.refine import DIFFERENCE_FACTOR, SAFETY
 from delens.studies.accuracy import LADDER_TARGET, baseline_census, census_designs, read_census, replay, with_errors
 
 
-def main(worst: int = 10, random: int = 10, timeout: float = 150.0) -> None:
+def main(worst: int = 10, random: int = 10, timeout: float = 150.0, seed: int = 1) -> None:
     census = with_errors(read_census())
     r = replay(census, target=LADDER_TARGET, safety=SAFETY, difference_factor=DIFFERENCE_FACTOR)
     conv = r[(r.status == "converged") & np.isfinite(r.error)]
     ids = list(conv.nlargest(worst, "error").design_id)
     rest = conv[~conv.design_id.isin(ids)]
-    ids += list(rest.sample(random, random_state=1).design_id)
+    ids += list(rest.sample(random, random_state=seed).design_id)
     designs = census_designs(2000, 2013)
     designs = designs[designs.design_id.isin(ids)]
     began = time.perf_counter()
     base = baseline_census(designs, timeout=timeout)
-    base.to_parquet("results/accuracy_census_baseline.parquet")
+    suffix = "" if seed == 1 else f"_{seed}"
+    base.to_parquet(f"results/accuracy_census_baseline{suffix}.parquet")
     print(base.status.value_counts().to_dict(), f"{time.perf_counter() - began:.0f} s, load {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":
-    main(*(float(a) if i == 2 else int(a) for i, a in enumerate(sys.argv[1:])))
+    main(*(float(a) if i == 2 else int(a) for i, a in enumerate(sys.argv[1:])))  # worst random timeout seed

@@ -314,14 +314,24 @@ def replay(
     return pd.DataFrame(out)
 
 
+def _counts(column, sort_index: bool = False) -> dict:
+    counts = column.value_counts()
+    if sort_index:
+        counts = counts.sort_index()
+    return {(k if isinstance(k, str) else int(k)): int(v) for k, v in counts.items()}
+
+
 def summary(replayed: pd.DataFrame, target: float) -> str:
     """Counts, refinement fraction, cost and the worst converged error of a replay."""
     lines = []
     n = len(replayed)
-    lines.append(f"designs: {n}; statuses: {dict(replayed.status.value_counts())}")
-    refined = replayed.level > 1
+    lines.append(f"designs: {n}; statuses: {_counts(replayed.status)}")
+    refined = replayed["level"] > 1
+    started = replayed.default_status == "converged"
     lines.append(
-        f"refined beyond the default mesh: {int(refined.sum())} ({100 * refined.mean():.1f} %); "
+        f"refined beyond the default mesh: {int(refined.sum())} ({100 * refined.mean():.1f} %; of the "
+        f"{int(started.sum())} converged at the default mesh: {int((refined & started).sum())}, "
+        f"{100 * (refined & started).sum() / max(1, started.sum()):.1f} %); "
         f"work {replayed.work.sum() / replayed.base_work.sum():.3f}x that of the default mesh alone "
         f"(sum of lens shots x lens steps + actuator shots x actuator steps)"
     )
@@ -398,11 +408,14 @@ def report(census_dir: str = "results/accuracy_census", grid_path: str = "result
     from delens.refine import DIFFERENCE_FACTOR, SAFETY
 
     lines = []
-    census = with_errors(read_census(census_dir))
+    raw = read_census(census_dir)
+    paths = sorted(Path(census_dir).parent.glob("accuracy_census_baseline*.parquet"))
+    baseline = pd.concat([pd.read_parquet(p) for p in paths]).drop_duplicates("design_id") if paths else None
+    census = with_errors(raw, baseline)
     n = census.design_id.nunique()
     first = census[census["level"] == 1]
     lines.append(f"Census: {n} designs (seed 2013; b/B 1.1-8, v/a^3 0.002-5 log, B/A 1.05-20 log, J_lim {JLIMS})")
-    lines.append(f"  status at the default mesh 20/32: {dict(first.status.value_counts())}")
+    lines.append(f"  status at the default mesh 20/32: {_counts(first.status)}")
     worst1 = first[np.isfinite(first.error)]
     lines.append(
         f"  fixed default mesh: converged with error > 1e-6: {int((worst1.error > 1e-6).sum())}, > 1e-8: "
@@ -414,7 +427,7 @@ def report(census_dir: str = "results/accuracy_census", grid_path: str = "result
     lines += ["  " + x for x in summary(r, target).splitlines()]
     conv = r[r.status == "converged"]
     lines.append(
-        f"  converged designs by the factor they stopped at: {dict(conv.level.value_counts().sort_index())}; "
+        f"  converged designs by the factor they stopped at: {_counts(conv['level'], sort_index=True)}; "
         f"false results (converged, reference in another mode): {int(np.isinf(conv.error).sum())}"
     )
     lines.append(
@@ -434,6 +447,17 @@ def report(census_dir: str = "results/accuracy_census", grid_path: str = "result
             r8 = replay(sub, target=t8, safety=SAFETY, difference_factor=DIFFERENCE_FACTOR, max_level=8)
             lines.append(f"At rtol = {t8:g}, on the {sub.design_id.nunique()} census designs solved at every level 1x-16x:")
             lines += ["  " + x for x in summary(r8, t8).splitlines()]
+    if baseline is not None:
+        own = with_errors(raw)
+        finest = own[own.groupby("design_id")["level"].transform("max") == own["level"]].set_index("design_id")
+        b = baseline.set_index("design_id")
+        good = b.index[(b.status == "converged") & (finest.loc[b.index, "status"] == "converged")]
+        gap = relative_error(finest.loc[good], b.loc[good])
+        lines.append(
+            f"scipy baseline (rtol 1e-12) on {len(b)} census designs (the 10 worst at the default target, the rest random): "
+            f"{_counts(b.status)}; the finest delens level vs the baseline: median {np.median(gap):.1e}, max {np.max(gap):.1e} "
+            f"(the baseline is the reference of these designs above)"
+        )
     lines.append("Estimators (true error / estimate; converged rows with error > 1e-13):")
     lines.append(estimator_table(census).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     if Path(grid_path).exists():
