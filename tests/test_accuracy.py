@@ -171,3 +171,17 @@ def test_the_base_cell_is_not_refined():
     assert result.status == "converged" and (result.steps, result.actuator_steps) == (20, 32)
     assert result.voltage == fixed.voltage and result.rho_min_over_a == fixed.rho_min_over_a
     assert result.lens_shots == fixed.lens_shots
+
+
+def test_a_refined_result_counts_the_work_of_every_level():
+    design = Design(prestretch=4.0, volume=0.16, size=20.0)
+    refined = delens.failure_limit(design)  # the default target refines this long actuator
+    assert refined.steps > 20
+    levels = [
+        delens.failure_limit(design, settings=delens.Settings(rtol=None).refined(f))
+        for f in (1, 2, 4, 8)
+        if 20 * f <= refined.steps
+    ]
+    assert refined.lens_shots == sum(r.lens_shots for r in levels)
+    assert refined.newton_iterations == sum(r.newton_iterations for r in levels)
+    assert refined.voltage == levels[-1].voltage

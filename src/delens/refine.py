@@ -150,6 +150,10 @@ def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
     return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep])
 
 
+#: The work counters of a failure result, summed over the levels a refined design was solved at.
+WORK_COUNTERS = ("newton_iterations", "lens_shots", "actuator_shots", "continuation_steps")
+
+
 def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bool, settings, parallel: bool = False):
     """The failure kernel over a batch of designs (``DESIGN_DTYPE`` records), refined per design
     to ``settings.rtol``.
@@ -178,6 +182,8 @@ def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bo
         kernel(designs, valid, tension_reading, both_modes, settings.kernel_settings(), out)
         return out, np.ones(n, dtype=np.int64), estimate(level_of(out), None), np.zeros(n, dtype=np.bool_)
 
+    spent = {name: np.zeros(n, dtype=np.int64) for name in WORK_COUNTERS}
+
     def solve(factor, rows):
         part = np.empty(len(rows), FAILURE_DTYPE)
         kernel(
@@ -189,7 +195,11 @@ def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bo
             part,
         )
         out[rows] = part
+        for name in WORK_COUNTERS:
+            spent[name][rows] += part[name]
         return level_of(part)
 
     plan = refine(solve, n, float(settings.rtol), int(settings.max_refinement))
+    for name in WORK_COUNTERS:  # the work of every level solved, not only of the last one
+        out[name] = spent[name]
     return out, plan.factor, plan.estimate, plan.accurate

@@ -421,8 +421,10 @@ def failure_limit(
     status = result.status
     if status == "converged" and not plan.accurate[0]:
         status = "inaccurate"
+    spent = {name: sum(getattr(r, name) for r in results.values()) for name in refine.WORK_COUNTERS}
     return replace(
         result,
+        **spent,
         status=status,
         steps=settings.steps * factor,
         actuator_steps=settings.actuator_steps * factor,

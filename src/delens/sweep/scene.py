@@ -12,7 +12,8 @@ Format (every section but ``[scene]`` and ``[grid]`` is optional)::
     jlim = [120]                   # Gent limit J_lim (eq 16), > 0, inf allowed; default [120]
     breakdown_field = [7.042]      # over sqrt(mu/eps), in (0, inf); default [200e6/2.84e7]
     [solver]                       # any delens.Settings field: steps, actuator_steps, grading,
-    steps = 24                     #   tolerance, max_iterations (defaults: delens.Settings())
+    steps = 24                     #   tolerance, max_iterations, rtol, max_refinement
+    rtol = 1e-6                    #   accuracy target per design; "none": fixed steps (defaults: delens.Settings())
     [failure]
     tension_loss = "anywhere"      # or "outer_edge" (see delens.failure_limit); default "anywhere"
     both_modes = false             # also continue past the first failure to the other one
@@ -240,6 +241,8 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
 
     solver = data.get("solver", {})
     _check_keys("[solver]", solver, tuple(f.name for f in fields(Settings)))
+    if isinstance(solver.get("rtol"), str) and solver["rtol"].lower() == "none":
+        solver = {**solver, "rtol": None}  # TOML has no null: rtol = "none" means fixed steps
     try:
         settings = Settings(**solver)
     except ValueError as error:

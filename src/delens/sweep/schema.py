@@ -92,9 +92,17 @@ _TABLE = [
         "RK45 steps on the lens of the mesh the row was solved at (the starting mesh times the refinement factor; 0 for bad_input)",
     ),
     ("actuator_steps", pa.int32(), "RK45 steps on the actuator of the mesh the row was solved at (0 for bad_input)"),
-    ("newton_iterations", pa.int32(), "Newton iterations over the whole search (0 where not reached)"),
-    ("lens_shots", pa.int32(), "lens shots over the whole search"),
-    ("actuator_shots", pa.int32(), "actuator shots over the whole search"),
+    (
+        "newton_iterations",
+        pa.int32(),
+        "Newton iterations over the whole search, summed over the meshes a refined design was solved at (0 where not reached)",
+    ),
+    (
+        "lens_shots",
+        pa.int32(),
+        "lens shots over the whole search, summed over the refinement levels (a shot at twice the mesh costs twice)",
+    ),
+    ("actuator_shots", pa.int32(), "actuator shots over the whole search, summed over the refinement levels"),
     ("continuation_steps", pa.int32(), "accepted continuation steps in voltage"),
 ]
 _SOLVED = "NaN unless the point was solved (status converged, loss_of_tension or electrical_breakdown)"
