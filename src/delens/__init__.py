@@ -15,6 +15,7 @@ except PackageNotFoundError:  # running from a source tree that was not installe
     __version__ = "0+unknown"
 
 from delens.design import Design  # noqa: E402
+from delens.optics import OpticalPerformance, optical_performance  # noqa: E402
 from delens.solver import (  # noqa: E402
     FailureLimit,
     Settings,
@@ -28,11 +29,13 @@ from delens.solver import (  # noqa: E402
 __all__ = [
     "Design",
     "FailureLimit",
+    "OpticalPerformance",
     "Settings",
     "State",
     "characteristic_curve",
     "equilibrium",
     "failure_limit",
+    "optical_performance",
     "rest_state",
     "__version__",
 ]

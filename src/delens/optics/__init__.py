@@ -1,0 +1,68 @@
+"""Optics of the computed lens: focal power, tuning range, aberrations (issue 14).
+
+The lens is the symmetric biconvex lens of the model: two caps of the computed membrane profile
+``z(r)`` (one per layer, mirror images in the middle plane) around a liquid of refractive index
+``n`` in a medium of index ``n_m`` (1 unless given). Modules, one idea each:
+
+- :mod:`~delens.optics.surface`: the surface ``z(r)`` from the lens ODE's own nodes, a quintic
+  Hermite interpolant in ``r`` using ``z``, the slope ``-tan(theta)`` and the curvature from the
+  ODE's right-hand side at every node (numba).
+- :mod:`~delens.optics.paraxial`: thick-lens power, focal lengths, f-number; third-order
+  (Seidel) spherical aberration of the paraxial marginal ray.
+- :mod:`~delens.optics.raytrace`: exact meridional ray trace through both surfaces (numba).
+- :mod:`~delens.optics.wavefront`: optical path difference against a reference sphere, best
+  focus, RMS and peak-to-valley, rotationally symmetric Zernike terms, Strehl (numba).
+- :mod:`~delens.optics.kernel`: one state's optics as a vector of numbers (the sweep's path).
+- :mod:`~delens.optics.result`: :class:`OpticalPerformance` and the status names.
+- :mod:`~delens.optics.performance`: :func:`optical_performance`, the typed entry point.
+- :mod:`~delens.optics.columns`: the optical columns of a sweep's table.
+- :mod:`~delens.optics.convergence`: convergence of the optical outputs with the ODE steps.
+
+Units and conventions: ``docs/optics.md``.
+
+The kernels here call the core's kernels (``delens._core``). numba freezes what a cached kernel
+calls into its cache entry, so, as in the core, the cache of these kernels lives in a directory
+named after the hash of the core's AND this package's sources.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+from pathlib import Path
+
+import delens._core as _core
+
+_HERE = Path(__file__).resolve().parent
+#: The kernel modules, in import order.
+KERNEL_MODULES = ("surface", "paraxial", "raytrace", "wavefront", "kernel")
+
+
+def source_hash() -> str:
+    """SHA-256 over the core's source hash and every ``.py`` file of this package."""
+    digest = hashlib.sha256(_core.SOURCE_HASH.encode())
+    for path in sorted(_HERE.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _import_kernels() -> None:
+    import numba
+
+    previous = numba.config.CACHE_DIR
+    directory = _core.cache_directory().parent / f"optics-{source_hash()[:16]}"
+    numba.config.CACHE_DIR = str(directory)
+    try:
+        for name in KERNEL_MODULES:
+            importlib.import_module(f"{__name__}.{name}")
+    finally:
+        numba.config.CACHE_DIR = previous
+
+
+_import_kernels()
+
+from delens.optics.performance import optical_performance  # noqa: E402
+from delens.optics.result import STATUS_NAMES, OpticalPerformance  # noqa: E402
+
+__all__ = ["STATUS_NAMES", "OpticalPerformance", "optical_performance"]

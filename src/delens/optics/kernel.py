@@ -1,0 +1,210 @@
+"""One state's optics as a vector of numbers (numba): the path of both the API and the sweeps.
+
+:func:`optics_kernel` takes a surface (:mod:`delens.optics.surface`, lengths in mm) and fills
+``out`` (layout ``O_*``): paraxial quantities from the apex curvature and centre thickness, then
+the exact trace of a Gauss pupil (RMS, Zernike) and a uniform fan (peak-to-valley, longitudinal
+spherical aberration). :func:`unknowns_kernel` first integrates the lens at ``(l0, P)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from delens._core.material import jit
+from delens.optics.paraxial import seidel_spherical, thick_lens
+from delens.optics.raytrace import RAY_OK, RAY_OUTSIDE_LENS, RAY_TOTAL_INTERNAL_REFLECTION, axis_crossing, trace_ray
+from delens.optics.surface import SURFACE_NOT_SINGLE_VALUED as SURFACE_CODE_NOT_SINGLE_VALUED
+from delens.optics.surface import SURFACE_OK, surface_from_unknowns
+from delens.optics.wavefront import aberrations, best_focus, marechal_strehl, pupil_rms, zernike_terms
+
+# Status codes of an optical result (names in delens.optics.result.STATUS_NAMES).
+CONVERGED = 0
+TOTAL_INTERNAL_REFLECTION = 1
+APERTURE_OUTSIDE_LENS = 2
+RAY_MISSED_SURFACE = 3
+NO_PROFILE = 4
+SURFACE_NOT_SINGLE_VALUED = 5
+LENS_SHOT_FAILED = 6
+
+# Layout of the output vector.
+(
+    O_STATUS,
+    O_POWER_DIOPTERS,
+    O_FOCAL_LENGTH_MM,
+    O_BACK_FOCAL_LENGTH_MM,
+    O_F_NUMBER,
+    O_APEX_RADIUS_MM,
+    O_THICKNESS_MM,
+    O_LENS_RADIUS_MM,
+    O_APERTURE_RADIUS_MM,
+    O_RMS_WAVES,
+    O_PEAK_TO_VALLEY_WAVES,
+    O_STREHL,
+    O_LSA_MM,
+    O_BEST_FOCUS_SHIFT_MM,
+    O_ZERNIKE_DEFOCUS,
+    O_ZERNIKE_SPHERICAL,
+    O_ZERNIKE_SECONDARY,
+    O_SEIDEL_W040_WAVES,
+    O_RAYS,
+) = range(19)
+OPTICS_FIELDS = 19
+#: Columns of the fan output: pupil coordinate, entrance height (mm), axis crossing minus the
+#: paraxial focus (mm), wave aberration at the best focus (waves).
+FAN_COLUMNS = ("pupil", "height_mm", "longitudinal_aberration_mm", "opd_waves")
+
+
+@jit
+def _ray_status(code):
+    if code == RAY_TOTAL_INTERNAL_REFLECTION:
+        return TOTAL_INTERNAL_REFLECTION
+    if code == RAY_OUTSIDE_LENS:
+        return APERTURE_OUTSIDE_LENS
+    return RAY_MISSED_SURFACE
+
+
+@jit
+def optics_kernel(
+    r, z, slope, curvature, index, medium_index, aperture_radius, wavelength_mm, gauss_rho, gauss_weights, out, fan
+):
+    """Optics of the biconvex lens of surface ``(r, z, slope, curvature)`` (mm) into ``out``.
+
+    ``aperture_radius`` (mm) is the clear aperture; ``fan`` has one row per fan ray (columns
+    ``FAN_COLUMNS``, pupil coordinates uniform on [0, 1]) and at least 2 rows. Paraxial fields
+    are set whenever the surface is valid; the traced fields are NaN unless the status is
+    ``CONVERGED``.
+    """
+    for i in range(OPTICS_FIELDS):
+        out[i] = math.nan
+    for i in range(fan.shape[0]):
+        for j in range(fan.shape[1]):
+            fan[i, j] = math.nan
+    edge = r[r.shape[0] - 1]
+    w0 = z[0]
+    apex_curvature = -curvature[0]
+    power, focal_length, back_focal_length = thick_lens(apex_curvature, 2.0 * w0, index, medium_index)
+    out[O_POWER_DIOPTERS] = 1000.0 * power
+    out[O_FOCAL_LENGTH_MM] = focal_length
+    out[O_BACK_FOCAL_LENGTH_MM] = back_focal_length
+    out[O_F_NUMBER] = focal_length / (2.0 * aperture_radius)
+    out[O_APEX_RADIUS_MM] = 1.0 / apex_curvature if apex_curvature != 0.0 else math.inf
+    out[O_THICKNESS_MM] = 2.0 * w0
+    out[O_LENS_RADIUS_MM] = edge
+    out[O_APERTURE_RADIUS_MM] = aperture_radius
+    out[O_SEIDEL_W040_WAVES] = (
+        seidel_spherical(apex_curvature, 2.0 * w0, index, medium_index, aperture_radius) / 8.0 / wavelength_mm
+    )
+    out[O_RAYS] = 0.0
+    if not (0.0 < aperture_radius <= edge):
+        out[O_STATUS] = APERTURE_OUTSIDE_LENS
+        return APERTURE_OUTSIDE_LENS
+    # Exact trace: the Gauss pupil (RMS, Zernike) and the fan (peak-to-valley, LSA).
+    count = gauss_rho.shape[0]
+    fan_count = fan.shape[0]
+    exit_rays = np.empty((count + fan_count, 5))
+    rays = 0
+    for i in range(count + fan_count):
+        rho = gauss_rho[i] if i < count else (i - count) / (fan_count - 1.0)
+        code, y, t, dy, dt, path = trace_ray(r, z, slope, curvature, rho * aperture_radius, index, medium_index)
+        rays += 1
+        if code != RAY_OK:
+            out[O_RAYS] = rays
+            status = _ray_status(code)
+            out[O_STATUS] = status
+            return status
+        exit_rays[i, 0] = y
+        exit_rays[i, 1] = t
+        exit_rays[i, 2] = dy
+        exit_rays[i, 3] = dt
+        exit_rays[i, 4] = path
+    out[O_RAYS] = rays
+    chief_path = 2.0 * index * w0
+    paraxial_focus = w0 + back_focal_length
+    marginal = exit_rays[count + fan_count - 1]
+    marginal_focus = axis_crossing(marginal[0], marginal[1], marginal[2], marginal[3])
+    values = np.empty(count + fan_count)
+    gauss_rays = exit_rays[:count]
+    gauss_values = values[:count]
+    if math.isinf(paraxial_focus):  # a flat membrane: afocal, the reference is a plane
+        focus = math.inf
+        out[O_LSA_MM] = 0.0
+        out[O_BEST_FOCUS_SHIFT_MM] = 0.0
+    else:
+        out[O_LSA_MM] = marginal_focus - paraxial_focus
+        spread = abs(marginal_focus - paraxial_focus) + 1e-9 * abs(focal_length)
+        low = min(marginal_focus, paraxial_focus) - 0.5 * spread
+        high = max(marginal_focus, paraxial_focus) + 0.5 * spread
+        focus = best_focus(gauss_rays, gauss_weights, chief_path, low, high, w0, medium_index, gauss_values)
+        out[O_BEST_FOCUS_SHIFT_MM] = focus - paraxial_focus
+    aberrations(exit_rays, chief_path, focus, w0, medium_index, values)
+    for i in range(count + fan_count):
+        values[i] /= wavelength_mm
+        if not math.isfinite(values[i]):
+            out[O_STATUS] = RAY_MISSED_SURFACE
+            return RAY_MISSED_SURFACE
+    mean, rms = pupil_rms(gauss_values, gauss_weights)
+    defocus, primary, secondary = zernike_terms(gauss_values, gauss_rho, gauss_weights)
+    highest = -math.inf
+    lowest = math.inf
+    for i in range(count + fan_count):
+        highest = max(highest, values[i])
+        lowest = min(lowest, values[i])
+    out[O_RMS_WAVES] = rms
+    out[O_PEAK_TO_VALLEY_WAVES] = highest - lowest
+    out[O_STREHL] = marechal_strehl(rms)
+    out[O_ZERNIKE_DEFOCUS] = defocus
+    out[O_ZERNIKE_SPHERICAL] = primary
+    out[O_ZERNIKE_SECONDARY] = secondary
+    for i in range(fan_count):
+        e = exit_rays[count + i]
+        rho = i / (fan_count - 1.0)
+        fan[i, 0] = rho
+        fan[i, 1] = rho * aperture_radius
+        fan[i, 2] = (axis_crossing(e[0], e[1], e[2], e[3]) - paraxial_focus) if i > 0 else 0.0
+        fan[i, 3] = values[count + i]
+    out[O_STATUS] = CONVERGED
+    return CONVERGED
+
+
+@jit
+def unknowns_kernel(
+    apex_stretch,
+    pressure,
+    inverse_jlim,
+    steps,
+    grading,
+    scale,
+    index,
+    medium_index,
+    aperture,
+    aperture_mm,
+    wavelength_mm,
+    gauss_rho,
+    gauss_weights,
+    out,
+    fan,
+):
+    """Optics of the lens at the unknowns ``(l0, P)``: integrate it (``steps``, ``grading``),
+    scale lengths over ``A`` by ``scale`` (mm per A), then :func:`optics_kernel`. The clear
+    aperture is ``aperture_mm`` if finite, else ``aperture`` times the lens radius."""
+    n = steps + 1
+    r = np.empty(n)
+    z = np.empty(n)
+    slope = np.empty(n)
+    curvature = np.empty(n)
+    if not (math.isfinite(apex_stretch) and math.isfinite(pressure)):
+        for i in range(OPTICS_FIELDS):
+            out[i] = math.nan
+        out[O_STATUS] = NO_PROFILE
+        return NO_PROFILE
+    code = surface_from_unknowns(apex_stretch, pressure, inverse_jlim, steps, grading, scale, r, z, slope, curvature)
+    if code != SURFACE_OK:
+        for i in range(OPTICS_FIELDS):
+            out[i] = math.nan
+        status = SURFACE_NOT_SINGLE_VALUED if code == SURFACE_CODE_NOT_SINGLE_VALUED else LENS_SHOT_FAILED
+        out[O_STATUS] = status
+        return status
+    radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[n - 1]
+    return optics_kernel(r, z, slope, curvature, index, medium_index, radius, wavelength_mm, gauss_rho, gauss_weights, out, fan)

@@ -1,0 +1,170 @@
+"""``delens.optical_performance``: the optics of a solved state, typed and validated."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from delens.optics import kernel as k
+from delens.optics.result import OpticalPerformance, from_vector
+from delens.optics.surface import SURFACE_NOT_SINGLE_VALUED, SURFACE_OK, surface_from_nodes, surface_from_unknowns
+from delens.optics.wavefront import gauss_pupil
+from delens.solver import DEFAULT_SETTINGS, FailureLimit, Settings, State
+
+#: Pupil rays (Gauss-Legendre in rho^2) and fan rays (uniform in rho) of a trace.
+DEFAULT_PUPIL_RAYS = 16
+DEFAULT_FAN_RAYS = 33
+
+
+def _positive(name: str, value, low: float = 0.0, high: float = math.inf, closed_high: bool = False) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    inside = value > low and (value <= high if closed_high else value < high)
+    if not (math.isfinite(value) and inside):
+        upper = f"{high:g}]" if closed_high else f"{high:g})"
+        raise ValueError(f"{name} must be in ({low:g}, {upper}, got {value!r}")
+    return value
+
+
+def _count(name: str, value, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (low <= value <= high):
+        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    return int(value)
+
+
+def check_inputs(lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index):
+    """Validate the optical inputs (``ValueError`` naming the parameter and its range)."""
+    lens_radius_mm = _positive("lens_radius_mm", lens_radius_mm)
+    medium_index = _positive("medium_index", medium_index, 0.0)
+    refractive_index = _positive("refractive_index", refractive_index, medium_index)
+    wavelength_nm = _positive("wavelength_nm", wavelength_nm)
+    aperture = _positive("aperture", aperture, 0.0, 1.0, closed_high=True)
+    aperture_mm = math.nan if aperture_mm is None else _positive("aperture_mm", aperture_mm)
+    return lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index
+
+
+def surface_performance(
+    r,
+    z,
+    slope,
+    curvature,
+    *,
+    refractive_index: float,
+    aperture_radius_mm: float,
+    wavelength_nm: float = 587.6,
+    medium_index: float = 1.0,
+    pupil_rays: int = DEFAULT_PUPIL_RAYS,
+    fan_rays: int = DEFAULT_FAN_RAYS,
+    voltage: float = math.nan,
+    state_status: str = "given_surface",
+) -> OpticalPerformance:
+    """Optics of the biconvex lens of a given surface: nodes ``r`` (increasing from 0, mm),
+    height ``z`` (``z`` at the last node 0), ``slope = dz/dr`` and ``curvature = d2z/dr2``."""
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (r, z, slope, curvature)]
+    if len({a.shape for a in arrays}) != 1 or arrays[0].ndim != 1 or len(arrays[0]) < 2:
+        raise ValueError("r, z, slope, curvature must be 1-d arrays of one length >= 2")
+    if arrays[0][0] != 0.0 or np.any(np.diff(arrays[0]) <= 0.0):
+        raise ValueError("r must start at 0 (the apex) and increase")
+    refractive_index = _positive("refractive_index", refractive_index, medium_index)
+    aperture_radius_mm = _positive("aperture_radius_mm", aperture_radius_mm)
+    wavelength_nm = _positive("wavelength_nm", wavelength_nm)
+    pupil = gauss_pupil(_count("pupil_rays", pupil_rays, 4, 512))
+    fan = np.empty((_count("fan_rays", fan_rays, 2, 100_000), len(k.FAN_COLUMNS)))
+    out = np.empty(k.OPTICS_FIELDS)
+    k.optics_kernel(*arrays, refractive_index, medium_index, aperture_radius_mm, wavelength_nm * 1e-6, *pupil, out, fan)
+    return from_vector(
+        out,
+        fan,
+        state_status=state_status,
+        voltage=voltage,
+        index=refractive_index,
+        medium_index=medium_index,
+        wavelength_nm=wavelength_nm,
+        fan_columns=k.FAN_COLUMNS,
+    )
+
+
+def state_surface(state: State | FailureLimit, lens_radius_mm: float, settings: Settings | None = None):
+    """``(code, r, z, slope, curvature)`` in mm of a solved state's lens (``SURFACE_*`` code).
+
+    From ``state.lens_profile`` if it has one, else by integrating the lens at the state's own
+    unknowns ``(apex_stretch, pressure)`` with ``settings.steps`` and ``settings.grading`` (the
+    profile kernel's shot: the same nodes as ``profiles=True``, without re-solving).
+    """
+    design = state.design
+    scale = float(lens_radius_mm) / design.prestretch  # mm per A: a = (b/B) A is lens_radius_mm
+    profile = getattr(state, "lens_profile", None)
+    if profile is not None:
+        n = len(profile["R"]) + 1
+        arrays = [np.empty(n) for _ in range(4)]
+        columns = [np.ascontiguousarray(profile[c], dtype=np.float64) for c in ("R", "l1", "r", "theta", "z")]
+        code = surface_from_nodes(*columns, state.apex_stretch, state.pressure, design.inverse_jlim, scale, *arrays)
+    else:
+        settings = DEFAULT_SETTINGS if settings is None else settings
+        n = settings.steps + 1
+        arrays = [np.empty(n) for _ in range(4)]
+        code = surface_from_unknowns(
+            state.apex_stretch, state.pressure, design.inverse_jlim, settings.steps, float(settings.grading), scale, *arrays
+        )
+    return int(code), *arrays
+
+
+def _solved(state) -> bool:
+    if isinstance(state, State):
+        return state.solved
+    return state.status == "converged" and math.isfinite(state.apex_stretch) and math.isfinite(state.pressure)
+
+
+def optical_performance(
+    state: State | FailureLimit,
+    *,
+    lens_radius_mm: float,
+    refractive_index: float,
+    wavelength_nm: float = 587.6,
+    aperture: float = 0.9,
+    aperture_mm: float | None = None,
+    medium_index: float = 1.0,
+    pupil_rays: int = DEFAULT_PUPIL_RAYS,
+    fan_rays: int = DEFAULT_FAN_RAYS,
+    settings: Settings | None = None,
+) -> OpticalPerformance:
+    """Power, focal lengths and aberrations of the lens of a solved state (``docs/optics.md``).
+
+    ``state``: a :class:`delens.State` (``rest_state``, ``equilibrium``; with or without its
+    profile) or a :class:`delens.FailureLimit` (its failure-limited state). ``lens_radius_mm``:
+    the prestretched lens radius ``a`` in mm (the lens as mounted, before the liquid; 3.80 mm in
+    the paper's experiment, Sec. V), so a length ``x/a`` is ``x/a * lens_radius_mm`` mm.
+    ``refractive_index``: of the liquid, required (the paper gives none; ``docs/optics.md``).
+    ``medium_index``: outside the lens (1: air). ``aperture``: the clear aperture radius as a
+    fraction of the current lens radius, in (0, 1]; or ``aperture_mm``, a fixed clear aperture
+    radius in mm (then the status is "aperture_outside_lens" where the lens is smaller).
+    ``wavelength_nm``: for the wavefront in waves (587.6 nm, the helium d line). ``settings``:
+    the lens mesh when the state carries no profile (default ``delens.Settings()``).
+    """
+    lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index = check_inputs(
+        lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index
+    )
+    if not isinstance(state, (State, FailureLimit)):
+        raise ValueError(f"state must be a delens.State or delens.FailureLimit, got {type(state).__name__}")
+    if settings is not None and not isinstance(settings, Settings):
+        raise ValueError(f"settings must be a delens.Settings, got {type(settings).__name__}")
+    pupil_rays = _count("pupil_rays", pupil_rays, 4, 512)
+    fan_rays = _count("fan_rays", fan_rays, 2, 100_000)
+    out = np.full(k.OPTICS_FIELDS, math.nan)
+    fan = np.full((fan_rays, len(k.FAN_COLUMNS)), math.nan)
+    common = dict(voltage=state.voltage, index=refractive_index, medium_index=medium_index, wavelength_nm=wavelength_nm)
+    if not _solved(state):
+        out[k.O_STATUS] = k.NO_PROFILE
+        return from_vector(out, fan, state_status=state.status, fan_columns=k.FAN_COLUMNS, **common)
+    code, r, z, slope, curvature = state_surface(state, lens_radius_mm, settings)
+    if code != SURFACE_OK:
+        out[k.O_STATUS] = k.SURFACE_NOT_SINGLE_VALUED if code == SURFACE_NOT_SINGLE_VALUED else k.LENS_SHOT_FAILED
+        return from_vector(out, fan, state_status=state.status, fan_columns=k.FAN_COLUMNS, **common)
+    radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[-1]
+    k.optics_kernel(
+        r, z, slope, curvature, refractive_index, medium_index, radius, wavelength_nm * 1e-6, *gauss_pupil(pupil_rays), out, fan
+    )
+    return from_vector(out, fan, state_status=state.status, fan_columns=k.FAN_COLUMNS, **common)

@@ -1,0 +1,119 @@
+"""The result of :func:`delens.optical_performance` and the names of its statuses."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from delens.optics import kernel as k
+
+#: Status names by code: ``converged`` (every ray traced), or why the exact trace stopped.
+STATUS_NAMES = {
+    k.CONVERGED: "converged",
+    k.TOTAL_INTERNAL_REFLECTION: "total_internal_reflection",
+    k.APERTURE_OUTSIDE_LENS: "aperture_outside_lens",
+    k.RAY_MISSED_SURFACE: "ray_missed_surface",
+    k.NO_PROFILE: "no_profile",
+    k.SURFACE_NOT_SINGLE_VALUED: "surface_not_single_valued",
+    k.LENS_SHOT_FAILED: "lens_shot_failed",
+}
+#: Every optical status name, in code order (the dictionary of the sweep's status columns).
+ALL_STATUS_NAMES = tuple(STATUS_NAMES[c] for c in sorted(STATUS_NAMES))
+
+
+def status_name(code: float) -> str:
+    return STATUS_NAMES[int(code)]
+
+
+@dataclass(frozen=True)
+class OpticalPerformance:
+    """Optics of the symmetric biconvex lens of one solved state (``docs/optics.md``).
+
+    Lengths in mm, power in diopters (1/m, ``n_m / f'``), wavefront quantities in waves at
+    ``wavelength_nm``. ``status`` is "converged" when every ray of the aperture was traced, else
+    the reason: "total_internal_reflection" (a ray of the aperture is trapped at the back
+    surface), "aperture_outside_lens" (the clear aperture exceeds the lens), "ray_missed_surface",
+    "surface_not_single_valued" (the cap is past a hemisphere, z(r) not a function),
+    "lens_shot_failed", "no_profile" (the state was not solved: ``state_status`` says why).
+    The paraxial fields (power to ``f_number``, ``seidel_w040_waves``) are set whenever the
+    surface exists; the traced ones (``rms_wavefront_waves`` to ``zernike``) are NaN unless
+    ``status`` is "converged". ``focal_length_mm`` is ``inf`` (power 0) for a flat membrane.
+
+    ``zernike``: the rotationally symmetric Zernike coefficients (Noll-normalised, waves) of the
+    wave aberration against the reference sphere at the best focus: ``defocus`` (Z4, near 0 by
+    the choice of focus), ``primary_spherical`` (Z11), ``secondary_spherical`` (Z22).
+    ``longitudinal_spherical_aberration_mm``: the marginal ray's axis crossing minus the
+    paraxial focus (negative: under-corrected); ``best_focus_shift_mm`` the best focus minus the
+    paraxial focus. ``ray_fan``: arrays over a uniform fan of pupil coordinates.
+    """
+
+    status: str
+    state_status: str
+    voltage: float
+    refractive_index: float
+    medium_index: float
+    wavelength_nm: float
+    power_diopters: float
+    focal_length_mm: float
+    back_focal_length_mm: float
+    f_number: float
+    apex_radius_of_curvature_mm: float
+    center_thickness_mm: float
+    lens_radius_mm: float
+    aperture_radius_mm: float
+    rms_wavefront_waves: float
+    peak_to_valley_waves: float
+    strehl: float
+    diffraction_limited: bool
+    longitudinal_spherical_aberration_mm: float
+    best_focus_shift_mm: float
+    zernike: dict
+    seidel_w040_waves: float
+    rays_traced: int
+    ray_fan: dict | None = field(default=None, repr=False)
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "converged"
+
+
+def from_vector(
+    out, fan, *, state_status: str, voltage: float, index: float, medium_index: float, wavelength_nm: float, fan_columns
+):
+    """Wrap the kernel output ``out`` (layout ``delens.optics.kernel.O_*``) and its fan."""
+    values = [float(v) for v in out]
+    status = status_name(values[k.O_STATUS])
+    rms = values[k.O_RMS_WAVES]
+    fan_dict = None
+    if status == "converged":
+        fan_dict = {c: fan[:, i].copy() for i, c in enumerate(fan_columns)}
+    return OpticalPerformance(
+        status=status,
+        state_status=state_status,
+        voltage=float(voltage),
+        refractive_index=float(index),
+        medium_index=float(medium_index),
+        wavelength_nm=float(wavelength_nm),
+        power_diopters=values[k.O_POWER_DIOPTERS],
+        focal_length_mm=values[k.O_FOCAL_LENGTH_MM],
+        back_focal_length_mm=values[k.O_BACK_FOCAL_LENGTH_MM],
+        f_number=values[k.O_F_NUMBER],
+        apex_radius_of_curvature_mm=values[k.O_APEX_RADIUS_MM],
+        center_thickness_mm=values[k.O_THICKNESS_MM],
+        lens_radius_mm=values[k.O_LENS_RADIUS_MM],
+        aperture_radius_mm=values[k.O_APERTURE_RADIUS_MM],
+        rms_wavefront_waves=rms,
+        peak_to_valley_waves=values[k.O_PEAK_TO_VALLEY_WAVES],
+        strehl=values[k.O_STREHL],
+        diffraction_limited=bool(math.isfinite(rms) and rms <= 1.0 / 14.0),
+        longitudinal_spherical_aberration_mm=values[k.O_LSA_MM],
+        best_focus_shift_mm=values[k.O_BEST_FOCUS_SHIFT_MM],
+        zernike={
+            "defocus": values[k.O_ZERNIKE_DEFOCUS],
+            "primary_spherical": values[k.O_ZERNIKE_SPHERICAL],
+            "secondary_spherical": values[k.O_ZERNIKE_SECONDARY],
+        },
+        seidel_w040_waves=values[k.O_SEIDEL_W040_WAVES],
+        rays_traced=int(values[k.O_RAYS]) if math.isfinite(values[k.O_RAYS]) else 0,
+        ray_fan=fan_dict,
+    )

@@ -1,0 +1,155 @@
+"""The lens surface ``z(r)`` from the lens ODE's own nodes (no spline fitting).
+
+At each node of the fixed-step integration the ODE gives the position ``(r, z)``, the slope
+angle ``theta`` of the meridian (so ``dz/dr = -tan(theta)``, eqs (1), (2)) and, through its
+right-hand side, ``dtheta/dR`` (eq (17)), hence the curvature
+``d2z/dr2 = -(dtheta/dR) / (l1 cos(theta)^3)``. A quintic Hermite interpolant in ``r`` through
+value, slope and curvature at both ends of each interval has an O(h^6) local error, above the
+5th order of the Dormand-Prince nodes, so the surface keeps the integrator's order. The apex
+(``R = 0``) is a node too: ``z = w0``, slope 0, curvature ``-1/rho`` (``rho = s1/(P l0)``).
+
+A surface is four arrays over ``r`` increasing from 0: ``r, z, slope, curvature``. ``z(r)``
+must be single valued (``theta < 90`` degrees everywhere: not past a hemisphere).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from delens._core import status as core_status
+from delens._core.lens import lens_rhs
+from delens._core.material import gent_stresses, jit
+from delens._core.rk45 import MAX_STATE
+from delens._core.shots import lens_shot
+
+#: Surface build results.
+SURFACE_OK = 0
+SURFACE_NOT_SINGLE_VALUED = 1
+SURFACE_LENS_SHOT_FAILED = 2
+
+
+@jit
+def surface_from_nodes(
+    radius, l1, r, theta, z, apex_stretch, pressure, inverse_jlim, scale, out_r, out_z, out_slope, out_curvature
+):
+    """Fill the surface arrays (``len(radius) + 1`` entries: the apex, then the nodes).
+
+    ``radius, l1, r, theta, z`` are the lens profile's columns ``R, l1, r, theta, z``
+    (``z(A) = 0``; row 0 is the series start at ``R_1``, as in
+    :func:`delens._core.profiles.profile_kernel`), lengths over ``A``; ``scale`` converts a
+    length over ``A`` to the output unit (mm). Returns a ``SURFACE_*`` code.
+    """
+    n = radius.shape[0]
+    s = gent_stresses(apex_stretch, apex_stretch, inverse_jlim)[0]
+    k1 = pressure * apex_stretch * apex_stretch / s
+    # The series start sets z_ode(R_1) = -l0 k1 R_1^2 / 2 with z_ode(0) = 0 (delens._core.lens.apex_series).
+    apex_height = z[0] + 0.5 * apex_stretch * k1 * radius[0] * radius[0]
+    out_r[0] = 0.0
+    out_z[0] = apex_height * scale
+    out_slope[0] = 0.0
+    out_curvature[0] = -(k1 / apex_stretch) / scale
+    y = np.zeros(MAX_STATE)
+    dy = np.zeros(MAX_STATE)
+    previous = 0.0
+    for j in range(n):
+        c = math.cos(theta[j])
+        if not (c > 0.0) or not (r[j] > previous):
+            return SURFACE_NOT_SINGLE_VALUED
+        previous = r[j]
+        y[0] = l1[j]
+        y[1] = r[j]
+        y[2] = theta[j]
+        code = lens_rhs(radius[j], y, pressure, inverse_jlim, dy)
+        if code != core_status.CONVERGED:
+            return SURFACE_LENS_SHOT_FAILED
+        out_r[j + 1] = r[j] * scale
+        out_z[j + 1] = z[j] * scale
+        out_slope[j + 1] = -math.tan(theta[j])
+        out_curvature[j + 1] = -dy[2] / (l1[j] * c * c * c) / scale
+    return SURFACE_OK
+
+
+@jit
+def lens_nodes(apex_stretch, pressure, inverse_jlim, steps, grading, nodes):
+    """Integrate the lens at the unknowns ``(l0, P)`` into ``nodes`` (``steps`` rows of
+    ``l1, r, theta, z, V, R``, as :func:`delens._core.shots.lens_shot` records them); returns
+    the core status code."""
+    k = np.zeros((7, MAX_STATE))
+    y_stage = np.zeros(MAX_STATE)
+    y = np.zeros(MAX_STATE)
+    code, _error = lens_shot(apex_stretch, pressure, inverse_jlim, steps, grading, k, y_stage, y, nodes)
+    return code
+
+
+@jit
+def surface_from_unknowns(apex_stretch, pressure, inverse_jlim, steps, grading, scale, out_r, out_z, out_slope, out_curvature):
+    """The surface (``steps + 1`` entries) of the lens at the unknowns ``(l0, P)``: one lens
+    shot, as the profile kernel does it, then :func:`surface_from_nodes`."""
+    nodes = np.zeros((steps, MAX_STATE + 1))
+    code = lens_nodes(apex_stretch, pressure, inverse_jlim, steps, grading, nodes)
+    if code != core_status.CONVERGED:
+        return SURFACE_LENS_SHOT_FAILED
+    z_edge = nodes[steps - 1, 3]
+    z = np.empty(steps)
+    for j in range(steps):
+        z[j] = nodes[j, 3] - z_edge
+    return surface_from_nodes(
+        nodes[:, MAX_STATE].copy(),
+        nodes[:, 0].copy(),
+        nodes[:, 1].copy(),
+        nodes[:, 2].copy(),
+        z,
+        apex_stretch,
+        pressure,
+        inverse_jlim,
+        scale,
+        out_r,
+        out_z,
+        out_slope,
+        out_curvature,
+    )
+
+
+@jit
+def find_interval(r, x):
+    """The index ``k`` with ``r[k] <= x <= r[k + 1]`` (``x`` within ``[r[0], r[-1]]``)."""
+    low = 0
+    high = r.shape[0] - 1
+    while high - low > 1:
+        middle = (low + high) // 2
+        if r[middle] <= x:
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+@jit
+def evaluate(r, z, slope, curvature, x):
+    """``(z, dz/dr)`` of the quintic Hermite surface at ``0 <= x <= r[-1]``."""
+    k = find_interval(r, x)
+    h = r[k + 1] - r[k]
+    t = (x - r[k]) / h
+    t2 = t * t
+    t3 = t2 * t
+    t4 = t3 * t
+    t5 = t4 * t
+    h0 = 1.0 - 10.0 * t3 + 15.0 * t4 - 6.0 * t5
+    h1 = t - 6.0 * t3 + 8.0 * t4 - 3.0 * t5
+    h2 = 0.5 * (t2 - 3.0 * t3 + 3.0 * t4 - t5)
+    h3 = 10.0 * t3 - 15.0 * t4 + 6.0 * t5
+    h4 = -4.0 * t3 + 7.0 * t4 - 3.0 * t5
+    h5 = 0.5 * (t3 - 2.0 * t4 + t5)
+    d0 = -30.0 * t2 + 60.0 * t3 - 30.0 * t4
+    d1 = 1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t4
+    d2 = 0.5 * (2.0 * t - 9.0 * t2 + 12.0 * t3 - 5.0 * t4)
+    d3 = 30.0 * t2 - 60.0 * t3 + 30.0 * t4
+    d4 = -12.0 * t2 + 28.0 * t3 - 15.0 * t4
+    d5 = 0.5 * (3.0 * t2 - 8.0 * t3 + 5.0 * t4)
+    a0, a1, a2 = z[k], h * slope[k], h * h * curvature[k]
+    b0, b1, b2 = z[k + 1], h * slope[k + 1], h * h * curvature[k + 1]
+    value = a0 * h0 + a1 * h1 + a2 * h2 + b0 * h3 + b1 * h4 + b2 * h5
+    derivative = (a0 * d0 + a1 * d1 + a2 * d2 + b0 * d3 + b1 * d4 + b2 * d5) / h
+    return value, derivative

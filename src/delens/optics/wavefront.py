@@ -1,0 +1,126 @@
+"""Wavefront of the traced rays: optical path difference, best focus, RMS, Zernike terms, Strehl.
+
+The wave aberration of a ray is its optical path to the reference sphere minus the chief ray's
+(``W > 0``: a longer path). The reference sphere is centred on the axis at the focus ``t_F``
+and passes through the back apex ``t = w0`` (the vertex of the exit surface). The pupil
+coordinate is ``rho = h / h_max``, the ray's entrance height over the clear aperture radius (the
+stop at the lens). Averages over the pupil are area averages, ``int W 2 rho d rho``, by
+Gauss-Legendre quadrature in ``u = rho^2`` (``W`` is smooth in ``u``). The best focus is the
+``t_F`` of least RMS wavefront error (golden-section search). The Zernike terms are the
+rotationally symmetric ones, unit-RMS normalised (Noll):
+
+    Z_defocus = sqrt(3) (2 rho^2 - 1),   Z_spherical = sqrt(5) (6 rho^4 - 6 rho^2 + 1),
+    Z_secondary_spherical = sqrt(7) (20 rho^6 - 30 rho^4 + 12 rho^2 - 1),
+
+fitted by least squares over the pupil (the projection on this orthonormal basis, exact under
+the quadrature). Strehl by the Marechal approximation ``exp(-(2 pi sigma)^2)``, ``sigma`` the
+RMS in waves (fair above a Strehl of ~0.1); diffraction limited: ``sigma <= 1/14``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from delens._core.material import jit
+
+#: Golden-section iterations of the best-focus search (the bracket shrinks by 0.618 each).
+FOCUS_ITERATIONS = 80
+
+
+def gauss_pupil(count: int):
+    """``(rho, weights)``: Gauss-Legendre nodes in ``u = rho^2`` on (0, 1), weights summing to 1."""
+    nodes, weights = np.polynomial.legendre.leggauss(int(count))
+    u = 0.5 * (nodes + 1.0)
+    return np.sqrt(u), 0.5 * weights
+
+
+@jit
+def sphere_path(y, t, dy, dt, path, focus, vertex, medium_index):
+    """Optical path of the exit ray ``(y, t) + s (dy, dt)`` to the reference sphere centred at
+    ``(0, focus)`` through ``(0, vertex)``; a plane ``t = vertex`` for ``focus = inf``."""
+    if math.isinf(focus):
+        return path + medium_index * (vertex - t) / dt
+    radius = focus - vertex
+    ey = y
+    et = t - focus
+    b = ey * dy + et * dt
+    c = ey * ey + et * et - radius * radius
+    disc = b * b - c
+    if disc < 0.0:
+        return math.nan
+    # The intersection on the near side of the focus (s = 0 when the exit point is on the sphere).
+    if b < 0.0:
+        s = -b - math.sqrt(disc)
+    else:
+        s = -b + math.sqrt(disc)
+    return path + medium_index * s
+
+
+@jit
+def aberrations(exit_rays, chief_path, focus, vertex, medium_index, out):
+    """Fill ``out[i]`` with the wave aberration of each exit ray (rows ``y, t, dy, dt, path``)."""
+    for i in range(exit_rays.shape[0]):
+        e = exit_rays[i]
+        out[i] = sphere_path(e[0], e[1], e[2], e[3], e[4], focus, vertex, medium_index) - chief_path
+
+
+@jit
+def pupil_rms(values, weights):
+    """Area-weighted ``(mean, RMS about the mean)`` of ``values`` at the Gauss pupil nodes."""
+    mean = 0.0
+    for i in range(values.shape[0]):
+        mean += weights[i] * values[i]
+    variance = 0.0
+    for i in range(values.shape[0]):
+        variance += weights[i] * (values[i] - mean) ** 2
+    return mean, math.sqrt(max(variance, 0.0))
+
+
+@jit
+def best_focus(exit_rays, weights, chief_path, low, high, vertex, medium_index, scratch):
+    """The focus ``t_F`` in ``[low, high]`` of least RMS wavefront error (golden section)."""
+    golden = 0.5 * (math.sqrt(5.0) - 1.0)
+    a, b = low, high
+    c = b - golden * (b - a)
+    d = a + golden * (b - a)
+    aberrations(exit_rays, chief_path, c, vertex, medium_index, scratch)
+    fc = pupil_rms(scratch, weights)[1]
+    aberrations(exit_rays, chief_path, d, vertex, medium_index, scratch)
+    fd = pupil_rms(scratch, weights)[1]
+    for _ in range(FOCUS_ITERATIONS):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - golden * (b - a)
+            aberrations(exit_rays, chief_path, c, vertex, medium_index, scratch)
+            fc = pupil_rms(scratch, weights)[1]
+        else:
+            a, c, fc = c, d, fd
+            d = a + golden * (b - a)
+            aberrations(exit_rays, chief_path, d, vertex, medium_index, scratch)
+            fd = pupil_rms(scratch, weights)[1]
+        if b - a <= 1e-13 * (abs(a) + abs(b)):
+            break
+    return 0.5 * (a + b)
+
+
+@jit
+def zernike_terms(values, rho, weights):
+    """``(defocus, primary spherical, secondary spherical)`` coefficients of ``values``."""
+    defocus = 0.0
+    primary = 0.0
+    secondary = 0.0
+    for i in range(values.shape[0]):
+        u = rho[i] * rho[i]
+        w = weights[i] * values[i]
+        defocus += w * math.sqrt(3.0) * (2.0 * u - 1.0)
+        primary += w * math.sqrt(5.0) * (6.0 * u * u - 6.0 * u + 1.0)
+        secondary += w * math.sqrt(7.0) * (20.0 * u * u * u - 30.0 * u * u + 12.0 * u - 1.0)
+    return defocus, primary, secondary
+
+
+@jit
+def marechal_strehl(rms_waves):
+    """Strehl ratio by the Marechal approximation."""
+    return math.exp(-((2.0 * math.pi * rms_waves) ** 2))
