@@ -67,9 +67,9 @@ def _ray_status(code):
 
 @jit
 def optics_kernel(
-    r, z, slope, curvature, index, medium_index, aperture_radius, wavelength_mm, gauss_rho, gauss_weights, out, fan
+    r, sag, slope, curvature, index, medium_index, aperture_radius, wavelength_mm, gauss_rho, gauss_weights, out, fan
 ):
-    """Optics of the biconvex lens of surface ``(r, z, slope, curvature)`` (mm) into ``out``.
+    """Optics of the biconvex lens of surface ``(r, sag, slope, curvature)`` (mm) into ``out``.
 
     ``aperture_radius`` (mm) is the clear aperture; ``fan`` has one row per fan ray (columns
     ``FAN_COLUMNS``, pupil coordinates uniform on [0, 1]) and at least 2 rows. Paraxial fields
@@ -82,8 +82,8 @@ def optics_kernel(
         for j in range(fan.shape[1]):
             fan[i, j] = math.nan
     edge = r[r.shape[0] - 1]
-    w0 = z[0]
-    apex_curvature = -curvature[0]
+    w0 = sag[sag.shape[0] - 1]
+    apex_curvature = curvature[0]
     power, focal_length, back_focal_length = thick_lens(apex_curvature, 2.0 * w0, index, medium_index)
     out[O_POWER_DIOPTERS] = 1000.0 * power
     out[O_FOCAL_LENGTH_MM] = focal_length
@@ -107,7 +107,7 @@ def optics_kernel(
     rays = 0
     for i in range(count + fan_count):
         rho = gauss_rho[i] if i < count else (i - count) / (fan_count - 1.0)
-        code, y, t, dy, dt, path = trace_ray(r, z, slope, curvature, rho * aperture_radius, index, medium_index)
+        code, y, t, dy, dt, path = trace_ray(r, sag, slope, curvature, rho * aperture_radius, index, medium_index)
         rays += 1
         if code != RAY_OK:
             out[O_RAYS] = rays
@@ -191,7 +191,7 @@ def unknowns_kernel(
     aperture is ``aperture_mm`` if finite, else ``aperture`` times the lens radius."""
     n = steps + 1
     r = np.empty(n)
-    z = np.empty(n)
+    sag = np.empty(n)
     slope = np.empty(n)
     curvature = np.empty(n)
     if not (math.isfinite(apex_stretch) and math.isfinite(pressure)):
@@ -199,7 +199,7 @@ def unknowns_kernel(
             out[i] = math.nan
         out[O_STATUS] = NO_PROFILE
         return NO_PROFILE
-    code = surface_from_unknowns(apex_stretch, pressure, inverse_jlim, steps, grading, scale, r, z, slope, curvature)
+    code = surface_from_unknowns(apex_stretch, pressure, inverse_jlim, steps, grading, scale, r, sag, slope, curvature)
     if code != SURFACE_OK:
         for i in range(OPTICS_FIELDS):
             out[i] = math.nan
@@ -207,4 +207,4 @@ def unknowns_kernel(
         out[O_STATUS] = status
         return status
     radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[n - 1]
-    return optics_kernel(r, z, slope, curvature, index, medium_index, radius, wavelength_mm, gauss_rho, gauss_weights, out, fan)
+    return optics_kernel(r, sag, slope, curvature, index, medium_index, radius, wavelength_mm, gauss_rho, gauss_weights, out, fan)

@@ -8,7 +8,7 @@ import numpy as np
 
 from delens.optics import kernel as k
 from delens.optics.result import OpticalPerformance, from_vector
-from delens.optics.surface import SURFACE_NOT_SINGLE_VALUED, SURFACE_OK, surface_from_nodes, surface_from_unknowns
+from delens.optics.surface import SURFACE_NOT_SINGLE_VALUED, SURFACE_OK, profile_sag, surface_from_nodes, surface_from_unknowns
 from delens.optics.wavefront import gauss_pupil
 from delens.solver import DEFAULT_SETTINGS, FailureLimit, Settings, State
 
@@ -48,7 +48,7 @@ def check_inputs(lens_radius_mm, refractive_index, wavelength_nm, aperture, aper
 
 def surface_performance(
     r,
-    z,
+    sag,
     slope,
     curvature,
     *,
@@ -62,12 +62,15 @@ def surface_performance(
     state_status: str = "given_surface",
 ) -> OpticalPerformance:
     """Optics of the biconvex lens of a given surface: nodes ``r`` (increasing from 0, mm),
-    height ``z`` (``z`` at the last node 0), ``slope = dz/dr`` and ``curvature = d2z/dr2``."""
-    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (r, z, slope, curvature)]
+    the sag from the apex ``sag`` (0 at the apex; ``sag[-1]`` is the centre half-thickness
+    w0), ``slope = d sag/dr`` and ``curvature = d2 sag/dr2``."""
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (r, sag, slope, curvature)]
     if len({a.shape for a in arrays}) != 1 or arrays[0].ndim != 1 or len(arrays[0]) < 2:
-        raise ValueError("r, z, slope, curvature must be 1-d arrays of one length >= 2")
+        raise ValueError("r, sag, slope, curvature must be 1-d arrays of one length >= 2")
     if arrays[0][0] != 0.0 or np.any(np.diff(arrays[0]) <= 0.0):
         raise ValueError("r must start at 0 (the apex) and increase")
+    if arrays[1][0] != 0.0 or arrays[2][0] != 0.0:
+        raise ValueError("sag and slope must be 0 at the apex (r = 0)")
     refractive_index = _positive("refractive_index", refractive_index, medium_index)
     aperture_radius_mm = _positive("aperture_radius_mm", aperture_radius_mm)
     wavelength_nm = _positive("wavelength_nm", wavelength_nm)
@@ -88,7 +91,7 @@ def surface_performance(
 
 
 def state_surface(state: State | FailureLimit, lens_radius_mm: float, settings: Settings | None = None):
-    """``(code, r, z, slope, curvature)`` in mm of a solved state's lens (``SURFACE_*`` code).
+    """``(code, r, sag, slope, curvature)`` in mm of a solved state's lens (``SURFACE_*`` code).
 
     From ``state.lens_profile`` if it has one, else by integrating the lens at the state's own
     unknowns ``(apex_stretch, pressure)`` with ``settings.steps`` and ``settings.grading`` (the
@@ -101,7 +104,9 @@ def state_surface(state: State | FailureLimit, lens_radius_mm: float, settings: 
         n = len(profile["R"]) + 1
         arrays = [np.empty(n) for _ in range(4)]
         columns = [np.ascontiguousarray(profile[c], dtype=np.float64) for c in ("R", "l1", "r", "theta", "z")]
-        code = surface_from_nodes(*columns, state.apex_stretch, state.pressure, design.inverse_jlim, scale, *arrays)
+        sag = np.empty(n - 1)
+        profile_sag(columns[0], columns[4], state.apex_stretch, state.pressure, design.inverse_jlim, sag)
+        code = surface_from_nodes(*columns[:4], sag, state.apex_stretch, state.pressure, design.inverse_jlim, scale, *arrays)
     else:
         settings = DEFAULT_SETTINGS if settings is None else settings
         n = settings.steps + 1
@@ -159,12 +164,12 @@ def optical_performance(
     if not _solved(state):
         out[k.O_STATUS] = k.NO_PROFILE
         return from_vector(out, fan, state_status=state.status, fan_columns=k.FAN_COLUMNS, **common)
-    code, r, z, slope, curvature = state_surface(state, lens_radius_mm, settings)
+    code, r, sag, slope, curvature = state_surface(state, lens_radius_mm, settings)
     if code != SURFACE_OK:
         out[k.O_STATUS] = k.SURFACE_NOT_SINGLE_VALUED if code == SURFACE_NOT_SINGLE_VALUED else k.LENS_SHOT_FAILED
         return from_vector(out, fan, state_status=state.status, fan_columns=k.FAN_COLUMNS, **common)
     radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[-1]
     k.optics_kernel(
-        r, z, slope, curvature, refractive_index, medium_index, radius, wavelength_nm * 1e-6, *gauss_pupil(pupil_rays), out, fan
+        r, sag, slope, curvature, refractive_index, medium_index, radius, wavelength_nm * 1e-6, *gauss_pupil(pupil_rays), out, fan
     )
     return from_vector(out, fan, state_status=state.status, fan_columns=k.FAN_COLUMNS, **common)

@@ -2,8 +2,8 @@
 
 Coordinates: ``y`` the height in the meridional plane, ``t`` along the optical axis in the
 direction of the light, ``t = 0`` the middle plane. The front surface is ``t = -z(|y|)``, the
-back one ``t = +z(|y|)`` (``z`` from :mod:`delens.optics.surface`, ``z(r_edge) = 0``), the apexes
-at ``t = -w0`` and ``t = +w0``. A ray enters parallel to the axis at height ``h``; its optical
+back one ``t = +z(|y|)``, ``z = w0 - sag`` (:mod:`delens.optics.surface`, ``z(r_edge) = 0``),
+the apexes at ``t = -w0`` and ``t = +w0``. A ray enters parallel to the axis at height ``h``; its optical
 path is counted from the plane ``t = -w0`` of the front apex. Snell's law in vector form at each
 surface (``d' = mu d + (cos_t - mu cos_i) N``, ``mu = n_before / n_after``, ``N`` the unit normal
 along the light).
@@ -40,26 +40,27 @@ def refract(dy, dt, ny, nt, ratio):
 
 
 @jit
-def trace_ray(r, z, slope, curvature, height, index, medium_index):
+def trace_ray(r, sag, slope, curvature, height, index, medium_index):
     """Trace the ray entering parallel to the axis at ``height`` (``0 <= height <= r[-1]``).
 
     Returns ``(code, y, t, dy, dt, path)``: the exit point on the back surface, the unit exit
     direction, and the optical path from the plane ``t = -w0`` to the exit point.
     """
-    edge = r[r.shape[0] - 1]
-    w0 = z[0]
+    last = r.shape[0] - 1
+    edge = r[last]
+    w0 = sag[last]
     if not (0.0 <= height <= edge):
         return RAY_OUTSIDE_LENS, math.nan, math.nan, math.nan, math.nan, math.nan
-    front, front_slope = evaluate(r, z, slope, curvature, height)
-    t1 = -front
-    path = medium_index * (w0 - front)
-    # Front surface t + z(y) = 0: the normal along the light is (z'(y), 1) / norm.
+    front, front_slope = evaluate(r, sag, slope, curvature, height)
+    t1 = front - w0
+    path = medium_index * front
+    # Front surface t - sag(y) + w0 = 0: the normal along the light is (-sag'(y), 1) / norm.
     norm = math.sqrt(1.0 + front_slope * front_slope)
-    ok, dy, dt = refract(0.0, 1.0, front_slope / norm, 1.0 / norm, medium_index / index)
+    ok, dy, dt = refract(0.0, 1.0, -front_slope / norm, 1.0 / norm, medium_index / index)
     if not ok:
         return RAY_TOTAL_INTERNAL_REFLECTION, math.nan, math.nan, math.nan, math.nan, math.nan
-    # Back surface t - z(|y|) = 0: Newton on the distance s along the ray.
-    s = 2.0 * front / dt if dt > 0.0 else 0.0
+    # Back surface t + sag(|y|) - w0 = 0: Newton on the distance s along the ray.
+    s = 2.0 * (w0 - front) / dt if dt > 0.0 else 0.0
     tolerance = INTERSECTION_TOLERANCE * (w0 + edge)
     found = False
     y = height
@@ -68,10 +69,10 @@ def trace_ray(r, z, slope, curvature, height, index, medium_index):
         y = height + s * dy
         if abs(y) > edge:
             return RAY_MISSED_SURFACE, math.nan, math.nan, math.nan, math.nan, math.nan
-        back, back_slope = evaluate(r, z, slope, curvature, abs(y))
+        back, back_slope = evaluate(r, sag, slope, curvature, abs(y))
         sign = 1.0 if y >= 0.0 else -1.0
-        g = t1 + s * dt - back
-        dg = dt - back_slope * sign * dy
+        g = (front + back - 2.0 * w0) + s * dt
+        dg = dt + back_slope * sign * dy
         if dg == 0.0:
             break
         step = g / dg
@@ -84,11 +85,11 @@ def trace_ray(r, z, slope, curvature, height, index, medium_index):
     y = height + s * dy
     if abs(y) > edge:
         return RAY_MISSED_SURFACE, math.nan, math.nan, math.nan, math.nan, math.nan
-    back, back_slope = evaluate(r, z, slope, curvature, abs(y))
-    t2 = back
+    back, back_slope = evaluate(r, sag, slope, curvature, abs(y))
+    t2 = w0 - back
     path += index * s
     sign = 1.0 if y >= 0.0 else -1.0
-    ny = -back_slope * sign
+    ny = back_slope * sign
     norm = math.sqrt(1.0 + ny * ny)
     ok, dy, dt = refract(dy, dt, ny / norm, 1.0 / norm, index / medium_index)
     if not ok:

@@ -1,15 +1,18 @@
 """The lens surface ``z(r)`` from the lens ODE's own nodes (no spline fitting).
 
-At each node of the fixed-step integration the ODE gives the position ``(r, z)``, the slope
-angle ``theta`` of the meridian (so ``dz/dr = -tan(theta)``, eqs (1), (2)) and, through its
-right-hand side, ``dtheta/dR`` (eq (17)), hence the curvature
-``d2z/dr2 = -(dtheta/dR) / (l1 cos(theta)^3)``. A quintic Hermite interpolant in ``r`` through
-value, slope and curvature at both ends of each interval has an O(h^6) local error, above the
-5th order of the Dormand-Prince nodes, so the surface keeps the integrator's order. The apex
-(``R = 0``) is a node too: ``z = w0``, slope 0, curvature ``-1/rho`` (``rho = s1/(P l0)``).
+The surface is stored as its sag from the apex, ``sag(r) = w0 - z(r)`` (``w0`` the apex height,
+``z(A) = 0``), which keeps its full relative precision near the apex. At each node of the
+fixed-step integration the ODE gives the position ``(r, z)``, the slope angle ``theta`` of the
+meridian (so ``d sag/dr = tan(theta)``, eqs (1), (2)) and, through its right-hand side,
+``dtheta/dR`` (eq (17)), hence the curvature ``d2 sag/dr2 = (dtheta/dR) / (l1 cos(theta)^3)``.
+A quintic Hermite interpolant in ``r`` through value, slope and curvature at both ends of each
+interval has an O(h^6) local error, above the 5th order of the Dormand-Prince nodes, so the
+surface keeps the integrator's order. The apex (``R = 0``) is a node too: sag 0, slope 0,
+curvature ``1/rho`` (``rho = s1/(P l0)``).
 
-A surface is four arrays over ``r`` increasing from 0: ``r, z, slope, curvature``. ``z(r)``
-must be single valued (``theta < 90`` degrees everywhere: not past a hemisphere).
+A surface is four arrays over ``r`` increasing from 0: ``r, sag, slope, curvature``; the centre
+half-thickness is ``w0 = sag[-1]``. ``z(r)`` must be single valued (``theta < 90`` degrees
+everywhere: not past a hemisphere).
 """
 
 from __future__ import annotations
@@ -31,25 +34,39 @@ SURFACE_LENS_SHOT_FAILED = 2
 
 
 @jit
+def apex_slope_rate(apex_stretch, pressure, inverse_jlim):
+    """``k1 = dtheta/dR`` at the apex, ``P l0^2 / s1(l0, l0)`` (:func:`delens._core.lens.apex_series`)."""
+    s = gent_stresses(apex_stretch, apex_stretch, inverse_jlim)[0]
+    return pressure * apex_stretch * apex_stretch / s
+
+
+@jit
+def profile_sag(radius, z, apex_stretch, pressure, inverse_jlim, out):
+    """The sag at a profile's nodes from its ``z`` (``z(A) = 0``): ``z[0] - z[j]`` plus the
+    series start's own sag ``l0 k1 R_1^2 / 2`` (the kernel's ``z(0) = 0``)."""
+    k1 = apex_slope_rate(apex_stretch, pressure, inverse_jlim)
+    start = 0.5 * apex_stretch * k1 * radius[0] * radius[0]
+    for j in range(z.shape[0]):
+        out[j] = (z[0] - z[j]) + start
+
+
+@jit
 def surface_from_nodes(
-    radius, l1, r, theta, z, apex_stretch, pressure, inverse_jlim, scale, out_r, out_z, out_slope, out_curvature
+    radius, l1, r, theta, sag, apex_stretch, pressure, inverse_jlim, scale, out_r, out_sag, out_slope, out_curvature
 ):
     """Fill the surface arrays (``len(radius) + 1`` entries: the apex, then the nodes).
 
-    ``radius, l1, r, theta, z`` are the lens profile's columns ``R, l1, r, theta, z``
-    (``z(A) = 0``; row 0 is the series start at ``R_1``, as in
-    :func:`delens._core.profiles.profile_kernel`), lengths over ``A``; ``scale`` converts a
-    length over ``A`` to the output unit (mm). Returns a ``SURFACE_*`` code.
+    ``radius, l1, r, theta`` are the lens nodes' ``R, l1, r, theta`` (row 0 the series start at
+    ``R_1``, as in :func:`delens._core.profiles.profile_kernel`) and ``sag`` their sag from the
+    apex, lengths over ``A``; ``scale`` converts a length over ``A`` to the output unit (mm).
+    Returns a ``SURFACE_*`` code.
     """
     n = radius.shape[0]
-    s = gent_stresses(apex_stretch, apex_stretch, inverse_jlim)[0]
-    k1 = pressure * apex_stretch * apex_stretch / s
-    # The series start sets z_ode(R_1) = -l0 k1 R_1^2 / 2 with z_ode(0) = 0 (delens._core.lens.apex_series).
-    apex_height = z[0] + 0.5 * apex_stretch * k1 * radius[0] * radius[0]
+    k1 = apex_slope_rate(apex_stretch, pressure, inverse_jlim)
     out_r[0] = 0.0
-    out_z[0] = apex_height * scale
+    out_sag[0] = 0.0
     out_slope[0] = 0.0
-    out_curvature[0] = -(k1 / apex_stretch) / scale
+    out_curvature[0] = (k1 / apex_stretch) / scale
     y = np.zeros(MAX_STATE)
     dy = np.zeros(MAX_STATE)
     previous = 0.0
@@ -65,9 +82,9 @@ def surface_from_nodes(
         if code != core_status.CONVERGED:
             return SURFACE_LENS_SHOT_FAILED
         out_r[j + 1] = r[j] * scale
-        out_z[j + 1] = z[j] * scale
-        out_slope[j + 1] = -math.tan(theta[j])
-        out_curvature[j + 1] = -dy[2] / (l1[j] * c * c * c) / scale
+        out_sag[j + 1] = sag[j] * scale
+        out_slope[j + 1] = math.tan(theta[j])
+        out_curvature[j + 1] = dy[2] / (l1[j] * c * c * c) / scale
     return SURFACE_OK
 
 
@@ -84,29 +101,28 @@ def lens_nodes(apex_stretch, pressure, inverse_jlim, steps, grading, nodes):
 
 
 @jit
-def surface_from_unknowns(apex_stretch, pressure, inverse_jlim, steps, grading, scale, out_r, out_z, out_slope, out_curvature):
+def surface_from_unknowns(apex_stretch, pressure, inverse_jlim, steps, grading, scale, out_r, out_sag, out_slope, out_curvature):
     """The surface (``steps + 1`` entries) of the lens at the unknowns ``(l0, P)``: one lens
     shot, as the profile kernel does it, then :func:`surface_from_nodes`."""
     nodes = np.zeros((steps, MAX_STATE + 1))
     code = lens_nodes(apex_stretch, pressure, inverse_jlim, steps, grading, nodes)
     if code != core_status.CONVERGED:
         return SURFACE_LENS_SHOT_FAILED
-    z_edge = nodes[steps - 1, 3]
-    z = np.empty(steps)
+    sag = np.empty(steps)
     for j in range(steps):
-        z[j] = nodes[j, 3] - z_edge
+        sag[j] = -nodes[j, 3]  # the shot's z has z(0) = 0 at the apex
     return surface_from_nodes(
         nodes[:, MAX_STATE].copy(),
         nodes[:, 0].copy(),
         nodes[:, 1].copy(),
         nodes[:, 2].copy(),
-        z,
+        sag,
         apex_stretch,
         pressure,
         inverse_jlim,
         scale,
         out_r,
-        out_z,
+        out_sag,
         out_slope,
         out_curvature,
     )
@@ -127,8 +143,8 @@ def find_interval(r, x):
 
 
 @jit
-def evaluate(r, z, slope, curvature, x):
-    """``(z, dz/dr)`` of the quintic Hermite surface at ``0 <= x <= r[-1]``."""
+def evaluate(r, sag, slope, curvature, x):
+    """``(sag, d sag/dr)`` of the quintic Hermite surface at ``0 <= x <= r[-1]``."""
     k = find_interval(r, x)
     h = r[k + 1] - r[k]
     t = (x - r[k]) / h
@@ -148,8 +164,8 @@ def evaluate(r, z, slope, curvature, x):
     d3 = 30.0 * t2 - 60.0 * t3 + 30.0 * t4
     d4 = -12.0 * t2 + 28.0 * t3 - 15.0 * t4
     d5 = 0.5 * (3.0 * t2 - 8.0 * t3 + 5.0 * t4)
-    a0, a1, a2 = z[k], h * slope[k], h * h * curvature[k]
-    b0, b1, b2 = z[k + 1], h * slope[k + 1], h * h * curvature[k + 1]
+    a0, a1, a2 = sag[k], h * slope[k], h * h * curvature[k]
+    b0, b1, b2 = sag[k + 1], h * slope[k + 1], h * h * curvature[k + 1]
     value = a0 * h0 + a1 * h1 + a2 * h2 + b0 * h3 + b1 * h4 + b2 * h5
     derivative = (a0 * d0 + a1 * d1 + a2 * d2 + b0 * d3 + b1 * d4 + b2 * d5) / h
     return value, derivative

@@ -1,0 +1,180 @@
+"""delens.optics: exact limits (sphere, flat membrane, paraxial focus), statuses, the API."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import delens
+from delens.optics import kernel
+from delens.optics.paraxial import seidel_spherical
+from delens.optics.performance import surface_performance
+from delens.optics.raytrace import RAY_OK, axis_crossing, trace_ray
+
+FIG2 = delens.Design(4.0, 0.16, 2.76)
+#: The Fig. 2 scene's reading: outer diameter 5.25 mm, B/A = 2.76, b/B = 4: a = 4 x 2.625 / 2.76 mm.
+FIG2_LENS_RADIUS_MM = 4.0 * 2.625 / 2.76
+
+
+def sphere_cap(rho: float, edge: float, nodes: int = 200):
+    """A spherical cap of radius ``rho`` over ``0 <= r <= edge``: ``(r, sag, slope, curvature)``,
+    exact at nodes graded towards the apex."""
+    r = edge * np.linspace(0.0, 1.0, nodes) ** 1.5
+    root = np.sqrt(rho**2 - r**2)
+    return r, r**2 / (rho + root), r / root, rho**2 / root**3
+
+
+def thick_lens_power(rho, thickness, n, n_m=1.0):
+    """The thick-lens formula written out independently: 1/f = (n - n_m)/n_m (2/rho - (n - n_m) d/(n rho^2))."""
+    return (n - n_m) * (2.0 / rho - (n - n_m) * thickness / (n * rho**2))
+
+
+@pytest.mark.parametrize("rho, edge, n", [(20.0, 3.8, 1.40), (6.0, 4.0, 1.52), (4.0, 3.9, 1.33)])
+def test_sphere_cap_power_is_the_thick_lens_formula(rho, edge, n):
+    r, z, slope, curvature = sphere_cap(rho, edge)
+    o = surface_performance(r, z, slope, curvature, refractive_index=n, aperture_radius_mm=0.5 * edge)
+    thickness = 2.0 * edge**2 / (rho + math.sqrt(rho**2 - edge**2))
+    expected = 1000.0 * thick_lens_power(rho, thickness, n)
+    assert o.status == "converged"
+    assert abs(o.power_diopters / expected - 1.0) < 1e-10
+    assert abs(o.center_thickness_mm / thickness - 1.0) < 1e-12
+    # The ray-traced power n_m sin(u')/h at h -> 0 (Richardson on h, h/2; error O(h^4)) is the same.
+    traced = []
+    for h in (1e-3 * edge, 0.5e-3 * edge):
+        code, _y, _t, dy, _dt, _path = trace_ray(r, z, slope, curvature, h, n, 1.0)
+        assert code == RAY_OK
+        traced.append(-dy / h * 1000.0)
+    limit = (4.0 * traced[1] - traced[0]) / 3.0
+    assert abs(limit / expected - 1.0) < 1e-10
+
+
+def test_paraxial_focus_of_traced_rays_converges_to_the_formula_at_second_order():
+    rho, edge, n = 10.0, 3.8, 1.40
+    r, z, slope, curvature = sphere_cap(rho, edge)
+    o = surface_performance(r, z, slope, curvature, refractive_index=n, aperture_radius_mm=edge * 0.9)
+    focus = z[-1] + o.back_focal_length_mm
+    heights = edge * 0.04 / 2.0 ** np.arange(6)
+    errors = []
+    for h in heights:
+        code, y, t, dy, dt, _path = trace_ray(r, z, slope, curvature, h, n, 1.0)
+        assert code == RAY_OK
+        errors.append(abs(axis_crossing(y, t, dy, dt) - focus))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(np.abs(orders - 2.0) < 0.05), orders
+    assert errors[-1] / o.back_focal_length_mm < 5e-7
+
+
+def test_small_aperture_spherical_aberration_is_seidels():
+    """W040 from the traced wavefront (its Z11 term: W040 rho^4 has Z11 = W040/(6 sqrt 5))
+    tends to Welford's S_I/8 as the aperture shrinks; the relative gap falls like h^2.
+    Sign: W here is the ray's optical path minus the chief ray's, so an under-corrected lens
+    has W040 < 0, while Welford's S_I > 0."""
+    rho, edge, n = 10.0, 3.8, 1.40
+    r, z, slope, curvature = sphere_cap(rho, edge, nodes=400)
+    gaps = []
+    for h in (0.4, 0.2, 0.1):
+        o = surface_performance(r, z, slope, curvature, refractive_index=n, aperture_radius_mm=h, wavelength_nm=500.0)
+        seidel = seidel_spherical(1.0 / rho, 2.0 * z[-1], n, 1.0, h) / 8.0 / 500e-6
+        assert seidel > 0.0
+        assert math.isclose(o.seidel_w040_waves, seidel, rel_tol=1e-12)
+        traced_w040 = o.zernike["primary_spherical"] * 6.0 * math.sqrt(5.0)
+        gaps.append(abs(-traced_w040 / seidel - 1.0))
+    assert gaps[-1] < 2e-3, gaps
+    orders = np.log2(np.array(gaps[:-1]) / np.array(gaps[1:]))
+    assert np.all(np.abs(orders - 2.0) < 0.1), orders
+
+
+def test_flat_membrane_has_zero_power_and_no_aberration():
+    r = np.linspace(0.0, 3.8, 50)
+    zero = np.zeros_like(r)
+    o = surface_performance(r, zero, zero, zero, refractive_index=1.4, aperture_radius_mm=3.0)
+    assert o.status == "converged"
+    assert o.power_diopters == 0.0
+    assert math.isinf(o.focal_length_mm) and math.isinf(o.back_focal_length_mm)
+    assert o.rms_wavefront_waves == 0.0 and o.peak_to_valley_waves == 0.0 and o.strehl == 1.0
+    assert o.diffraction_limited
+
+
+def test_total_internal_reflection_is_a_status_with_paraxials_kept():
+    r, z, slope, curvature = sphere_cap(4.0, 3.96)
+    o = surface_performance(r, z, slope, curvature, refractive_index=1.6, aperture_radius_mm=3.9)
+    assert o.status == "total_internal_reflection"
+    assert math.isfinite(o.power_diopters) and o.power_diopters > 0
+    assert math.isnan(o.rms_wavefront_waves) and not o.diffraction_limited and o.ray_fan is None
+
+
+def test_rest_state_with_and_without_profile_agree_and_match_the_formula():
+    plain = delens.rest_state(FIG2)
+    profiled = delens.rest_state(FIG2, profiles=True)
+    kwargs = dict(lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40)
+    a = delens.optical_performance(plain, **kwargs)
+    b = delens.optical_performance(profiled, **kwargs)
+    assert a.status == b.status == "converged"
+    # The profile's z has z(A) = 0: its sag near the apex carries a rounding of ~1e-16 w0.
+    for name in ("power_diopters", "back_focal_length_mm", "rms_wavefront_waves", "peak_to_valley_waves"):
+        assert math.isclose(getattr(a, name), getattr(b, name), rel_tol=1e-11), name
+    mm = FIG2_LENS_RADIUS_MM  # per a
+    rho = plain.rho_over_a * mm
+    assert math.isclose(a.apex_radius_of_curvature_mm, rho, rel_tol=1e-12)
+    assert math.isclose(a.lens_radius_mm, plain.lens_radius_over_a * mm, rel_tol=1e-12)
+    assert math.isclose(a.power_diopters, 1000.0 * thick_lens_power(rho, a.center_thickness_mm, 1.40), rel_tol=1e-12)
+    assert math.isclose(a.aperture_radius_mm, 0.9 * a.lens_radius_mm, rel_tol=1e-14)
+    # The centre thickness is twice the apex height of the profile: w0 = z(0) - z(A).
+    w0_over_a = (profiled.lens_profile["z"][0] + 0.5 * profiled.lens_profile["r"][0] ** 2 / (plain.rho_over_a * 4.0)) / 4.0
+    assert math.isclose(a.center_thickness_mm, 2 * w0_over_a * mm, rel_tol=1e-9)
+    assert a.f_number == pytest.approx(a.focal_length_mm / (2 * a.aperture_radius_mm), rel=1e-14)
+    assert a.strehl == pytest.approx(math.exp(-((2 * math.pi * a.rms_wavefront_waves) ** 2)), rel=1e-12)
+
+
+def test_actuation_raises_the_power_up_to_failure():
+    rest = delens.optical_performance(delens.rest_state(FIG2), lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.4)
+    failure = delens.failure_limit(FIG2)
+    at_failure = delens.optical_performance(failure, lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.4)
+    assert at_failure.status == "converged" and at_failure.voltage == failure.voltage
+    assert at_failure.power_diopters > rest.power_diopters > 0
+    assert at_failure.rms_wavefront_waves > rest.rms_wavefront_waves
+    # The failure limit's own apex radius: the same lens as the API's failure state.
+    assert math.isclose(at_failure.apex_radius_of_curvature_mm, failure.rho_min_over_a * FIG2_LENS_RADIUS_MM, rel_tol=1e-12)
+
+
+def test_statuses_never_a_silent_nan():
+    state = delens.rest_state(FIG2)
+    unsolved = dataclasses.replace(state, status="no_convergence", apex_stretch=math.nan, pressure=math.nan)
+    o = delens.optical_performance(unsolved, lens_radius_mm=3.8, refractive_index=1.4)
+    assert o.status == "no_profile" and o.state_status == "no_convergence" and math.isnan(o.power_diopters)
+    big = delens.optical_performance(state, lens_radius_mm=3.8, refractive_index=1.4, aperture_mm=10.0)
+    assert big.status == "aperture_outside_lens" and math.isfinite(big.power_diopters) and math.isnan(big.rms_wavefront_waves)
+    for result in (o, big):
+        for f in dataclasses.fields(result):
+            value = getattr(result, f.name)
+            if isinstance(value, float) and math.isnan(value):
+                assert result.status != "converged"
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(lens_radius_mm=0.0, refractive_index=1.4), "lens_radius_mm"),
+        (dict(lens_radius_mm=3.8, refractive_index=0.9), "refractive_index"),
+        (dict(lens_radius_mm=3.8, refractive_index=1.4, aperture=1.2), "aperture"),
+        (dict(lens_radius_mm=3.8, refractive_index=1.4, wavelength_nm=-1), "wavelength_nm"),
+        (dict(lens_radius_mm=3.8, refractive_index=1.4, aperture_mm=math.inf), "aperture_mm"),
+        (dict(lens_radius_mm=3.8, refractive_index=1.4, pupil_rays=2), "pupil_rays"),
+    ],
+)
+def test_bad_input_is_a_value_error_naming_the_parameter(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        delens.optical_performance(delens.rest_state(FIG2), **kwargs)
+
+
+def test_refractive_index_is_required():
+    with pytest.raises(TypeError):
+        delens.optical_performance(delens.rest_state(FIG2), lens_radius_mm=3.8)
+
+
+def test_kernel_layout_matches_the_result():
+    assert kernel.OPTICS_FIELDS == kernel.O_RAYS + 1
+    assert set(delens.optics.STATUS_NAMES) == set(range(7))
