@@ -52,7 +52,6 @@ def trace_ray(r, sag, slope, curvature, height, index, medium_index):
     if not (0.0 <= height <= edge):
         return RAY_OUTSIDE_LENS, math.nan, math.nan, math.nan, math.nan, math.nan
     front, front_slope = evaluate(r, sag, slope, curvature, height)
-    t1 = front - w0
     path = medium_index * front
     # Front surface t - sag(y) + w0 = 0: the normal along the light is (-sag'(y), 1) / norm.
     norm = math.sqrt(1.0 + front_slope * front_slope)
