@@ -120,7 +120,12 @@ def optics_kernel(
         exit_rays[i, 3] = dt
         exit_rays[i, 4] = path
     out[O_RAYS] = rays
-    chief_path = 2.0 * index * w0
+    # The reference sphere passes through the centre of the paraxial exit pupil: the stop (the
+    # entrance heights' plane, the front apex) imaged by the back surface, inside the lens.
+    exit_pupil = w0
+    if w0 > 0.0:
+        exit_pupil = w0 + medium_index / ((index - medium_index) * apex_curvature - index / (2.0 * w0))
+    chief_path = 2.0 * index * w0 + medium_index * (exit_pupil - w0)
     paraxial_focus = w0 + back_focal_length
     marginal = exit_rays[count + fan_count - 1]
     marginal_focus = axis_crossing(marginal[0], marginal[1], marginal[2], marginal[3])
@@ -136,9 +141,9 @@ def optics_kernel(
         spread = abs(marginal_focus - paraxial_focus) + 1e-9 * abs(focal_length)
         low = min(marginal_focus, paraxial_focus) - 0.5 * spread
         high = max(marginal_focus, paraxial_focus) + 0.5 * spread
-        focus = best_focus(gauss_rays, gauss_weights, chief_path, low, high, w0, medium_index, gauss_values)
+        focus = best_focus(gauss_rays, gauss_weights, chief_path, low, high, exit_pupil, medium_index, gauss_values)
         out[O_BEST_FOCUS_SHIFT_MM] = focus - paraxial_focus
-    aberrations(exit_rays, chief_path, focus, w0, medium_index, values)
+    aberrations(exit_rays, chief_path, focus, exit_pupil, medium_index, values)
     for i in range(count + fan_count):
         values[i] /= wavelength_mm
         if not math.isfinite(values[i]):

@@ -1,10 +1,11 @@
 """Wavefront of the traced rays: optical path difference, best focus, RMS, Zernike terms, Strehl.
 
 The wave aberration of a ray is its optical path to the reference sphere minus the chief ray's
-(``W > 0``: a longer path). The reference sphere is centred on the axis at the focus ``t_F``
-and passes through the back apex ``t = w0`` (the vertex of the exit surface). The pupil
-coordinate is ``rho = h / h_max``, the ray's entrance height over the clear aperture radius (the
-stop at the lens). Averages over the pupil are area averages, ``int W 2 rho d rho``, by
+(``W > 0``: a longer path; an under-corrected lens has ``W040 < 0``, the opposite sign of
+Welford's ``S_I``). The reference sphere is centred on the axis at the focus ``t_F`` and passes
+through the centre of the paraxial exit pupil (the stop, at the front apex, imaged by the back
+surface; optical paths in image space continue virtually behind the exit surface). The pupil
+coordinate is ``rho = h / h_max``, the ray's entrance height over the clear aperture radius. Averages over the pupil are area averages, ``int W 2 rho d rho``, by
 Gauss-Legendre quadrature in ``u = rho^2`` (``W`` is smooth in ``u``). The best focus is the
 ``t_F`` of least RMS wavefront error (golden-section search). The Zernike terms are the
 rotationally symmetric ones, unit-RMS normalised (Noll):
