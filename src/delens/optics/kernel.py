@@ -27,6 +27,7 @@ RAY_MISSED_SURFACE = 3
 NO_PROFILE = 4
 SURFACE_NOT_SINGLE_VALUED = 5
 LENS_SHOT_FAILED = 6
+BEST_FOCUS_NOT_FOUND = 7
 
 # Layout of the output vector.
 (
@@ -141,7 +142,10 @@ def optics_kernel(
         spread = abs(marginal_focus - paraxial_focus) + 1e-9 * abs(focal_length)
         low = min(marginal_focus, paraxial_focus) - 0.5 * spread
         high = max(marginal_focus, paraxial_focus) + 0.5 * spread
-        focus = best_focus(gauss_rays, gauss_weights, chief_path, low, high, exit_pupil, medium_index, gauss_values)
+        focus = best_focus(gauss_rays, gauss_weights, low, high, exit_pupil, medium_index)
+        if not math.isfinite(focus):
+            out[O_STATUS] = BEST_FOCUS_NOT_FOUND
+            return BEST_FOCUS_NOT_FOUND
         out[O_BEST_FOCUS_SHIFT_MM] = focus - paraxial_focus
     aberrations(exit_rays, chief_path, focus, exit_pupil, medium_index, values)
     for i in range(count + fan_count):
@@ -213,3 +217,52 @@ def unknowns_kernel(
         return status
     radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[n - 1]
     return optics_kernel(r, sag, slope, curvature, index, medium_index, radius, wavelength_mm, gauss_rho, gauss_weights, out, fan)
+
+
+@jit
+def table_kernel(
+    designs,
+    valid,
+    unknowns,
+    steps,
+    grading,
+    lens_radius_mm,
+    index,
+    medium_index,
+    aperture,
+    aperture_mm,
+    wavelength_mm,
+    gauss_rho,
+    gauss_weights,
+    fan_rays,
+    out,
+):
+    """Optics of two states per design (a sweep's table): ``unknowns[i]`` holds
+    ``(l0, P)`` at rest and at the failure limit (NaN where there is no such state);
+    ``out[i, 0]`` and ``out[i, 1]`` get the ``O_*`` vectors. Designs are rows of
+    ``delens.solver.design_vector`` (prestretch first, 1/J_lim fourth)."""
+    fan = np.empty((fan_rays, 4))
+    for i in range(designs.shape[0]):
+        for state in range(2):
+            if not valid[i]:
+                for j in range(OPTICS_FIELDS):
+                    out[i, state, j] = math.nan
+                out[i, state, O_STATUS] = NO_PROFILE
+                continue
+            unknowns_kernel(
+                unknowns[i, 2 * state],
+                unknowns[i, 2 * state + 1],
+                designs[i, 3],
+                steps,
+                grading,
+                lens_radius_mm / designs[i, 0],
+                index,
+                medium_index,
+                aperture,
+                aperture_mm,
+                wavelength_mm,
+                gauss_rho,
+                gauss_weights,
+                out[i, state],
+                fan,
+            )

@@ -16,6 +16,7 @@ STATUS_NAMES = {
     k.NO_PROFILE: "no_profile",
     k.SURFACE_NOT_SINGLE_VALUED: "surface_not_single_valued",
     k.LENS_SHOT_FAILED: "lens_shot_failed",
+    k.BEST_FOCUS_NOT_FOUND: "best_focus_not_found",
 }
 #: Every optical status name, in code order (the dictionary of the sweep's status columns).
 ALL_STATUS_NAMES = tuple(STATUS_NAMES[c] for c in sorted(STATUS_NAMES))
@@ -34,7 +35,9 @@ class OpticalPerformance:
     the reason: "total_internal_reflection" (a ray of the aperture is trapped at the back
     surface), "aperture_outside_lens" (the clear aperture exceeds the lens), "ray_missed_surface",
     "surface_not_single_valued" (the cap is past a hemisphere, z(r) not a function),
-    "lens_shot_failed", "no_profile" (the state was not solved: ``state_status`` says why).
+    "lens_shot_failed", "best_focus_not_found" (the RMS has no minimum between the marginal and
+    paraxial foci, widened by half their distance), "no_profile" (the state was not solved:
+    ``state_status`` says why).
     The paraxial fields (power to ``f_number``, ``seidel_w040_waves``) are set whenever the
     surface exists; the traced ones (``rms_wavefront_waves`` to ``zernike``) are NaN unless
     ``status`` is "converged". ``focal_length_mm`` is ``inf`` (power 0) for a flat membrane.

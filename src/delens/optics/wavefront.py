@@ -7,7 +7,7 @@ through the centre of the paraxial exit pupil (the stop, at the front apex, imag
 surface; optical paths in image space continue virtually behind the exit surface). The pupil
 coordinate is ``rho = h / h_max``, the ray's entrance height over the clear aperture radius. Averages over the pupil are area averages, ``int W 2 rho d rho``, by
 Gauss-Legendre quadrature in ``u = rho^2`` (``W`` is smooth in ``u``). The best focus is the
-``t_F`` of least RMS wavefront error (golden-section search). The Zernike terms are the
+``t_F`` of least RMS wavefront error (the root of its slope). The Zernike terms are the
 rotationally symmetric ones, unit-RMS normalised (Noll):
 
     Z_defocus = sqrt(3) (2 rho^2 - 1),   Z_spherical = sqrt(5) (6 rho^4 - 6 rho^2 + 1),
@@ -26,8 +26,8 @@ import numpy as np
 
 from delens._core.material import jit
 
-#: Golden-section iterations of the best-focus search (the bracket shrinks by 0.618 each).
-FOCUS_ITERATIONS = 80
+#: Iterations of the best-focus root search.
+FOCUS_ITERATIONS = 100
 
 
 def gauss_pupil(count: int):
@@ -80,30 +80,73 @@ def pupil_rms(values, weights):
 
 
 @jit
-def best_focus(exit_rays, weights, chief_path, low, high, vertex, medium_index, scratch):
-    """The focus ``t_F`` in ``[low, high]`` of least RMS wavefront error (golden section)."""
-    golden = 0.5 * (math.sqrt(5.0) - 1.0)
-    a, b = low, high
-    c = b - golden * (b - a)
-    d = a + golden * (b - a)
-    aberrations(exit_rays, chief_path, c, vertex, medium_index, scratch)
-    fc = pupil_rms(scratch, weights)[1]
-    aberrations(exit_rays, chief_path, d, vertex, medium_index, scratch)
-    fd = pupil_rms(scratch, weights)[1]
+def _sphere_distance(y, t, dy, dt, focus, vertex):
+    """``(s, ds/dfocus)``: distance along the exit ray to the reference sphere and its rate."""
+    radius = focus - vertex
+    et = t - focus
+    b = y * dy + et * dt
+    c = y * y + et * et - radius * radius
+    root = math.sqrt(max(b * b - c, 0.0))
+    db = -dt
+    dc = -2.0 * et - 2.0 * radius
+    if b < 0.0:
+        return -b - root, -db - (2.0 * b * db - dc) / (2.0 * root)
+    return -b + root, -db + (2.0 * b * db - dc) / (2.0 * root)
+
+
+@jit
+def variance_slope(exit_rays, weights, focus, vertex, medium_index):
+    """``d Var(W) / d focus`` over the Gauss pupil (``Var`` the area-weighted variance)."""
+    mean = 0.0
+    mean_rate = 0.0
+    count = exit_rays.shape[0]
+    values = np.empty(count)
+    rates = np.empty(count)
+    for i in range(count):
+        e = exit_rays[i]
+        s, rate = _sphere_distance(e[0], e[1], e[2], e[3], focus, vertex)
+        values[i] = e[4] + medium_index * s
+        rates[i] = medium_index * rate
+        mean += weights[i] * values[i]
+        mean_rate += weights[i] * rates[i]
+    slope = 0.0
+    for i in range(count):
+        slope += 2.0 * weights[i] * (values[i] - mean) * (rates[i] - mean_rate)
+    return slope
+
+
+@jit
+def best_focus(exit_rays, weights, low, high, vertex, medium_index):
+    """The focus ``t_F`` in ``[low, high]`` of least RMS wavefront error: the root of
+    ``d Var(W)/d t_F`` (Illinois method; the variance is smooth and convex there, so the root
+    is found to rounding, unlike a search on the flat minimum itself). ``nan`` if the slope
+    does not change sign over the bracket."""
+    a, fa = low, variance_slope(exit_rays, weights, low, vertex, medium_index)
+    b, fb = high, variance_slope(exit_rays, weights, high, vertex, medium_index)
+    if fa == 0.0:
+        return a
+    if fb == 0.0:
+        return b
+    if (fa > 0.0) == (fb > 0.0):
+        return math.nan
+    side = 0
     for _ in range(FOCUS_ITERATIONS):
-        if fc < fd:
-            b, d, fd = d, c, fc
-            c = b - golden * (b - a)
-            aberrations(exit_rays, chief_path, c, vertex, medium_index, scratch)
-            fc = pupil_rms(scratch, weights)[1]
+        c = b - fb * (b - a) / (fb - fa)
+        fc = variance_slope(exit_rays, weights, c, vertex, medium_index)
+        if fc == 0.0 or abs(c - b) <= 1e-15 * (abs(c) + abs(b)):
+            return c
+        if (fc > 0.0) == (fb > 0.0):
+            b, fb = c, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
         else:
-            a, c, fc = c, d, fd
-            d = a + golden * (b - a)
-            aberrations(exit_rays, chief_path, d, vertex, medium_index, scratch)
-            fd = pupil_rms(scratch, weights)[1]
-        if b - a <= 1e-13 * (abs(a) + abs(b)):
-            break
-    return 0.5 * (a + b)
+            a, fa = b, fb
+            b, fb = c, fc
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    return b
 
 
 @jit

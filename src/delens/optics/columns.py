@@ -1,0 +1,153 @@
+"""The optical columns of a sweep's table: ``[outputs] optics = {...}`` in a scene.
+
+Per design, the lens at rest and at the failure-limited state (the failure kernel's own
+unknowns ``(l0, P)`` of both states: one lens shot each, then :func:`delens.optics.kernel.optics_kernel`):
+power, focal length, the tuning range (diopters, and as a fraction of the rest focal length)
+and the RMS wavefront error at both ends. A scene without ``optics`` computes none of this.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pyarrow as pa
+
+from delens.optics import kernel as k
+from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, check_inputs
+from delens.optics.result import ALL_STATUS_NAMES
+from delens.optics.wavefront import gauss_pupil
+
+KEYS = ("lens_radius_mm", "refractive_index", "wavelength_nm", "aperture", "aperture_mm", "medium_index")
+REQUIRED = ("lens_radius_mm", "refractive_index")
+
+
+@dataclass(frozen=True)
+class OpticsSpec:
+    """The optical inputs of a scene (as :func:`delens.optical_performance` takes them)."""
+
+    lens_radius_mm: float
+    refractive_index: float
+    wavelength_nm: float = 587.6
+    aperture: float = 0.9
+    aperture_mm: float | None = None
+    medium_index: float = 1.0
+
+    def spec(self) -> dict:
+        return asdict(self)
+
+
+def parse_optics(where: str, value) -> OpticsSpec:
+    """An :class:`OpticsSpec` from a scene's inline table; ``ValueError`` naming the key."""
+    if not isinstance(value, dict):
+        raise ValueError(f"scene {where}: must be a table {{ lens_radius_mm = ..., refractive_index = ... }}, got {value!r}")
+    for key in value:
+        if key not in KEYS:
+            raise ValueError(f"scene {where}: unknown key {key!r} (valid keys: {', '.join(KEYS)})")
+    for key in REQUIRED:
+        if key not in value:
+            raise ValueError(f"scene {where}: {key} is required (valid keys: {', '.join(KEYS)})")
+    for key, v in value.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"scene {where}.{key}: must be a number, got {v!r}")
+    spec = OpticsSpec(**{key: float(v) for key, v in value.items()})
+    try:
+        check_inputs(
+            spec.lens_radius_mm, spec.refractive_index, spec.wavelength_nm, spec.aperture, spec.aperture_mm, spec.medium_index
+        )
+    except ValueError as error:
+        raise ValueError(f"scene {where}: {error}") from None
+    return spec
+
+
+_STATUS = pa.dictionary(pa.int32(), pa.string())
+_TRACED = "NaN unless its optics status is converged"
+_PARAXIAL = "NaN iff its optics status is no_profile, surface_not_single_valued or lens_shot_failed"
+#: The table's optical columns: (name, Arrow type, description).
+FIELDS = [
+    (
+        "rest_optics_status",
+        _STATUS,
+        "optics of the rest lens (delens.optical_performance): converged, or total_internal_reflection, aperture_outside_lens, ray_missed_surface, surface_not_single_valued, lens_shot_failed, best_focus_not_found, no_profile (no rest state: see status)",
+    ),
+    (
+        "failure_optics_status",
+        _STATUS,
+        "optics of the lens at the failure limit, as rest_optics_status (no_profile: no failure state, see status)",
+    ),
+    ("rest_power_diopters", pa.float64(), f"paraxial power of the rest lens, 1/m (thick lens, n_m/f'); {_PARAXIAL}"),
+    ("failure_power_diopters", pa.float64(), f"paraxial power at the failure limit, 1/m; {_PARAXIAL}"),
+    ("rest_focal_length_mm", pa.float64(), f"effective focal length f' of the rest lens, mm; {_PARAXIAL}"),
+    ("failure_focal_length_mm", pa.float64(), f"effective focal length at the failure limit, mm; {_PARAXIAL}"),
+    ("tuning_range_diopters", pa.float64(), "failure_power_diopters - rest_power_diopters; NaN if either is NaN"),
+    (
+        "focal_length_change",
+        pa.float64(),
+        "(rest_focal_length_mm - failure_focal_length_mm) / rest_focal_length_mm, the tuning range as a fraction of the rest focal length; NaN if either is NaN",
+    ),
+    ("rest_rms_wavefront_waves", pa.float64(), f"RMS wavefront error of the rest lens at its best focus, waves; {_TRACED}"),
+    (
+        "failure_rms_wavefront_waves",
+        pa.float64(),
+        f"RMS wavefront error at the failure limit at its best focus, waves; {_TRACED}",
+    ),
+]
+FIELD_NAMES = tuple(name for name, _t, _d in FIELDS)
+
+
+def arrow_fields() -> list[pa.Field]:
+    return [pa.field(n, t, metadata={"description": d}) for n, t, d in FIELDS]
+
+
+def _status_array(codes) -> pa.DictionaryArray:
+    indices = pa.array(np.asarray(codes, dtype=np.int32), pa.int32())
+    return pa.DictionaryArray.from_arrays(indices, pa.array(list(ALL_STATUS_NAMES)))
+
+
+def compute(spec: OpticsSpec, designs, valid, unknowns, steps: int, grading: float):
+    """``(out, columns)``: the raw ``(n, 2, OPTICS_FIELDS)`` kernel output and the table's optical
+    columns (numpy arrays, status columns as Arrow dictionaries) for ``n`` designs.
+
+    ``designs``: rows of ``delens.solver.design_vector``; ``valid``: bool per design;
+    ``unknowns``: ``(n, 4)`` = rest ``(l0, P)``, failure ``(l0, P)`` (NaN where there is none).
+    """
+    designs = np.ascontiguousarray(designs, dtype=np.float64)
+    n = designs.shape[0]
+    out = np.empty((n, 2, k.OPTICS_FIELDS))
+    rho, weights = gauss_pupil(DEFAULT_PUPIL_RAYS)
+    aperture_mm = math.nan if spec.aperture_mm is None else spec.aperture_mm
+    k.table_kernel(
+        designs,
+        np.ascontiguousarray(valid, dtype=np.bool_),
+        np.ascontiguousarray(unknowns, dtype=np.float64),
+        int(steps),
+        float(grading),
+        spec.lens_radius_mm,
+        spec.refractive_index,
+        spec.medium_index,
+        spec.aperture,
+        aperture_mm,
+        spec.wavelength_nm * 1e-6,
+        rho,
+        weights,
+        DEFAULT_FAN_RAYS,
+        out,
+    )
+    rest, failure = out[:, 0], out[:, 1]
+    f_rest, f_fail = rest[:, k.O_FOCAL_LENGTH_MM], failure[:, k.O_FOCAL_LENGTH_MM]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        change = (f_rest - f_fail) / f_rest
+    columns = {
+        "rest_optics_status": _status_array(rest[:, k.O_STATUS]),
+        "failure_optics_status": _status_array(failure[:, k.O_STATUS]),
+        "rest_power_diopters": rest[:, k.O_POWER_DIOPTERS].copy(),
+        "failure_power_diopters": failure[:, k.O_POWER_DIOPTERS].copy(),
+        "rest_focal_length_mm": f_rest.copy(),
+        "failure_focal_length_mm": f_fail.copy(),
+        "tuning_range_diopters": failure[:, k.O_POWER_DIOPTERS] - rest[:, k.O_POWER_DIOPTERS],
+        "focal_length_change": change,
+        "rest_rms_wavefront_waves": rest[:, k.O_RMS_WAVES].copy(),
+        "failure_rms_wavefront_waves": failure[:, k.O_RMS_WAVES].copy(),
+    }
+    return out, columns

@@ -1,0 +1,18 @@
+"""The optical outputs converge with the lens ODE's steps at the integrator's order (5)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from delens.optics.convergence import QUANTITIES, study
+
+
+def test_optical_outputs_converge_at_fifth_order():
+    frame = study(steps=(10, 20, 40), reference_steps=320)
+    assert set(frame.quantity) == set(QUANTITIES)
+    assert set(frame.state) == {"rest", "fixed_voltage", "failure_limit"}
+    orders = frame[frame.steps > 10].observed_order
+    # Observed orders (10 -> 20 -> 40 against 320 steps) are 3.8 .. 5.3: the power, from the
+    # apex radius and the centre thickness, approaches 5 from below (4.6 .. 4.8 at 160 steps).
+    assert np.all((orders > 3.5) & (orders < 6.5)), frame[frame.steps > 10][["state", "quantity", "steps", "observed_order"]]
+    assert frame[frame.steps == 40].relative_error.max() < 2e-9
