@@ -1,0 +1,205 @@
+"""Optics figures: the Fig. 2 device's power and wavefront error against voltage, and maps of
+the failure-limited tuning range and wavefront error over the grid scene.
+
+``python -m delens.optics.figures fig2 [out_dir]`` and ``... grid GRID_TABLE [out_dir]`` write
+``optics_fig2.png`` / ``optics_fig2.parquet`` and ``optics_grid.png`` / ``optics_grid.parquet``
+(default ``results/figures``). Every number is model output (``docs/optics.md``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from delens.design import Design
+from delens.optics.performance import optical_performance
+from delens.solver import characteristic_curve, failure_limit
+
+#: The Fig. 2 scene (scenes/fig2.toml): b/B = 4, v/a^3 = 0.16, B/A = 2.76, J_lim = 120; the
+#: paper's B = 5.25 mm read as the outer diameter, H = 1 mm, sqrt(mu/eps) = 2.84e7 V/m.
+FIG2_DESIGN = Design(4.0, 0.16, 2.76, 120.0)
+OUTER_DIAMETER_MM = 5.25
+THICKNESS_MM = 1.0
+FIELD_SCALE = 2.84e7
+#: a = (b/B) A = (b/B) (B / (B/A)) with B = 5.25/2 mm: 3.804 mm (the paper's a_rest is 3.8 mm).
+FIG2_LENS_RADIUS_MM = 4.0 * (OUTER_DIAMETER_MM / 2.0) / 2.76
+KV_PER_PHI = FIELD_SCALE * THICKNESS_MM * 1e-3 / 1e3
+#: Assumed liquid index: a silicone (PDMS) oil, n_D ~ 1.40 (the paper gives no index).
+ASSUMED_INDEX = 1.40
+
+
+def fig2_data(points: int = 61, apertures=(0.9, 0.5), refractive_index: float = ASSUMED_INDEX) -> pd.DataFrame:
+    """Optics along the Fig. 2 design's voltage ramp from 0 to the failure voltage (long format:
+    one row per voltage and aperture)."""
+    failure = failure_limit(FIG2_DESIGN, both_modes=True)
+    voltages = np.linspace(0.0, failure.voltage, points)
+    states = characteristic_curve(FIG2_DESIGN, voltages)
+    rows = []
+    for state in states:
+        for aperture in apertures:
+            o = optical_performance(
+                state, lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=refractive_index, aperture=aperture
+            )
+            rows.append(
+                dict(
+                    voltage=state.voltage,
+                    voltage_kv=state.voltage * KV_PER_PHI,
+                    state_status=state.status,
+                    aperture=aperture,
+                    status=o.status,
+                    power_diopters=o.power_diopters,
+                    focal_length_mm=o.focal_length_mm,
+                    back_focal_length_mm=o.back_focal_length_mm,
+                    f_number=o.f_number,
+                    lens_radius_mm=o.lens_radius_mm,
+                    aperture_radius_mm=o.aperture_radius_mm,
+                    rms_wavefront_waves=o.rms_wavefront_waves,
+                    peak_to_valley_waves=o.peak_to_valley_waves,
+                    strehl=o.strehl,
+                    longitudinal_spherical_aberration_mm=o.longitudinal_spherical_aberration_mm,
+                    primary_spherical_waves=o.zernike["primary_spherical"],
+                    failure_mode=failure.mode,
+                    failure_voltage=failure.voltage,
+                    eb_voltage=failure.eb_voltage,
+                )
+            )
+    return pd.DataFrame(rows)
+
+
+def fig2_figure(frame: pd.DataFrame):
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10.0, 4.6), layout="constrained")
+    power_ax, wave_ax = figure.subplots(1, 2)
+    first = frame[frame.aperture == frame.aperture.max()]
+    power_ax.plot(first.voltage_kv, first.power_diopters, "k-", lw=1.8, label="power (thick lens)")
+    power_ax.set_xlabel("voltage (kV)")
+    power_ax.set_ylabel("power (diopters)")
+    focal = power_ax.twinx()
+    focal.plot(first.voltage_kv, first.focal_length_mm, color="tab:blue", ls="--", lw=1.2)
+    focal.set_ylabel("focal length f' (mm)", color="tab:blue")
+    end = first.iloc[-1]
+    power_ax.plot(
+        [end.voltage_kv], [end.power_diopters], "rv", ms=8, label=f"failure ({end.failure_mode}) at {end.voltage_kv:.2f} kV"
+    )
+    rest = first.iloc[0]
+    power_ax.set_title(
+        f"{rest.power_diopters:.1f} D (f' = {rest.focal_length_mm:.1f} mm) at rest to {end.power_diopters:.1f} D "
+        f"(f' = {end.focal_length_mm:.1f} mm):\n{end.power_diopters - rest.power_diopters:.1f} D, "
+        f"{(rest.focal_length_mm - end.focal_length_mm) / rest.focal_length_mm:.0%} of f'_rest",
+        fontsize=10,
+    )
+    power_ax.legend(loc="center left", fontsize=9)
+    for aperture, style in zip(sorted(frame.aperture.unique(), reverse=True), ("k-", "g-", "m-")):
+        part = frame[(frame.aperture == aperture) & (frame.status == "converged")]
+        wave_ax.semilogy(
+            part.voltage_kv, part.rms_wavefront_waves, style, lw=1.6, label=f"clear aperture {aperture:g} of the lens radius"
+        )
+    wave_ax.axhline(1.0 / 14.0, color="grey", ls=":", label="diffraction limit λ/14")
+    wave_ax.set_xlabel("voltage (kV)")
+    wave_ax.set_ylabel("RMS wavefront error at best focus (waves, 587.6 nm)")
+    wave_ax.legend(fontsize=9, loc="lower right")
+    wave_ax.set_title("wavefront error (spherical aberration of the computed shape)", fontsize=10)
+    figure.suptitle(
+        f"Model output: optics of the paper's device (b/B = 4, v/a³ = 0.16, B/A = 2.76, J_lim = 120; a = {FIG2_LENS_RADIUS_MM:.2f} mm, "
+        f"liquid n = {ASSUMED_INDEX:.2f} assumed, in air)",
+        fontsize=10,
+    )
+    return figure
+
+
+def grid_data(table: pd.DataFrame) -> pd.DataFrame:
+    """The optical columns of a grid table with optics (and the design columns)."""
+    keep = [
+        "design_id",
+        "prestretch",
+        "volume",
+        "size",
+        "status",
+        "mode",
+        "voltage",
+        "rest_optics_status",
+        "failure_optics_status",
+        "rest_power_diopters",
+        "failure_power_diopters",
+        "tuning_range_diopters",
+        "focal_length_change",
+        "rest_rms_wavefront_waves",
+        "failure_rms_wavefront_waves",
+    ]
+    frame = table[keep].copy()
+    for column in ("status", "mode", "rest_optics_status", "failure_optics_status"):
+        frame[column] = frame[column].astype(str)
+    return frame.sort_values("design_id").reset_index(drop=True)
+
+
+def grid_figure(frame: pd.DataFrame, sizes=(2.0, 3.0, 5.0), lens_radius_mm: float = 3.8, refractive_index: float = ASSUMED_INDEX):
+    from matplotlib import colors
+    from matplotlib.figure import Figure
+
+    available = np.unique(frame["size"])
+    sizes = [available[np.argmin(np.abs(available - s))] for s in sizes]
+    figure = Figure(figsize=(13.0, 7.6), layout="constrained")
+    axes = figure.subplots(2, len(sizes), sharex=True, sharey=True)
+    prestretch = np.unique(frame.prestretch)
+    volume = np.unique(frame.volume)
+    ok = (frame.status == "converged") & (frame.failure_optics_status == "converged")
+    tuning_max = np.nanmax(frame.tuning_range_diopters.where(ok))
+    rms = frame.failure_rms_wavefront_waves.where(ok)
+    rms_norm = colors.LogNorm(vmin=max(np.nanmin(rms), 1e-3), vmax=np.nanmax(rms))
+    for column, size in enumerate(sizes):
+        part = frame[frame["size"] == size].set_index(["prestretch", "volume"])
+        good = ok[frame["size"] == size].to_numpy()
+        for row, (name, label, norm) in enumerate(
+            (
+                ("tuning_range_diopters", "failure-limited tuning range (D)", colors.Normalize(0.0, tuning_max)),
+                ("failure_rms_wavefront_waves", "RMS wavefront error at failure (waves)", rms_norm),
+            )
+        ):
+            values = part[name].where(good).to_numpy().reshape(len(prestretch), len(volume)).T
+            mesh = axes[row, column].pcolormesh(prestretch, volume, values, norm=norm, cmap="viridis", shading="nearest")
+            axes[row, column].set_yscale("log")
+            if column == len(sizes) - 1:
+                figure.colorbar(mesh, ax=axes[row, :], label=label, shrink=0.9)
+            axes[row, column].set_title(f"B/A = {size:g}: {label.split(' (')[0]}", fontsize=9)
+            axes[row, column].set_xlabel("prestretch b/B")
+            if column == 0:
+                axes[row, column].set_ylabel("volume v/a³")
+    counts = frame.failure_optics_status.where(frame.status == "converged").value_counts().to_dict()
+    figure.suptitle(
+        f"Model output over the grid scene ({len(frame)} designs): a = {lens_radius_mm:g} mm, n = {refractive_index:.2f} assumed, "
+        f"clear aperture 0.9 of the lens radius, 587.6 nm. White: no failure state or no converged optics "
+        f"(failure-state optics statuses: {', '.join(f'{k} {v}' for k, v in counts.items())})",
+        fontsize=9,
+    )
+    return figure
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in ("fig2", "grid"):
+        print(__doc__)
+        return 2
+    if argv[0] == "fig2":
+        out = Path(argv[1] if len(argv) > 1 else "results/figures")
+        frame = fig2_data()
+        frame.to_parquet(out / "optics_fig2.parquet", index=False)
+        fig2_figure(frame).savefig(out / "optics_fig2.png", dpi=130)
+        print(f"wrote {out / 'optics_fig2.png'}")
+        return 0
+    from delens.sweep import read_output
+
+    table = read_output(argv[1])
+    out = Path(argv[2] if len(argv) > 2 else "results/figures")
+    frame = grid_data(table)
+    frame.to_parquet(out / "optics_grid.parquet", index=False)
+    grid_figure(frame).savefig(out / "optics_grid.png", dpi=120)
+    print(f"wrote {out / 'optics_grid.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
