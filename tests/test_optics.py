@@ -177,4 +177,4 @@ def test_refractive_index_is_required():
 
 def test_kernel_layout_matches_the_result():
     assert kernel.OPTICS_FIELDS == kernel.O_RAYS + 1
-    assert set(delens.optics.STATUS_NAMES) == set(range(8))
+    assert set(delens.optics.STATUS_NAMES) == set(range(9))

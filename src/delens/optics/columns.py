@@ -69,7 +69,7 @@ FIELDS = [
     (
         "rest_optics_status",
         _STATUS,
-        "optics of the rest lens (delens.optical_performance): converged, or total_internal_reflection, aperture_outside_lens, ray_missed_surface, surface_not_single_valued, lens_shot_failed, best_focus_not_found, no_profile (no rest state: see status)",
+        "optics of the rest lens (delens.optical_performance): converged, or total_internal_reflection, aperture_outside_lens, ray_missed_surface, surface_not_single_valued, lens_shot_failed, best_focus_not_found, non_finite, no_profile (no rest state: see status)",
     ),
     (
         "failure_optics_status",

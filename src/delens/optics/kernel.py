@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from delens._core.material import jit
+from delens.optics.compiled import jit
 from delens.optics.paraxial import seidel_spherical, thick_lens
 from delens.optics.raytrace import RAY_OK, RAY_OUTSIDE_LENS, RAY_TOTAL_INTERNAL_REFLECTION, axis_crossing, trace_ray
 from delens.optics.surface import SURFACE_NOT_SINGLE_VALUED as SURFACE_CODE_NOT_SINGLE_VALUED
@@ -28,6 +28,7 @@ NO_PROFILE = 4
 SURFACE_NOT_SINGLE_VALUED = 5
 LENS_SHOT_FAILED = 6
 BEST_FOCUS_NOT_FOUND = 7
+NON_FINITE = 8
 
 # Layout of the output vector.
 (
@@ -150,9 +151,9 @@ def optics_kernel(
     aberrations(exit_rays, chief_path, focus, exit_pupil, medium_index, values)
     for i in range(count + fan_count):
         values[i] /= wavelength_mm
-        if not math.isfinite(values[i]):
-            out[O_STATUS] = RAY_MISSED_SURFACE
-            return RAY_MISSED_SURFACE
+        if not math.isfinite(values[i]):  # a ray misses the reference sphere at the best focus
+            out[O_STATUS] = BEST_FOCUS_NOT_FOUND
+            return BEST_FOCUS_NOT_FOUND
     mean, rms = pupil_rms(gauss_values, gauss_weights)
     defocus, primary, secondary = zernike_terms(gauss_values, gauss_rho, gauss_weights)
     highest = -math.inf
@@ -173,6 +174,11 @@ def optics_kernel(
         fan[i, 1] = rho * aperture_radius
         fan[i, 2] = (axis_crossing(e[0], e[1], e[2], e[3]) - paraxial_focus) if i > 0 else 0.0
         fan[i, 3] = values[count + i]
+    for i in range(OPTICS_FIELDS):
+        if i != O_STATUS and i != O_FOCAL_LENGTH_MM and i != O_BACK_FOCAL_LENGTH_MM and i != O_F_NUMBER and i != O_APEX_RADIUS_MM:
+            if not math.isfinite(out[i]):  # inf is the flat membrane's focal length, nothing else
+                out[O_STATUS] = NON_FINITE
+                return NON_FINITE
     out[O_STATUS] = CONVERGED
     return CONVERGED
 

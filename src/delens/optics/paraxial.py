@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-from delens._core.material import jit
+from delens.optics.compiled import jit
 
 
 @jit

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from delens._core.material import jit
+from delens.optics.compiled import jit
 from delens.optics.surface import evaluate
 
 RAY_OK = 0

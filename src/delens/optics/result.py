@@ -17,6 +17,7 @@ STATUS_NAMES = {
     k.SURFACE_NOT_SINGLE_VALUED: "surface_not_single_valued",
     k.LENS_SHOT_FAILED: "lens_shot_failed",
     k.BEST_FOCUS_NOT_FOUND: "best_focus_not_found",
+    k.NON_FINITE: "non_finite",
 }
 #: Every optical status name, in code order (the dictionary of the sweep's status columns).
 ALL_STATUS_NAMES = tuple(STATUS_NAMES[c] for c in sorted(STATUS_NAMES))
@@ -36,7 +37,8 @@ class OpticalPerformance:
     surface), "aperture_outside_lens" (the clear aperture exceeds the lens), "ray_missed_surface",
     "surface_not_single_valued" (the cap is past a hemisphere, z(r) not a function),
     "lens_shot_failed", "best_focus_not_found" (the RMS has no minimum between the marginal and
-    paraxial foci, widened by half their distance), "no_profile" (the state was not solved:
+    paraxial foci, widened by half their distance, or a ray misses the reference sphere there),
+    "non_finite" (a traced quantity came out inf or NaN), "no_profile" (the state was not solved:
     ``state_status`` says why).
     The paraxial fields (power to ``f_number``, ``seidel_w040_waves``) are set whenever the
     surface exists; the traced ones (``rms_wavefront_waves`` to ``zernike``) are NaN unless

@@ -23,9 +23,10 @@ import numpy as np
 
 from delens._core import status as core_status
 from delens._core.lens import lens_rhs
-from delens._core.material import gent_stresses, jit
+from delens._core.material import gent_stresses
 from delens._core.rk45 import MAX_STATE
 from delens._core.shots import lens_shot
+from delens.optics.compiled import jit
 
 #: Surface build results.
 SURFACE_OK = 0

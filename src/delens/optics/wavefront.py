@@ -24,10 +24,11 @@ import math
 
 import numpy as np
 
-from delens._core.material import jit
+from delens.optics.compiled import jit
 
-#: Iterations of the best-focus root search.
+#: Iterations of the best-focus root search, and the points of its first scan of the bracket.
 FOCUS_ITERATIONS = 100
+FOCUS_SCAN = 17
 
 
 def gauss_pupil(count: int):
@@ -86,7 +87,9 @@ def _sphere_distance(y, t, dy, dt, focus, vertex):
     et = t - focus
     b = y * dy + et * dt
     c = y * y + et * et - radius * radius
-    root = math.sqrt(max(b * b - c, 0.0))
+    if not (b * b - c > 0.0):
+        return math.nan, math.nan  # the ray misses (or grazes) the reference sphere
+    root = math.sqrt(b * b - c)
     db = -dt
     dc = -2.0 * et - 2.0 * radius
     if b < 0.0:
@@ -118,21 +121,37 @@ def variance_slope(exit_rays, weights, focus, vertex, medium_index):
 @jit
 def best_focus(exit_rays, weights, low, high, vertex, medium_index):
     """The focus ``t_F`` in ``[low, high]`` of least RMS wavefront error: the root of
-    ``d Var(W)/d t_F`` (Illinois method; the variance is smooth and convex there, so the root
-    is found to rounding, unlike a search on the flat minimum itself). ``nan`` if the slope
-    does not change sign over the bracket."""
-    a, fa = low, variance_slope(exit_rays, weights, low, vertex, medium_index)
-    b, fb = high, variance_slope(exit_rays, weights, high, vertex, medium_index)
-    if fa == 0.0:
-        return a
-    if fb == 0.0:
-        return b
-    if (fa > 0.0) == (fb > 0.0):
+    ``d Var(W)/d t_F`` (Illinois method; the variance is smooth there, so the root is found to
+    rounding, unlike a search on the flat minimum itself). The bracket is first scanned at
+    ``FOCUS_SCAN`` points for the sign change from negative to positive (foci where a ray
+    misses the reference sphere are skipped). ``nan`` if there is none."""
+    step = (high - low) / (FOCUS_SCAN - 1)
+    a = math.nan
+    fa = math.nan
+    b = math.nan
+    fb = math.nan
+    found = False
+    for j in range(FOCUS_SCAN):
+        c = low + j * step
+        fc = variance_slope(exit_rays, weights, c, vertex, medium_index)
+        if not math.isfinite(fc):
+            a = math.nan
+            continue
+        if fc == 0.0:
+            return c
+        if math.isfinite(a) and fa < 0.0 and fc > 0.0:
+            b, fb = c, fc
+            found = True
+            break
+        a, fa = c, fc
+    if not found:
         return math.nan
     side = 0
     for _ in range(FOCUS_ITERATIONS):
         c = b - fb * (b - a) / (fb - fa)
         fc = variance_slope(exit_rays, weights, c, vertex, medium_index)
+        if not math.isfinite(fc):
+            return math.nan
         if fc == 0.0 or abs(c - b) <= 1e-15 * (abs(c) + abs(b)):
             return c
         if (fc > 0.0) == (fb > 0.0):

@@ -1,0 +1,76 @@
+"""What ``[outputs] optics`` adds to a table scene's designs, measured in one run.
+
+``python benchmarks/optics_cost.py [--designs N] [--repeats R]``: the shipped tables scene (15
+designs) and the first N designs of the grid scene, each computed by ``compute_chunk`` with and
+without optics, interleaved R times in this process; the fastest round of each is kept (the
+least disturbed on a shared machine). Prints the time ratio beside the load average, and the
+work counted: lens shots of the failure search per design against the 2 lens shots (rest and
+failure state) and the traced rays of the optics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import time
+import tomllib
+
+import numpy as np
+
+from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS
+from delens.scenes import scene_path
+from delens.sweep.chunk import compute_chunk
+from delens.sweep.scene import parse_scene
+
+OPTICS = {"lens_radius_mm": 3.8, "refractive_index": 1.40, "wavelength_nm": 587.6, "aperture": 0.9}
+
+
+def scenes(name: str):
+    data = tomllib.loads(scene_path(name).read_text())
+    data.setdefault("outputs", {})
+    data["outputs"] = {"table": True}
+    with_optics = copy.deepcopy(data)
+    with_optics["outputs"]["optics"] = dict(OPTICS)
+    return parse_scene(data), parse_scene(with_optics)
+
+
+def measure(name: str, designs: int | None, repeats: int) -> str:
+    plain, optics = scenes(name)
+    n = plain.size if designs is None else min(designs, plain.size)
+    compute_chunk(optics, 0, 0, 1)  # load the cached kernels
+    times = {"plain": [], "optics": []}
+    tables = {}
+    for _ in range(repeats):
+        for label, scene in (("plain", plain), ("optics", optics)):
+            began = time.perf_counter()
+            tables[label], _counts, _seconds = compute_chunk(scene, 0, 0, n)
+            times[label].append(time.perf_counter() - began)
+    best = {k: min(v) for k, v in times.items()}
+    table = tables["optics"]["table"].to_pandas()
+    shots = table.lens_shots.to_numpy()
+    converged = (table.rest_optics_status.astype(str) == "converged").sum() + (
+        table.failure_optics_status.astype(str) == "converged"
+    ).sum()
+    rays = DEFAULT_PUPIL_RAYS + DEFAULT_FAN_RAYS
+    return (
+        f"{name}: {n} designs, best of {repeats}: table {best['plain'] / n * 1e3:.3f} ms/design, "
+        f"with optics {best['optics'] / n * 1e3:.3f} ms/design, ratio {best['optics'] / best['plain']:.4f} "
+        f"(+{(best['optics'] / best['plain'] - 1) * 100:.1f} %); work: failure-search lens shots per design "
+        f"mean {np.mean(shots):.0f} (min {shots.min()}) vs 2 optics lens shots, {converged} converged optical states "
+        f"x {rays} rays; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--designs", type=int, default=400)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    print(measure("tables", None, args.repeats))
+    print(measure("grid", args.designs, args.repeats))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,9 @@
+"""The decorator of the optics kernels: the core's (cached, nogil, no fastmath), but with
+numpy's error model, so a division by zero gives inf/NaN (caught by a status) instead of
+raising inside a sweep."""
+
+from __future__ import annotations
+
+import numba
+
+jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")

@@ -1,0 +1,88 @@
+"""[outputs] optics in a scene: the table's optical columns (delens.optics.columns)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+import delens
+from delens.optics.columns import FIELD_NAMES
+from delens.sweep import read_output, run_scene
+from delens.sweep.scene import parse_scene
+
+OPTICS = {"lens_radius_mm": 3.8, "refractive_index": 1.40, "wavelength_nm": 587.6, "aperture": 0.9}
+
+
+def scene(outputs, name="optics_small"):
+    return {
+        "scene": {"name": name},
+        "grid": {"prestretch": [1.5, 4.0], "volume": [0.05, 0.16], "size": [2.76], "jlim": [2.0, 120.0]},
+        "outputs": outputs,
+    }
+
+
+def test_optics_columns_match_the_api(tmp_path):
+    paths = run_scene(scene({"table": True, "optics": OPTICS}), tmp_path / "optics.parquet", progress=False)
+    table = read_output(paths["table"])
+    assert set(FIELD_NAMES) <= set(table.columns)
+    meta = json.loads(pq.read_schema(paths["table"]).metadata[b"delens"])
+    assert all(name in meta["columns"] for name in FIELD_NAMES)
+    # prestretch 1.5 with J_lim = 2 is below the Gent invariant: bad_input, so no optics either.
+    bad = table[table.status == "bad_input"]
+    assert len(bad) == 2 and (bad.rest_optics_status == "no_profile").all() and bad.rest_power_diopters.isna().all()
+    checked = 0
+    for row in table[table.status == "converged"].itertuples():
+        design = delens.Design(row.prestretch, row.volume, row.size, row.jlim)
+        rest = delens.optical_performance(delens.rest_state(design), **OPTICS)
+        failure = delens.optical_performance(delens.failure_limit(design), **OPTICS)
+        assert row.rest_optics_status == rest.status and row.failure_optics_status == failure.status
+        assert math.isclose(row.rest_power_diopters, rest.power_diopters, rel_tol=1e-10)
+        assert row.failure_power_diopters == failure.power_diopters  # the failure kernel's own unknowns
+        assert row.failure_rms_wavefront_waves == failure.rms_wavefront_waves
+        assert math.isclose(row.rest_rms_wavefront_waves, rest.rms_wavefront_waves, rel_tol=1e-8)
+        assert row.tuning_range_diopters == pytest.approx(failure.power_diopters - rest.power_diopters, rel=1e-9)
+        f0, f1 = rest.focal_length_mm, failure.focal_length_mm
+        assert row.focal_length_change == pytest.approx((f0 - f1) / f0, rel=1e-9)
+        assert row.tuning_range_diopters > 0 and 0 < row.focal_length_change < 1
+        checked += 1
+    assert checked >= 2
+    # NaN only where a status says why.
+    for state in ("rest", "failure"):
+        ok = table[f"{state}_optics_status"] == "converged"
+        assert np.isfinite(table.loc[ok, f"{state}_rms_wavefront_waves"]).all()
+        assert np.isfinite(table.loc[ok, f"{state}_power_diopters"]).all()
+
+
+def test_a_scene_without_optics_computes_none(tmp_path):
+    plain = parse_scene(scene({"table": True}))
+    assert plain.optics is None and "optics" not in plain.spec()["outputs"]
+    with_optics = parse_scene(scene({"table": True, "optics": OPTICS}))
+    assert with_optics.fingerprint() != plain.fingerprint()
+    table = read_output(run_scene(scene({"table": True}), tmp_path / "plain.parquet", progress=False)["table"])
+    assert not set(FIELD_NAMES) & set(table.columns)
+
+
+@pytest.mark.parametrize(
+    "optics, message",
+    [
+        ({"refractive_index": 1.4}, "lens_radius_mm is required"),
+        ({"lens_radius_mm": 3.8}, "refractive_index is required"),
+        ({**OPTICS, "focus": 1.0}, "unknown key 'focus'"),
+        ({**OPTICS, "aperture": 1.5}, "aperture must be in"),
+        ({**OPTICS, "refractive_index": "glass"}, "must be a number"),
+        ({**OPTICS, "refractive_index": 0.5}, "refractive_index must be in"),
+        (3.8, "must be a table"),
+    ],
+)
+def test_bad_optics_spec_is_a_value_error(optics, message):
+    with pytest.raises(ValueError, match=r"\[outputs\] optics.*" + message):
+        parse_scene(scene({"table": True, "optics": optics}))
+
+
+def test_optics_needs_the_table():
+    with pytest.raises(ValueError, match=r"\[outputs\] optics.*table = true"):
+        parse_scene(scene({"curves": {"points": 3}, "optics": OPTICS}))
