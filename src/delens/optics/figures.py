@@ -147,19 +147,21 @@ def grid_figure(frame: pd.DataFrame, sizes=(2.0, 3.0, 5.0), lens_radius_mm: floa
     prestretch = np.unique(frame.prestretch)
     volume = np.unique(frame.volume)
     ok = (frame.status == "converged") & (frame.failure_optics_status == "converged")
-    tuning_max = np.nanmax(frame.tuning_range_diopters.where(ok))
+    # The tuning range is paraxial: set wherever both surfaces exist (also under total internal reflection).
+    paraxial = (frame.status == "converged") & np.isfinite(frame.tuning_range_diopters)
+    tuning_max = np.nanmax(frame.tuning_range_diopters.where(paraxial))
     rms = frame.failure_rms_wavefront_waves.where(ok)
     rms_norm = colors.LogNorm(vmin=max(np.nanmin(rms), 1e-3), vmax=np.nanmax(rms))
     for column, size in enumerate(sizes):
         part = frame[frame["size"] == size].set_index(["prestretch", "volume"])
-        good = ok[frame["size"] == size].to_numpy()
-        for row, (name, label, norm) in enumerate(
+        here = (frame["size"] == size).to_numpy()
+        for row, (name, label, norm, good) in enumerate(
             (
-                ("tuning_range_diopters", "failure-limited tuning range (D)", colors.Normalize(0.0, tuning_max)),
-                ("failure_rms_wavefront_waves", "RMS wavefront error at failure (waves)", rms_norm),
+                ("tuning_range_diopters", "failure-limited tuning range (D)", colors.Normalize(0.0, tuning_max), paraxial[here]),
+                ("failure_rms_wavefront_waves", "RMS wavefront error at failure (waves)", rms_norm, ok[here]),
             )
         ):
-            values = part[name].where(good).to_numpy().reshape(len(prestretch), len(volume)).T
+            values = part[name].where(good.to_numpy()).to_numpy().reshape(len(prestretch), len(volume)).T
             mesh = axes[row, column].pcolormesh(prestretch, volume, values, norm=norm, cmap="viridis", shading="nearest")
             axes[row, column].set_yscale("log")
             if column == len(sizes) - 1:
@@ -170,9 +172,10 @@ def grid_figure(frame: pd.DataFrame, sizes=(2.0, 3.0, 5.0), lens_radius_mm: floa
                 axes[row, column].set_ylabel("volume v/a³")
     counts = frame.failure_optics_status.where(frame.status == "converged").value_counts().to_dict()
     figure.suptitle(
-        f"Model output over the grid scene ({len(frame)} designs): a = {lens_radius_mm:g} mm, n = {refractive_index:.2f} assumed, "
-        f"clear aperture 0.9 of the lens radius, 587.6 nm. White: no failure state or no converged optics "
-        f"(failure-state optics statuses: {', '.join(f'{k} {v}' for k, v in counts.items())})",
+        f"Model output over the grid scene ({len(frame)} designs; {len(sizes)} of its {len(available)} sizes shown): "
+        f"a = {lens_radius_mm:g} mm, n = {refractive_index:.2f} assumed, clear aperture 0.9 of the lens radius, 587.6 nm.\n"
+        f"White: no failure state (top), or no converged trace at it (bottom; failure-state optics over the grid: "
+        f"{', '.join(f'{k} {v}' for k, v in counts.items())}: total internal reflection at the largest volumes)",
         fontsize=9,
     )
     return figure
