@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pyarrow as pa
 
+from delens._core.status import CONVERGED
 from delens.optics import kernel as k
 from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, check_inputs
 from delens.optics.result import ALL_STATUS_NAMES
@@ -105,20 +106,33 @@ def _status_array(codes) -> pa.DictionaryArray:
     return pa.DictionaryArray.from_arrays(indices, pa.array(list(ALL_STATUS_NAMES)))
 
 
-def compute(spec: OpticsSpec, designs, valid, unknowns, steps: int, grading: float):
+def from_failure(spec: OpticsSpec, designs, valid, failure, steps: int, grading: float) -> dict:
+    """The optical columns of a sweep chunk: ``designs`` a ``DESIGN_DTYPE`` record array,
+    ``failure`` the failure kernel's ``FAILURE_DTYPE`` records (its rest and failure unknowns,
+    NaN'd where that state was not converged)."""
+    unknowns = np.stack(
+        [failure["rest_apex_stretch"], failure["rest_pressure"], failure["apex_stretch"], failure["pressure"]], axis=1
+    ).astype(np.float64)
+    unknowns[np.asarray(failure["rest_status"]) != CONVERGED, :2] = np.nan
+    unknowns[np.asarray(failure["status"]) != CONVERGED, 2:] = np.nan
+    return compute(spec, designs["prestretch"], designs["inverse_jlim"], valid, unknowns, steps, grading)[1]
+
+
+def compute(spec: OpticsSpec, prestretch, inverse_jlim, valid, unknowns, steps: int, grading: float):
     """``(out, columns)``: the raw ``(n, 2, OPTICS_FIELDS)`` kernel output and the table's optical
     columns (numpy arrays, status columns as Arrow dictionaries) for ``n`` designs.
 
-    ``designs``: rows of ``delens.solver.design_vector``; ``valid``: bool per design;
+    ``prestretch``, ``inverse_jlim``: per design (b/B, 1/J_lim); ``valid``: bool per design;
     ``unknowns``: ``(n, 4)`` = rest ``(l0, P)``, failure ``(l0, P)`` (NaN where there is none).
     """
-    designs = np.ascontiguousarray(designs, dtype=np.float64)
-    n = designs.shape[0]
+    prestretch = np.ascontiguousarray(prestretch, dtype=np.float64)
+    n = prestretch.shape[0]
     out = np.empty((n, 2, k.OPTICS_FIELDS))
     rho, weights = gauss_pupil(DEFAULT_PUPIL_RAYS)
     aperture_mm = math.nan if spec.aperture_mm is None else spec.aperture_mm
     k.table_kernel(
-        designs,
+        prestretch,
+        np.ascontiguousarray(inverse_jlim, dtype=np.float64),
         np.ascontiguousarray(valid, dtype=np.bool_),
         np.ascontiguousarray(unknowns, dtype=np.float64),
         int(steps),

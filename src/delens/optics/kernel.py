@@ -227,7 +227,8 @@ def unknowns_kernel(
 
 @jit
 def table_kernel(
-    designs,
+    prestretch,
+    inverse_jlim,
     valid,
     unknowns,
     steps,
@@ -243,12 +244,12 @@ def table_kernel(
     fan_rays,
     out,
 ):
-    """Optics of two states per design (a sweep's table): ``unknowns[i]`` holds
-    ``(l0, P)`` at rest and at the failure limit (NaN where there is no such state);
-    ``out[i, 0]`` and ``out[i, 1]`` get the ``O_*`` vectors. Designs are rows of
-    ``delens.solver.design_vector`` (prestretch first, 1/J_lim fourth)."""
+    """Optics of two states per design (a sweep's table): design ``i`` has the prestretch
+    ``prestretch[i]`` and ``1/J_lim = inverse_jlim[i]``; ``unknowns[i]`` holds ``(l0, P)`` at
+    rest and at the failure limit (NaN where there is no such state); ``out[i, 0]`` and
+    ``out[i, 1]`` get the ``O_*`` vectors."""
     fan = np.empty((fan_rays, 4))
-    for i in range(designs.shape[0]):
+    for i in range(prestretch.shape[0]):
         for state in range(2):
             if not valid[i]:
                 for j in range(OPTICS_FIELDS):
@@ -258,10 +259,10 @@ def table_kernel(
             unknowns_kernel(
                 unknowns[i, 2 * state],
                 unknowns[i, 2 * state + 1],
-                designs[i, 3],
+                inverse_jlim[i],
                 steps,
                 grading,
-                lens_radius_mm / designs[i, 0],
+                lens_radius_mm / prestretch[i],
                 index,
                 medium_index,
                 aperture,

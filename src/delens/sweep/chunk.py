@@ -13,6 +13,7 @@ from delens._core.batch import curve_batch, failure_batch, failure_batch_paralle
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
 from delens._core.records import ACTUATOR_ROW_DTYPE, DESIGN_DTYPE, EQUILIBRIUM_DTYPE, FAILURE_DTYPE, LENS_ROW_DTYPE, nan_records
 from delens.design import Design
+from delens.optics import columns as optics_columns
 from delens.solver import MODE_NAMES, classify_states, design_parameters, tension_reading_code
 from delens.sweep.scene import AXES, Scene
 from delens.sweep.schema import MODE_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _status_names, _table
@@ -89,6 +90,10 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             actuator_shots=failure["actuator_shots"].astype(np.int32),
             continuation_steps=failure["continuation_steps"].astype(np.int32),
         )
+        if scene.optics is not None:  # the lens at rest and at the failure limit (delens.optics.columns)
+            columns.update(
+                optics_columns.from_failure(scene.optics, designs, valid, failure, scene.settings.steps, scene.settings.grading)
+            )
         tables["table"] = _table("table", columns, chunk)
 
     def states(voltages):

@@ -298,7 +298,9 @@ def execute_scene(
         if layout == "file":
             _merge(directory, key, paths[key], metadata)
         else:
-            pq.write_metadata(schema(key, chunk=True).with_metadata(metadata), directory / "_common_metadata")
+            pq.write_metadata(
+                schema(key, chunk=True, optics=scene.optics is not None).with_metadata(metadata), directory / "_common_metadata"
+            )
             _atomic_text(json.dumps({**manifest, **extra, "complete": True}, indent=1, default=str), directory / _MANIFEST)
     if work is not None:
         shutil.rmtree(work)

@@ -21,6 +21,8 @@ Format (every section but ``[scene]`` and ``[grid]`` is optional)::
     curves = { points = 40, beyond = 0.0 }   # rho/a etc. at `points` voltages from 0 to
                                    #   phi_fail (1 + beyond), one continuation per design
     profiles = { voltages = [0.0, 0.1, 0.2] }  # or { fractions = [0.0, 0.5, 1.0] } of phi_fail
+    optics = { lens_radius_mm = 3.8, refractive_index = 1.40 }  # optical columns in the table
+                                   #   (delens.optics.columns; needs table = true)
     [plot]                         # free-form, ignored by the sweep driver (``delens figure``)
     kind = "fig6"
 
@@ -48,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM
+from delens.optics.columns import OpticsSpec, parse_optics
 from delens.solver import TENSION_READINGS, Settings
 
 #: Grid axes in design-id order (the last varies fastest).
@@ -103,6 +106,7 @@ class Scene:
     plot: dict = field(default_factory=dict)
     text: str = ""
     path: Path | None = None
+    optics: OpticsSpec | None = None  # [outputs] optics: the table's optical columns
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -144,6 +148,7 @@ class Scene:
                 "table": self.table,
                 "curves": None if self.curves is None else asdict(self.curves),
                 "profiles": None if self.profiles is None else asdict(self.profiles),
+                **({} if self.optics is None else {"optics": self.optics.spec()}),
             },
         }
 
@@ -255,7 +260,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         _fail("[failure] both_modes", f"must be true or false, got {both_modes!r}")
 
     outputs = data.get("outputs", {"table": True})
-    _check_keys("[outputs]", outputs, ("table", "curves", "profiles"))
+    _check_keys("[outputs]", outputs, ("table", "curves", "profiles", "optics"))
     table = outputs.get("table", False)
     if not isinstance(table, bool):
         _fail("[outputs] table", f"must be true or false, got {table!r}")
@@ -281,6 +286,9 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         profiles = Profiles(**{key: values})
     if not (table or curves or profiles):
         _fail("[outputs]", "asks for nothing: set table = true, curves or profiles")
+    optics = parse_optics("[outputs] optics", outputs["optics"]) if "optics" in outputs else None
+    if optics is not None and not table:
+        _fail("[outputs] optics", "adds columns to the table: set table = true")
 
     plot = data.get("plot", {})
     if not isinstance(plot, dict):
@@ -298,6 +306,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         plot=dict(plot),
         text=text if text is not None else to_toml(data),
         path=path,
+        optics=optics,
     )
 
 

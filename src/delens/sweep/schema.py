@@ -7,6 +7,7 @@ import pyarrow as pa
 
 from delens._core import status as status_codes
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
+from delens.optics import columns as optics_columns
 from delens.sweep.scene import AXES, Scene
 
 STATUS_NAMES = tuple(status_codes.ALL_NAMES)
@@ -133,14 +134,17 @@ _COLUMNS = {"table": _TABLE, "curves": _CURVES, "lens_profiles": _LENS, "actuato
 _CHUNK_FIELD = ("chunk", pa.int32(), "index of the chunk (partition) the row was computed in")
 
 
-def schema(output: str, *, chunk: bool = False) -> pa.Schema:
-    """The Arrow schema of an output (``chunk=True``: with the partition column, as in datasets)."""
-    columns = _PARAMETERS + _COLUMNS[output] + ([_CHUNK_FIELD] if chunk else [])
+def schema(output: str, *, chunk: bool = False, optics: bool = False) -> pa.Schema:
+    """The Arrow schema of an output (``chunk=True``: with the partition column, as in datasets;
+    ``optics=True``: the table with the optical columns of ``[outputs] optics``)."""
+    extra = optics_columns.FIELDS if optics and output == "table" else []
+    columns = _PARAMETERS + _COLUMNS[output] + extra + ([_CHUNK_FIELD] if chunk else [])
     return pa.schema([pa.field(n, t, metadata={"description": d}) for n, t, d in columns])
 
 
-def column_descriptions(output: str) -> dict[str, str]:
-    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output]}
+def column_descriptions(output: str, optics: bool = False) -> dict[str, str]:
+    extra = optics_columns.FIELDS if optics and output == "table" else []
+    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output] + extra}
 
 
 def _dictionary(names, values) -> pa.DictionaryArray:
@@ -172,4 +176,4 @@ def _parameter_columns(scene: Scene, design_ids: np.ndarray, repeat=None) -> dic
 def _table(output: str, columns: dict, chunk: int) -> pa.Table:
     columns = dict(columns)
     columns["chunk"] = np.full(len(columns["design_id"]), chunk, dtype=np.int32)
-    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True))
+    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True, optics="rest_optics_status" in columns))

@@ -68,7 +68,7 @@ def _metadata(scene: Scene, output: str, extra: dict) -> dict[bytes, bytes]:
         "failure": {"tension_loss": scene.tension_loss, "both_modes": scene.both_modes},
         "machine": machine(),
         "output": output,
-        "columns": column_descriptions(output),
+        "columns": column_descriptions(output, optics=scene.optics is not None),
         "nan_policy": "a NaN appears only where the row's status or the column description says why",
     }
     meta.update(extra)
@@ -130,9 +130,10 @@ def _resumed_chunk_size(directories: dict[str, Path], scene: Scene, designs: int
 
 def _merge(directory: Path, output: str, path: Path, metadata: dict[bytes, bytes]) -> None:
     files = sorted(directory.glob("chunk-*.parquet"))
-    table = pa.concat_tables([pq.read_table(f, schema=schema(output, chunk=True)) for f in files])
+    optics = "rest_optics_status" in pq.read_schema(files[0]).names
+    table = pa.concat_tables([pq.read_table(f, schema=schema(output, chunk=True, optics=optics)) for f in files])
     table = table.drop_columns(["chunk"]).replace_schema_metadata(metadata)
-    table = table.cast(schema(output).with_metadata(metadata))
+    table = table.cast(schema(output, optics=optics).with_metadata(metadata))
     path.parent.mkdir(parents=True, exist_ok=True)
     _atomic_write(table, path)
 
