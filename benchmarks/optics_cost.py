@@ -5,7 +5,9 @@ designs) and the first N designs of the grid scene, each computed by ``compute_c
 without optics, interleaved R times in this process; the fastest round of each is kept (the
 least disturbed on a shared machine). Prints the time ratio beside the load average, and the
 work counted: lens shots of the failure search per design against the 2 lens shots (rest and
-failure state) and the traced rays of the optics.
+failure state) and the traced rays of the optics. Then the two parts alone (the failure batch,
+and the optical columns from its records), which is the robust ratio on a loaded machine: the
+end-to-end difference of two ~equal numbers is within the noise there.
 """
 
 from __future__ import annotations
@@ -62,6 +64,42 @@ def measure(name: str, designs: int | None, repeats: int) -> str:
     )
 
 
+def components(name: str, designs: int | None, repeats: int) -> str:
+    """The two parts alone, min of ``repeats`` interleaved rounds: the failure batch (what a
+    table row costs) and the optical columns from its records (what optics adds)."""
+    from delens._core.batch import failure_batch
+    from delens._core.records import DESIGN_DTYPE, FAILURE_DTYPE, nan_records
+    from delens.design import Design
+    from delens.optics.columns import from_failure
+    from delens.solver import design_parameters, tension_reading_code
+    from delens.sweep.scene import AXES
+    from delens.sweep.schema import _parameter_columns
+
+    plain, optics = scenes(name)
+    n = plain.size if designs is None else min(designs, plain.size)
+    params = _parameter_columns(plain, np.arange(n, dtype=np.int64))
+    records = nan_records(n, DESIGN_DTYPE)
+    valid = np.ones(n, dtype=np.bool_)
+    for i in range(n):
+        records[i] = design_parameters(Design(**{a: float(params[a][i]) for a in AXES}))
+    settings = plain.settings.kernel_settings()
+    failure = np.empty(n, FAILURE_DTYPE)
+    times = {"failure": [], "optics": []}
+    for _ in range(repeats):
+        began = time.perf_counter()
+        failure_batch(records, valid, tension_reading_code(plain.tension_loss), plain.both_modes, settings, failure)
+        times["failure"].append(time.perf_counter() - began)
+        began = time.perf_counter()
+        from_failure(optics.optics, records, valid, failure, plain.settings.steps, plain.settings.grading)
+        times["optics"].append(time.perf_counter() - began)
+    best = {k: min(v) for k, v in times.items()}
+    return (
+        f"{name}: {n} designs, parts alone, best of {repeats}: failure batch {best['failure'] / n * 1e3:.3f} ms/design, "
+        f"optical columns {best['optics'] / n * 1e3:.4f} ms/design: optics adds {best['optics'] / best['failure'] * 100:.2f} % "
+        f"(load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores)"
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--designs", type=int, default=400)
@@ -69,6 +107,8 @@ def main() -> int:
     args = parser.parse_args()
     print(measure("tables", None, args.repeats))
     print(measure("grid", args.designs, args.repeats))
+    print(components("tables", None, 3 * args.repeats))
+    print(components("grid", args.designs, args.repeats))
     return 0
 
 
