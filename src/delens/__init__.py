@@ -15,6 +15,7 @@ except PackageNotFoundError:  # running from a source tree that was not installe
     __version__ = "0+unknown"
 
 from delens.design import Design  # noqa: E402
+from delens.explore import explore  # noqa: E402
 from delens.solver import (  # noqa: E402
     FailureLimit,
     Settings,
@@ -32,7 +33,19 @@ __all__ = [
     "State",
     "characteristic_curve",
     "equilibrium",
+    "explore",
     "failure_limit",
     "rest_state",
     "__version__",
 ]
+
+#: Subpackages importable as attributes of ``delens`` (``import delens; delens.sweep``), loaded on first use.
+_SUBPACKAGES = ("sweep", "studies", "reference", "scenes", "cli", "results", "progress")
+
+
+def __getattr__(name: str):
+    if name in _SUBPACKAGES:
+        import importlib
+
+        return importlib.import_module(f"delens.{name}")
+    raise AttributeError(f"module 'delens' has no attribute {name!r}")

@@ -69,6 +69,7 @@ from delens._core.newton import (
 )
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS, profile_kernel
 from delens.design import Design, check_voltage
+from delens.results import Curve, ResultMixin
 
 TensionReading = Literal["anywhere", "outer_edge"]
 TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE}
@@ -129,8 +130,8 @@ def tension_reading_code(tension_loss: str) -> int:
         raise ValueError(f"tension_loss must be one of {sorted(TENSION_READINGS)}, got {tension_loss!r}") from None
 
 
-@dataclass(frozen=True)
-class State:
+@dataclass(frozen=True, repr=False)
+class State(ResultMixin):
     """An equilibrium at one voltage (``voltage = 0``: the rest state).
 
     ``status`` is "converged", "loss_of_tension" or "electrical_breakdown" for a solved state
@@ -159,14 +160,15 @@ class State:
     error_estimate: float
     lens_profile: dict | None = field(default=None, repr=False)
     actuator_profile: dict | None = field(default=None, repr=False)
+    _SUMMARY = ("voltage", "status", "rho_over_a", "lens_radius_over_a")
 
     @property
     def solved(self) -> bool:
         return self.status in ("converged", "loss_of_tension", "electrical_breakdown")
 
 
-@dataclass(frozen=True)
-class FailureLimit:
+@dataclass(frozen=True, repr=False)
+class FailureLimit(ResultMixin):
     """The failure-limited state of a design as the voltage ramps from 0.
 
     ``mode`` is "LT" (loss of tension), "EB" (electrical breakdown), "EMI" (the continuation
@@ -202,6 +204,7 @@ class FailureLimit:
     error_estimate: float
     continuation_end: str
     continuation_end_voltage: float
+    _SUMMARY = ("status", "mode", "voltage", "rho_min_over_a", "rho_min_over_rho0")
 
 
 def _settings(settings: Settings | None) -> Settings:
@@ -275,8 +278,9 @@ def equilibrium(design: Design, voltage: float, *, profiles: bool = False, setti
     return _state(design, voltage, out, x, profiles, settings)
 
 
-def characteristic_curve(design: Design, voltages, *, profiles: bool = False, settings: Settings | None = None) -> list[State]:
-    """Equilibria at increasing ``voltages`` (one continuation from rest, not one per point)."""
+def characteristic_curve(design: Design, voltages, *, profiles: bool = False, settings: Settings | None = None) -> Curve:
+    """Equilibria at increasing ``voltages`` (one continuation from rest, not one per point): a
+    list of :class:`State` with ``to_frame()`` (:class:`delens.results.Curve`)."""
     design = _check_design(design)
     settings = _settings(settings)
     voltages = np.asarray([check_voltage(v) for v in np.atleast_1d(voltages)], dtype=float)
@@ -285,7 +289,7 @@ def characteristic_curve(design: Design, voltages, *, profiles: bool = False, se
     out = np.empty((len(voltages), EQUILIBRIUM_FIELDS))
     unknowns = np.empty((len(voltages), 3))
     curve_kernel(design_vector(design), voltages, *settings.kernel_arguments(), out, unknowns)
-    return [_state(design, v, out[j], unknowns[j], profiles, settings) for j, v in enumerate(voltages)]
+    return Curve(_state(design, v, out[j], unknowns[j], profiles, settings) for j, v in enumerate(voltages))
 
 
 def rest_state(design: Design, *, profiles: bool = False, settings: Settings | None = None) -> State:

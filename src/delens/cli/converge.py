@@ -1,11 +1,12 @@
 """``delens converge [SCENE]``: the work-precision study (error against run time).
 
 Default cells: the 15 of Tables I/II (B/A = 2.76, v/a^3 in 0.07, 0.16, 0.22, b/B in 2..6); a
-scene file gives its ``[grid]`` instead. Writes ``results/work_precision.parquet`` (one row per
-solver, setting, cell, quantity), ``results/work_precision.png``,
-``results/convergence_order.csv`` and ``results/work_precision_references.csv``; with
-``--defaults`` also ``results/default_settings_scan.csv``; ``--stability`` runs the stiff and
-extreme cases instead and writes ``results/stability.csv`` and its Markdown table.
+scene file gives its ``[grid]`` instead. Writes into ``--output`` (default ``./delens-results``,
+not the tracked ``results/``): ``work_precision.parquet`` (one row per solver, setting, cell,
+quantity), ``work_precision.png``, ``convergence_order.csv`` and
+``work_precision_references.csv``; with ``--defaults`` also ``default_settings_scan.csv``;
+``--stability`` runs the stiff and extreme cases instead and writes ``stability.csv`` and its
+Markdown table. The committed copies in ``results/`` are rewritten by ``--output results``.
 """
 
 from __future__ import annotations
@@ -66,8 +67,18 @@ def add_arguments(parser) -> None:
         default=2.0,
         help="stop a cell's fixed-step ladder after a rung slower than this (default %(default)s s)",
     )
-    parser.add_argument("--tension-loss", choices=["anywhere", "outer_edge"], default="anywhere")
-    parser.add_argument("--output", default="results", help="output directory (default %(default)s)")
+    parser.add_argument(
+        "--tension-loss",
+        choices=["anywhere", "outer_edge"],
+        default="anywhere",
+        help="where loss of tension counts: anywhere in the actuator (default) or at the frame (outer edge) only",
+    )
+    parser.add_argument(
+        "--output",
+        default="delens-results",
+        help="output directory (default %(default)s, outside the tracked results/; "
+        "`python -m delens.studies.regenerate` rewrites the committed results)",
+    )
     parser.add_argument("--no-plot", action="store_true", help="do not draw work_precision.png")
     parser.add_argument(
         "--defaults",

@@ -5,16 +5,36 @@ from __future__ import annotations
 
 import time
 
+from delens.explore import resolve_workers
 from delens.studies.figure_data import FIGURES, make_figure
+
+
+def workers_argument(text: str):
+    """``--workers``: ``auto`` (every core), ``-1`` (the same) or an integer in [1, 256]."""
+    import argparse
+
+    value = text.strip().lower()
+    try:
+        return resolve_workers("auto" if value == "auto" else int(value))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected auto or an integer in [1, 256], got {text!r}") from None
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("name", help=f"figure scene ({', '.join(FIGURES)}) or 'all'")
     parser.add_argument(
-        "--out-dir", default="results/figures", help="where NAME.png and NAME_*.parquet go (default results/figures)"
+        "--out-dir",
+        default="delens-results/figures",
+        help="where NAME.png and NAME_*.parquet go (default %(default)s, outside the tracked results/; "
+        "the committed figures: --out-dir results/figures)",
     )
     parser.add_argument("--scene-dir", default=None, help="directory of the scene files (default: the shipped scenes)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes for the sweep (default 1)")
+    parser.add_argument(
+        "--workers",
+        type=workers_argument,
+        default="auto",
+        help="threads for the sweep (over the GIL-free kernels): an integer, or auto (default) for every core",
+    )
     parser.add_argument(
         "--points",
         type=int,

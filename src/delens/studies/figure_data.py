@@ -41,8 +41,11 @@ def plot_kind(name: str, scene: dict) -> str:
 def load_scene(path: Path) -> dict:
     if not path.is_file():
         raise ValueError(f"scene file {path} does not exist")
-    with path.open("rb") as handle:
-        return tomllib.load(handle)
+    try:
+        with path.open("rb") as handle:
+            return tomllib.load(handle)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"scene file {path}: not a valid TOML text file: {error}") from None
 
 
 def make_figure(name: str, *, out_dir="results/figures", scene_dir=None, workers: int = 1, points: int | None = None) -> dict:

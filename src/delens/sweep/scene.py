@@ -304,12 +304,21 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
 def load_scene(path) -> Scene:
     """Read and validate a scene file (``ValueError`` on a bad scene, ``FileNotFoundError`` if absent)."""
     path = Path(path)
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(
+            f"scene file {path}: not a text file (byte {error.start} is not UTF-8): a scene is a TOML text file"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"scene file {path}: not valid TOML: {error}") from None
-    return parse_scene(data, text=text, path=path)
+    try:
+        return parse_scene(data, text=text, path=path)
+    except ValueError as error:  # name the file: "scene file PATH: [grid] prestretch: ..."
+        message = str(error).removeprefix("scene ").removeprefix("file: ")
+        raise ValueError(f"scene file {path}: {message}") from None
 
 
 def as_scene(scene) -> Scene:
