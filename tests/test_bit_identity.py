@@ -2,7 +2,9 @@
 
 Guards refactors: ``results/tables.parquet`` and every Parquet file of ``results/figures/``
 are recomputed from their scenes and compared column by column with ``np.array_equal``
-(NaN equal to NaN); only the file metadata (wall time, machine, fingerprint) may differ.
+(NaN equal to NaN), and their code and scene fingerprints must be the code's now (the run
+metadata, wall time and machine, may differ). A stale result: ``python -m delens.studies.regenerate``
+from the checkout's root rewrites it (and only it).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import pytest
 
 from delens.scenes import scene_path
 from delens.studies.figure_data import FIGURES, make_figure
+from delens.studies.regenerate import difference
 from delens.sweep import read_output, run_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,6 +41,12 @@ def assert_frames_identical(committed: pd.DataFrame, fresh: pd.DataFrame, label:
 def test_tables_bit_identical(tmp_path):
     fresh = read_output(run_scene(scene_path("tables"), tmp_path / "tables.parquet", progress=False)["table"])
     assert_frames_identical(read_output(RESULTS / "tables.parquet"), fresh, "results/tables.parquet")
+    assert_fresh(RESULTS / "tables.parquet", tmp_path / "tables.parquet")
+
+
+def assert_fresh(committed: Path, fresh: Path) -> None:
+    why = difference(committed, fresh)
+    assert why is None, f"{committed} is stale ({why}): run `python -m delens.studies.regenerate` in the checkout"
 
 
 @pytest.mark.slow
@@ -49,3 +58,4 @@ def test_figure_data_bit_identical(name, tmp_path):
         committed = RESULTS / "figures" / path.name
         assert committed.is_file(), f"{committed} is not committed"
         assert_frames_identical(pd.read_parquet(committed), pd.read_parquet(path), str(committed))
+        assert_fresh(committed, path)

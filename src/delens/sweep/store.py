@@ -36,7 +36,7 @@ def _chunk_name(chunk: int) -> str:
 
 
 def _table_path(scene: Scene, out) -> Path:
-    return Path(out) if out is not None else Path("results") / f"{scene.name}.parquet"
+    return Path(out) if out is not None else Path("delens-results") / f"{scene.name}.parquet"
 
 
 def _stem(table: Path) -> Path:

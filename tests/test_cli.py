@@ -1,0 +1,144 @@
+"""The command line as a user meets it: ``python -m delens``, ``--workers auto``, scene errors
+that name the file, and commands that leave a checkout's tracked results alone."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import delens
+from delens.cli import build_parser, main
+from delens.explore import resolve_workers
+from delens.sweep.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+GOOD = """[scene]
+name = "tiny"
+[grid]
+prestretch = [3.0, 4.0]
+volume = 0.16
+size = 2.76
+"""
+
+
+def run_module(*args, cwd=None, check=True):
+    return subprocess.run([sys.executable, "-m", "delens", *args], capture_output=True, text=True, cwd=cwd, check=check)
+
+
+def test_python_dash_m_delens_version_and_a_subcommand():
+    assert run_module("--version").stdout.strip() == f"delens {delens.__version__}"
+    done = run_module("tables")
+    assert "Table I: rho_min/a" in done.stdout and "all 15 cells converged" in done.stdout
+    bad = run_module("tables", "--tension-loss", "edge", check=False)
+    assert bad.returncode == 2 and "invalid choice: 'edge'" in bad.stderr
+
+
+def test_figure_workers_default_to_every_core():
+    args = build_parser("figure").parse_args(["figure", "fig2"])
+    assert args.workers == resolve_workers("auto") >= 1
+    assert build_parser("figure").parse_args(["figure", "fig2", "--workers", "auto"]).workers == args.workers
+    assert build_parser("figure").parse_args(["figure", "fig2", "--workers", "-1"]).workers == args.workers
+    assert build_parser("figure").parse_args(["figure", "fig2", "--workers", "2"]).workers == 2
+    for bad in ("0", "two", "1.5"):
+        with pytest.raises(SystemExit):
+            build_parser("figure").parse_args(["figure", "fig2", "--workers", bad])
+    help_text = build_parser("figure")._subparsers._group_actions[0].choices["figure"].format_help()
+    assert "threads" in help_text and "processes" not in help_text
+
+
+def test_converge_tension_loss_has_help():
+    help_text = build_parser("converge")._subparsers._group_actions[0].choices["converge"].format_help()
+    block = " ".join(help_text[help_text.rindex("--tension-loss") :].split("--output")[0].split())
+    assert "where loss of tension counts" in block
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (GOOD + "[solvr]\nsteps = 20\n", "unknown key 'solvr'"),
+        (GOOD.replace("prestretch = [3.0, 4.0]", "prestretch = [0.5]"), r"\[grid\] prestretch: values must be in \(1, inf\)"),
+        (GOOD.replace('name = "tiny"', 'name = "a b"'), r"\[scene\] name"),
+        (GOOD + "[solver]\nsteps = 2\n", r"\[solver\]: steps must be in"),
+        (GOOD.replace("[grid]", "[grid"), "not valid TOML"),
+    ],
+)
+def test_scene_errors_name_the_file(tmp_path, text, message):
+    path = tmp_path / "scene.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=rf"^scene file {path}: {message}"):
+        load_scene(path)
+
+
+def test_a_binary_scene_file_is_a_clear_error(tmp_path, capsys):
+    path = tmp_path / "scene.toml"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\xff\xfe")
+    with pytest.raises(ValueError, match=rf"^scene file {path}: not a text file \(byte 0 is not UTF-8\)"):
+        load_scene(path)
+    assert main(["sweep", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"scene file {path}: not a text file" in err and "codec" not in err
+
+
+def test_the_cli_prints_the_scene_error_with_the_file(tmp_path, capsys):
+    path = tmp_path / "typo.toml"
+    path.write_text(GOOD + "[solvr]\n")
+    assert main(["sweep", str(path), "--no-progress"]) == 2
+    assert f"scene file {path}: unknown key 'solvr'" in capsys.readouterr().err
+
+
+def _checkout_copy(tmp_path: Path) -> Path:
+    """The tracked files of this checkout in a fresh git repository (one commit)."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("needs git and a git checkout")
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout.split(b"\0")
+    copy = tmp_path / "checkout"
+    for name in filter(None, files):
+        source = ROOT / name.decode()
+        if source.is_file():
+            (copy / name.decode()).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, copy / name.decode())
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-c", "commit.gpgsign=false"]
+    subprocess.run([*git, "init", "-q"], cwd=copy, check=True)
+    subprocess.run([*git, "add", "-A"], cwd=copy, check=True)
+    subprocess.run([*git, "commit", "-qm", "copy"], cwd=copy, check=True)
+    return copy
+
+
+def test_commands_in_a_checkout_leave_the_tracked_results_alone(tmp_path):
+    copy = _checkout_copy(tmp_path)
+    before = {p: p.read_bytes() for p in (copy / "results").rglob("*") if p.is_file()}
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    for args in (("sweep", "src/delens/scenes/tables.toml", "--no-progress"), ("figure", "fig2", "--points", "5")):
+        done = subprocess.run([sys.executable, "-m", "delens", *args], cwd=copy, env=env, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        assert "delens-results" in done.stdout, done.stdout
+    status = subprocess.run(["git", "status", "--porcelain"], cwd=copy, capture_output=True, text=True, check=True).stdout
+    assert status == "", status
+    assert {p: p.read_bytes() for p in (copy / "results").rglob("*") if p.is_file()} == before
+    assert (copy / "delens-results" / "tables.parquet").is_file()
+    assert (copy / "delens-results" / "figures" / "fig2.png").is_file()
+
+
+def test_regenerate_rewrites_only_stale_results(tmp_path):
+    from delens.studies.regenerate import regenerate
+
+    results = tmp_path / "results"
+    (results / "figures").mkdir(parents=True)
+    shutil.copy2(ROOT / "results" / "tables.parquet", results / "tables.parquet")
+    for path in (ROOT / "results" / "figures").glob("fig2*"):
+        shutil.copy2(path, results / "figures" / path.name)
+    first = regenerate(results, figures=("fig2",), log=lambda *_: None)
+    assert len(first["unchanged"]) + len(first["rewritten"]) == 4  # tables, fig2.png, fig2_table, fig2_curves
+    (results / "figures" / "fig2_table.parquet").write_bytes((ROOT / "results" / "figures" / "fig2_curves.parquet").read_bytes())
+    stamp = {p: p.stat().st_mtime_ns for p in results.rglob("*.parquet")}
+    check = regenerate(results, figures=("fig2",), check=True, log=lambda *_: None)
+    assert check["stale"] == [results / "figures" / "fig2_table.parquet"] and not check["rewritten"]
+    second = regenerate(results, figures=("fig2",), log=lambda *_: None)
+    assert second["rewritten"] == [results / "figures" / "fig2_table.parquet"]
+    assert all(p.stat().st_mtime_ns == stamp[p] for p in stamp if p.name != "fig2_table.parquet")
+    assert not regenerate(results, figures=("fig2",), check=True, log=lambda *_: None)["stale"]
