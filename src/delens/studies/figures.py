@@ -41,6 +41,30 @@ MODE_NAMES = {
 }
 SOLVED = ("converged", "loss_of_tension", "electrical_breakdown")
 PAGE_WIDTH = 7.0  # inches
+#: The Okabe-Ito palette (Okabe & Ito, "Color Universal Design", 2002): distinguishable with
+#: every common colour-vision deficiency. Series colours in this order; ``MARK`` for limits.
+OKABE_ITO = {
+    "black": "#000000",
+    "blue": "#0072B2",
+    "sky_blue": "#56B4E9",
+    "bluish_green": "#009E73",
+    "orange": "#E69F00",
+    "vermillion": "#D55E00",
+    "reddish_purple": "#CC79A7",
+    "yellow": "#F0E442",
+}
+SERIES = tuple(OKABE_ITO[k] for k in ("black", "blue", "sky_blue", "bluish_green", "orange", "vermillion"))
+#: Limits (zero hoop stress, breakdown strength) and failure markers: a colour no series takes.
+MARK = OKABE_ITO["reddish_purple"]
+
+
+def series_colors(n: int) -> list:
+    """``n`` distinguishable, colour-blind-safe colours in a fixed order (Okabe-Ito up to 6, then
+    the cividis colormap, ordered dark to light)."""
+    if n <= len(SERIES):
+        return list(SERIES[:n])
+    cmap = matplotlib.colormaps["cividis"]
+    return [cmap(0.9 * i / (n - 1)) for i in range(n)]
 
 
 def _figure(width: float = PAGE_WIDTH, height: float = 4.5) -> Figure:
@@ -96,9 +120,7 @@ def _states(frame: pd.DataFrame):
 
 
 def _voltage_colors(voltages):
-    cmap = matplotlib.colormaps["viridis"]
-    n = max(len(voltages) - 1, 1)
-    return {v: cmap(0.9 * i / n) for i, v in enumerate(voltages)}
+    return dict(zip(voltages, series_colors(len(voltages))))
 
 
 def _failure_tag(voltage: float, table_row: pd.Series | None, tol: float = 1e-9) -> str:
@@ -132,7 +154,7 @@ def _curve_value(curve: pd.DataFrame, column: str, voltage: float) -> float:
 def physical_scales(
     prestretch: float, size: float, *, outer_diameter_mm: float = 5.25, thickness_mm: float = 1.0, field_scale: float = 2.84e7
 ) -> dict:
-    """Lengths and voltage in physical units (MODEL.md, 'Physical units'): the reference outer
+    """Lengths and voltage in physical units (docs/model.md, 'Physical units'): the reference outer
     radius ``B`` is half ``outer_diameter_mm``; ``A = B/(B/A)``, ``a = (b/B) A``;
     ``Phi = phi H sqrt(mu/eps)`` with ``H = thickness_mm`` (both layers)."""
     for name, value in (("outer_diameter_mm", outer_diameter_mm), ("thickness_mm", thickness_mm), ("field_scale", field_scale)):
@@ -206,7 +228,7 @@ def fig2(
                 voltage * kv,
                 2 * radius * a_mm,
                 marker,
-                color="red",
+                color=MARK,
                 ms=8,
                 mew=2,
                 ls="none",
@@ -407,11 +429,11 @@ def fig_cap_deviation(
     figure = _figure(PAGE_WIDTH, 4.2)
     ax = figure.add_subplot()
     designs = sorted(deviation.design_id.unique())
-    cmap = matplotlib.colormaps["plasma"]
+    palette = series_colors(len(designs))
     for i, design_id in enumerate(designs):
         rows = deviation[deviation.design_id == design_id].sort_values("voltage")
         good = rows[rows.status.isin(SOLVED)]
-        color = cmap(0.85 * i / max(len(designs) - 1, 1))
+        color = palette[i]
         label = _design_label(rows.iloc[0], varied)
         ax.plot(good.voltage, 100 * good.relative_deviation, "-", color=color, lw=1.5, marker=".", ms=4, label=label)
         if table is not None and len(table):
@@ -545,22 +567,24 @@ def fig5(actuator_profiles: pd.DataFrame, table: pd.DataFrame | None = None, **_
 
     def extra(ax, column, frame):
         if column == "s2":
-            ax.axhline(0.0, color="red", lw=0.8, ls=":")
-            ax.text(0.02, 0.03, "s₂ = 0: loss of tension", transform=ax.transAxes, fontsize=7, color="red")
+            ax.axhline(0.0, color=MARK, lw=1.3, ls=":")
+            ax.text(0.02, 0.03, "s₂ = 0: loss of tension", transform=ax.transAxes, fontsize=7, color=MARK)
         if column == "e" and "breakdown_field" in frame:
             eb = float(frame.breakdown_field.iloc[0])
-            ax.axhline(eb, color="red", lw=0.8, ls=":")
-            ax.text(
-                0.03,
-                eb,
+            ax.axhline(eb, color=MARK, lw=1.3, ls=":")
+            top = max(ax.get_ylim()[1], 1.18 * eb)
+            ax.set_ylim(None, top)
+            ax.annotate(  # above the line, clear of it and of the curves (which start low at R = A)
                 f"breakdown strength {eb:.3g}",
-                transform=ax.get_yaxis_transform(),
+                (0.03, eb),
+                xycoords=ax.get_yaxis_transform(),
+                xytext=(0, 3),
+                textcoords="offset points",
                 fontsize=7,
-                color="red",
-                va="top",
+                color=MARK,
+                va="bottom",
                 ha="left",
             )
-            ax.set_ylim(None, max(ax.get_ylim()[1], 1.06 * eb))
 
     return _distributions(
         actuator_profiles,
@@ -612,12 +636,12 @@ def fig6(
     figure = _figure(PAGE_WIDTH, 4.6)
     ax = figure.add_subplot()
     designs = sorted(curves.design_id.unique())
-    cmap = matplotlib.colormaps["viridis"]
+    palette = series_colors(len(designs))
     notes = []
     for i, design_id in enumerate(designs):
         curve = curves[curves.design_id == design_id].sort_values("voltage")
         first = curve.iloc[0]
-        color = cmap(0.9 * i / max(len(designs) - 1, 1))
+        color = palette[i]
         solved = curve[curve.status.isin(SOLVED)]
         within = solved[~solved.beyond_failure] if "beyond_failure" in solved else solved
         label = _design_label(first, varied)

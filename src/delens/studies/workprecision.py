@@ -6,7 +6,7 @@ failure) are computed
 
 * by the fixed-step Dormand-Prince 5(4) solver (:func:`delens.failure_limit`) at a geometric
   ladder of step counts per ODE segment, on the graded lens mesh (``grading = 3``) and on the
-  uniform one (``grading = 1``, whose apex start collapses the order to 2, MODEL.md), and
+  uniform one (``grading = 1``, whose apex start collapses the order to 2, docs/model.md), and
 * by the independent scipy baseline (:mod:`delens.reference.scipy_baseline`, adaptive DOP853) at a ladder of
   relative tolerances.
 
@@ -661,7 +661,7 @@ def lens_shot_orders(
     ``(l1, r, theta, z, V)`` scaled by ``1 + |y|``, against the graded shot at
     ``reference_steps``. Same layout as :func:`observed_orders` (solver ``lens_shot_g<grading>``).
     This isolates the apex: ``grading = 1`` (uniform mesh, series start at the first node) gives
-    order 2 (MODEL.md), the graded mesh approaches 5 from below.
+    order 2 (docs/model.md), the graded mesh approaches 5 from below.
     """
     from delens._core.rk45 import MAX_STATE, STAGES
     from delens._core.shots import lens_shot
@@ -966,7 +966,20 @@ def plot_work_precision(errors: pd.DataFrame, path: str | Path, *, title: str | 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = {SOLVER_GRADED: "tab:blue", SOLVER_UNIFORM: "tab:green", SOLVER_BASELINE: "tab:red"}
+    from delens.studies.figures import OKABE_ITO
+
+    colours = {
+        SOLVER_GRADED: OKABE_ITO["blue"],
+        SOLVER_UNIFORM: OKABE_ITO["bluish_green"],
+        SOLVER_BASELINE: OKABE_ITO["vermillion"],
+    }
+    short = {
+        SOLVER_GRADED: "RK45 (DP5) graded mesh g = 3",
+        SOLVER_UNIFORM: "RK45 (DP5) uniform mesh g = 1",
+        SOLVER_BASELINE: "scipy DOP853 + root",
+    }
+    # step labels: graded to the left of its points, uniform to the right, scipy above (no overlaps)
+    label_offsets = {SOLVER_GRADED: ((-6, -2), "right"), SOLVER_UNIFORM: ((6, -2), "left"), SOLVER_BASELINE: ((0, 6), "center")}
     panels = [("all", "worst of rho0/a, phi_fail, rho_min/a")] + [(q, QUANTITY_LABELS[q]) for q in QUANTITIES]
     fig, axes = plt.subplots(2, 2, figsize=(12, 10.5), layout="constrained")
     per_run = worst_error_per_run(errors)
@@ -988,20 +1001,36 @@ def plot_work_precision(errors: pd.DataFrame, path: str | Path, *, title: str | 
             c = colours[solver]
             x_med = line.median_error.clip(lower=floor)
             x_worst = line.worst_error.clip(lower=floor)
-            ax.plot(x_med, line.median_time, "o-", color=c, label=f"{SOLVER_LABELS[solver]}: median cell")
-            ax.plot(x_worst, line.worst_time, "s--", color=c, alpha=0.6, markersize=4, label="    worst cell")
+            ax.plot(x_med, line.median_time, "o-", color=c, label=f"{short[solver]}: median cell")
+            ax.plot(x_worst, line.worst_time, "s--", color=c, alpha=0.6, markersize=4, label=f"{short[solver]}: worst cell")
             for setting, x, y in zip(line.index, x_med, line.median_time):
                 text = f"{setting:.0e}" if solver == SOLVER_BASELINE else f"{int(setting)}"
                 if solver == SOLVER_BASELINE and setting not in (1e-3, 1e-6, 1e-9, 1e-12):
                     continue
-                if solver == SOLVER_UNIFORM and setting not in (8, 64, 512, 4096):
+                if solver != SOLVER_BASELINE and setting not in (4, 16, 64, 256, 1024, 4096):
                     continue
-                ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7, color=c)
+                offset, align = label_offsets[solver]
+                ax.annotate(
+                    text,
+                    (x, y),
+                    textcoords="offset points",
+                    xytext=offset,
+                    fontsize=7,
+                    color=c,
+                    ha=align,
+                    va="center",
+                    bbox=dict(boxstyle="square,pad=0.05", fc="white", ec="none", alpha=0.8),
+                )
         ax.axvline(1e-6, color="grey", lw=0.8, ls=":")
         ax.text(1e-6, 0.98, " 1e-6", color="grey", fontsize=7, transform=ax.get_xaxis_transform(), va="top")
         if np.isfinite(agreement) and agreement > floor:
             ax.axvspan(
-                floor / 2, agreement, color="grey", alpha=0.12, lw=0, label=f"below the references' agreement ({agreement:.0e})"
+                floor / 2,
+                agreement,
+                color="grey",
+                alpha=0.12,
+                lw=0,
+                label=f"below the references' agreement ({agreement:.0e}): not resolved",
             )
         # slope guide: time ~ error^(-1/5)
         xs = np.array([1e-12, 1e-4])
@@ -1014,7 +1043,8 @@ def plot_work_precision(errors: pd.DataFrame, path: str | Path, *, title: str | 
         ax.set_ylabel("wall time per cell after compilation [s]")
         ax.set_title(label, fontsize=10)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8)
+    # one legend column per solver (median cell above its worst cell), then the guides
+    fig.legend(handles, labels, loc="outside lower center", ncol=(len(handles) + 1) // 2, fontsize=8)
     fig.suptitle(
         title or f"Work-precision, failure-limited cells (n = {n_cells}); fixed-step labels: steps per ODE segment, scipy: rtol",
         fontsize=11,
