@@ -65,8 +65,19 @@ def test_analysis_notebook_executes(tmp_path, monkeypatch):
         for o in cell.get("outputs", [])
         if o.get("output_type") == "display_data" and "text/html" in o.get("data", {})
     ]
-    assert len(displayed) == 2, "Tables I and II pivots"
+    assert len(displayed) >= 3, "Tables I and II pivots and the best designs"
     assert "24 designs from" in text and "grid_small" in text
+    assert "identical to tables.parquet: True" in text  # delens.explore in memory, the same rows
+    assert "the optimum lies on the grid's edge" in text or "lies inside the grid" in text
+    streams = "\n".join(
+        output.get("text", "")
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for output in cell.get("outputs", [])
+        if output.get("output_type") == "stream"
+    )
+    assert "IProgress" not in streams and "TqdmWarning" not in streams
+    assert "15/15" in streams, "the plain progress bar of delens.explore (no ipywidgets here)"
     images = [
         o
         for cell in notebook.cells
