@@ -3,7 +3,7 @@
 Format (every section but ``[scene]`` and ``[grid]`` is optional)::
 
     [scene]
-    name = "fig6a"                 # required: letters, digits, _ . -; output results/<name>.parquet
+    name = "fig6a"                 # required: letters, digits, _ . -; output delens-results/<name>.parquet
     description = "..."            # optional free text
     [grid]                         # the designs: the Cartesian product of the axes
     prestretch = [2, 3, 4, 5, 6]   # b/B, each in (1, inf)             (required)
