@@ -86,3 +86,23 @@ def test_analysis_notebook_executes(tmp_path, monkeypatch):
         if "image/png" in o.get("data", {})
     ]
     assert len(images) == 1
+
+
+def test_progress_bar_is_plain_without_ipywidgets_in_a_notebook(monkeypatch):
+    import sys
+    import types
+
+    from tqdm.std import tqdm as plain
+
+    from delens.progress import progress_class
+
+    assert progress_class() is plain  # not in a notebook
+    kernel = types.SimpleNamespace(config={"IPKernelApp": {}})
+    monkeypatch.setitem(sys.modules, "IPython", types.SimpleNamespace(get_ipython=lambda: kernel))
+    monkeypatch.setitem(sys.modules, "ipywidgets", None)  # import fails
+    assert progress_class() is plain
+    pytest.importorskip("tqdm.notebook")
+    monkeypatch.setitem(sys.modules, "ipywidgets", types.ModuleType("ipywidgets"))
+    from tqdm.notebook import tqdm as widget
+
+    assert progress_class() is widget

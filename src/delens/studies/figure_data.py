@@ -48,7 +48,9 @@ def load_scene(path: Path) -> dict:
         raise ValueError(f"scene file {path}: not a valid TOML text file: {error}") from None
 
 
-def make_figure(name: str, *, out_dir="delens-results/figures", scene_dir=None, workers: int = 1, points: int | None = None) -> dict:
+def make_figure(
+    name: str, *, out_dir="delens-results/figures", scene_dir=None, workers: int = 1, points: int | None = None
+) -> dict:
     """Run the scene ``name`` (``scene_dir/name.toml``, default: the shipped scene), write its
     frames and PNG into ``out_dir``."""
     from delens.scenes import scene_path as shipped_scene
