@@ -119,8 +119,21 @@ def _states(frame: pd.DataFrame):
             yield math.nan, str(group.status.iloc[0]), group
 
 
-def _voltage_colors(voltages):
-    return dict(zip(voltages, series_colors(len(voltages))))
+def _voltage_colors(voltages, table_row: pd.Series | None = None):
+    """A colour per state: the LT state bluish green and the EB state vermillion in every figure,
+    the others in palette order by voltage (so figs. 3-5 colour the same states alike)."""
+    fixed = {"LT": OKABE_ITO["bluish_green"], "EB": OKABE_ITO["vermillion"]}
+    tags = {v: _failure_tag(v, table_row) for v in voltages} if table_row is not None else {}
+    if not any(tag in fixed for tag in tags.values()):
+        return dict(zip(voltages, series_colors(len(voltages))))
+    others = iter(c for c in SERIES if c not in fixed.values())
+    colors = {}
+    for v in voltages:
+        tag = tags.get(v, "")
+        colors[v] = fixed.get(tag.split("+")[0]) if tag else None
+        if colors[v] is None:
+            colors[v] = next(others, "0.5")
+    return colors
 
 
 def _failure_tag(voltage: float, table_row: pd.Series | None, tol: float = 1e-9) -> str:
@@ -361,7 +374,7 @@ def fig3(lens_profiles: pd.DataFrame, table: pd.DataFrame | None = None, **_opti
     row = None if table is None or len(table) == 0 else _one(_single_design(table, "table"), "table")
     a = float(profiles.prestretch.iloc[0])
     states = list(_states(profiles))
-    colors = _voltage_colors([v for v, _s, _g in states])
+    colors = _voltage_colors([v for v, _s, _g in states], row)
     figure = _figure(PAGE_WIDTH, 6.2)
     ax, low = figure.subplots(2, 1, sharex=True, height_ratios=(2.2, 1.0))
     unsolved = []
@@ -483,7 +496,7 @@ def _distributions(frame: pd.DataFrame, table: pd.DataFrame | None, panels, shap
     frame = _single_design(frame, "profiles")
     row = None if table is None or len(table) == 0 else _one(_single_design(table, "table"), "table")
     states = list(_states(frame))
-    colors = _voltage_colors([v for v, _s, _g in states])
+    colors = _voltage_colors([v for v, _s, _g in states], row)
     figure = _figure(*size)
     axes = figure.subplots(*shape, squeeze=False).ravel()
     unsolved = []
