@@ -65,8 +65,19 @@ def test_analysis_notebook_executes(tmp_path, monkeypatch):
         for o in cell.get("outputs", [])
         if o.get("output_type") == "display_data" and "text/html" in o.get("data", {})
     ]
-    assert len(displayed) == 2, "Tables I and II pivots"
+    assert len(displayed) >= 3, "Tables I and II pivots and the best designs"
     assert "24 designs from" in text and "grid_small" in text
+    assert "identical to tables.parquet: True" in text  # delens.explore in memory, the same rows
+    assert "the optimum lies on the grid's edge" in text or "lies inside the grid" in text
+    streams = "\n".join(
+        output.get("text", "")
+        for cell in notebook.cells
+        if cell.cell_type == "code"
+        for output in cell.get("outputs", [])
+        if output.get("output_type") == "stream"
+    )
+    assert "IProgress" not in streams and "TqdmWarning" not in streams
+    assert "15/15" in streams, "the plain progress bar of delens.explore (no ipywidgets here)"
     images = [
         o
         for cell in notebook.cells
@@ -75,3 +86,23 @@ def test_analysis_notebook_executes(tmp_path, monkeypatch):
         if "image/png" in o.get("data", {})
     ]
     assert len(images) == 1
+
+
+def test_progress_bar_is_plain_without_ipywidgets_in_a_notebook(monkeypatch):
+    import sys
+    import types
+
+    from tqdm.std import tqdm as plain
+
+    from delens.progress import progress_class
+
+    assert progress_class() is plain  # not in a notebook
+    kernel = types.SimpleNamespace(config={"IPKernelApp": {}})
+    monkeypatch.setitem(sys.modules, "IPython", types.SimpleNamespace(get_ipython=lambda: kernel))
+    monkeypatch.setitem(sys.modules, "ipywidgets", None)  # import fails
+    assert progress_class() is plain
+    pytest.importorskip("tqdm.notebook")
+    monkeypatch.setitem(sys.modules, "ipywidgets", types.ModuleType("ipywidgets"))
+    from tqdm.notebook import tqdm as widget
+
+    assert progress_class() is widget
