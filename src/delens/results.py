@@ -35,6 +35,9 @@ STATUS_MESSAGES = {
     "bad_input": "not solved: the design is outside the model's valid range (jlim not above the prestretch's Gent invariant)",
     "no_failure_found": "no failure found: neither loss of tension nor breakdown was met along the voltage ramp",
     "non_finite": "not solved: the integration produced a non-finite value",
+    "work_limit": (
+        "not solved: the kernel used up its work budget (continuation steps or Newton iterations) before reaching the state"
+    ),
     "not_started": "not started",
 }
 
