@@ -3,7 +3,7 @@
 Format (every section but ``[scene]`` and ``[grid]`` is optional)::
 
     [scene]
-    name = "fig6a"                 # required: letters, digits, _ . -; output results/<name>.parquet
+    name = "fig6a"                 # required: letters, digits, _ . -; output delens-results/<name>.parquet
     description = "..."            # optional free text
     [grid]                         # the designs: the Cartesian product of the axes
     prestretch = [2, 3, 4, 5, 6]   # b/B, each in (1, inf)             (required)
@@ -313,22 +313,32 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
 def load_scene(path) -> Scene:
     """Read and validate a scene file (``ValueError`` on a bad scene, ``FileNotFoundError`` if absent)."""
     path = Path(path)
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(
+            f"scene file {path}: not a text file (byte {error.start} is not UTF-8): a scene is a TOML text file"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"scene file {path}: not valid TOML: {error}") from None
-    return parse_scene(data, text=text, path=path)
+    try:
+        return parse_scene(data, text=text, path=path)
+    except ValueError as error:  # name the file: "scene file PATH: [grid] prestretch: ..."
+        message = str(error).removeprefix("scene ").removeprefix("file: ")
+        raise ValueError(f"scene file {path}: {message}") from None
 
 
 def as_scene(scene) -> Scene:
-    """A :class:`Scene` from a Scene, a scene dict or a path to a scene file."""
+    """A :class:`Scene` from a Scene, a scene dict, a path to a scene file or the name of a
+    shipped scene (``"grid"``, ``"tables"``: :mod:`delens.scenes`)."""
     if isinstance(scene, Scene):
         return scene
     if isinstance(scene, dict):
         return parse_scene(scene)
     if isinstance(scene, (str, Path)):
-        return load_scene(scene)
+        return load_scene(find_scene(scene))
     raise ValueError(f"scene must be a path, a dict or a Scene, got {type(scene).__name__}")
 
 
