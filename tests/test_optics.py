@@ -178,3 +178,13 @@ def test_refractive_index_is_required():
 def test_kernel_layout_matches_the_result():
     assert kernel.OPTICS_FIELDS == kernel.O_RAYS + 1
     assert set(delens.optics.STATUS_NAMES) == set(range(9))
+
+
+def test_fast_lens_where_rays_miss_some_reference_spheres_still_finds_its_best_focus():
+    """Regression: this grid design's lens (144.6 D at failure) has foci in the search bracket
+    where a marginal ray misses the reference sphere; that once raised ZeroDivisionError inside
+    a sweep. Now the bracket scan skips them."""
+    design = delens.Design(1.5, 0.35941115, 4.5)
+    for state in (delens.rest_state(design), delens.failure_limit(design)):
+        o = delens.optical_performance(state, lens_radius_mm=3.8, refractive_index=1.4)
+        assert o.status == "converged" and math.isfinite(o.rms_wavefront_waves) and o.rms_wavefront_waves > 1.0
