@@ -11,17 +11,18 @@ import pytest
 
 def kill_after_chunks(command, chunks_dir: Path, chunks: int) -> int:
     """Run ``command`` in its own session, SIGKILL its whole process group once ``chunks``
-    chunk files are on disk; return how many there are after the kill."""
+    chunks are committed (their manifest records ``_manifest/chunk-*.json`` are on disk);
+    return how many are committed after the kill."""
     process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        while len(list(chunks_dir.glob("chunk-*.parquet"))) < chunks:
+        while len(list(chunks_dir.glob("_manifest/chunk-*.json"))) < chunks:
             assert process.poll() is None, process.stderr.read().decode()
             time.sleep(0.001)
         os.killpg(process.pid, signal.SIGKILL)
     finally:
         process.wait()
     assert process.returncode == -signal.SIGKILL
-    return len(list(chunks_dir.glob("chunk-*.parquet")))
+    return len(list(chunks_dir.glob("_manifest/chunk-*.json")))
 
 
 @pytest.fixture

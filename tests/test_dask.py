@@ -109,7 +109,7 @@ def test_tables_scene_on_local_2_equals_the_local_driver(tmp_path, capsys):
     out = tmp_path / "dask.parquet"
     assert cli.main(["sweep", str(SWEEPS / "tables.toml"), "--out", str(out), "--scheduler", "local:2", "--no-progress"]) == 0
     summary = capsys.readouterr().out
-    assert "tables: 15 points (15 computed)" in summary and "dask" in summary
+    assert "tables: 15 designs (15 computed)" in summary and "2 worker(s), dask" in summary
     pd.testing.assert_frame_equal(sorted_rows(out), local, check_exact=True)
 
 

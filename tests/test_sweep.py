@@ -20,7 +20,7 @@ from delens.scenes import scene_path
 from delens.sweep import chunk as sweep_chunk
 from delens.sweep import driver as sweep_driver
 from delens.sweep import execute_scene, read_metadata, read_output, run_scene
-from delens.sweep.scene import to_toml
+from delens.sweep.scene import parse_scene, to_toml
 
 SWEEPS = Path(scene_path("tables")).parent
 TABLE_FIELDS = [
@@ -94,7 +94,7 @@ def test_tables_scene_cli_equals_failure_limit(tmp_path, capsys):
     out = tmp_path / "X.parquet"
     assert cli.main(["sweep", str(SWEEPS / "tables.toml"), "--out", str(out), "--no-progress"]) == 0
     summary = capsys.readouterr().out
-    assert "tables: 15 points" in summary and "wall time" in summary
+    assert "tables: 15 designs (15 computed)" in summary and "wall time" in summary
     frame = pd.read_parquet(out)
     assert len(frame) == 15 and frame.design_id.tolist() == list(range(15))
     assert frame.design_id.dtype == np.int64
@@ -262,16 +262,23 @@ def test_resume_refuses_a_different_scene_or_code(tmp_path, monkeypatch):
     out = tmp_path / "r.parquet"
     run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6)
     other = dict(MIXED, solver={"steps": 16})
-    with pytest.raises(ValueError, match="different sweep"):
-        run_scene(other, out, progress=False, layout="dataset", chunk_size=6, resume=True)
-    with pytest.raises(ValueError, match="different sweep"):
-        run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=4, resume=True)
+    for resume in (True, False):  # a finished output of another scene is never replaced without overwrite
+        with pytest.raises(ValueError, match="finished sweep of another scene"):
+            run_scene(other, out, progress=False, layout="dataset", chunk_size=6, resume=resume)
     monkeypatch.setattr(sweep_driver, "code_fingerprint", lambda: "edited solver")
-    with pytest.raises(ValueError, match="solver code differs"):
+    with pytest.raises(ValueError, match="finished sweep of other solver code"):
         run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6, resume=True)
     monkeypatch.undo()
     report = execute_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6, resume=True)
-    assert report.computed == 0 and report.resumed == 24
+    assert report.computed == 0 and report.resumed == 24 and report.notes == ["already complete"]
+    # an unfinished dataset of another chunking or scene: resume refuses, naming what differs
+    (out / "_sweep.json").write_text((out / "_sweep.json").read_text().replace('"complete": true', '"complete": false'))
+    with pytest.raises(ValueError, match="different sweep .its chunk size differs"):
+        run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=4, resume=True)
+    with pytest.raises(ValueError, match="different sweep .its scene differs"):
+        run_scene(other, out, progress=False, layout="dataset", chunk_size=6, resume=True)
+    report = execute_scene(other, out, progress=False, layout="dataset", chunk_size=6, overwrite=True)
+    assert report.computed == 24 and read_metadata(out)["scene_fingerprint"] == parse_scene(other).fingerprint()
 
 
 KILL_SCENE = {

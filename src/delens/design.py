@@ -1,12 +1,13 @@
 """The design parameters of a dielectric-elastomer lens and their validation.
 
-Dimensionless form (see ``shared/MODEL.md``): lengths over the reference lens radius ``A``,
+Dimensionless form (docs/model.md): lengths over the reference lens radius ``A``,
 stresses over the shear modulus ``mu``, voltage ``phi = Phi / (H sqrt(mu/eps))``.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 #: Breakdown strength of the paper, 200 MV/m, over its fitted sqrt(mu/eps) = 2.84e7 V/m.
@@ -20,11 +21,19 @@ def prestretch_invariant(prestretch: float) -> float:
     return 2.0 * prestretch**2 + prestretch**-4 - 3.0
 
 
+#: Largest magnitude of a length ratio (prestretch, size, and the cap's length scale
+#: ``(v/a^3)^(1/3) b/B``) and of the breakdown field: the model forms their fourth powers
+#: (e.g. the Gent invariant's ``l^-4`` of the stretches, the Maxwell stress), which overflow
+#: a float beyond ``2**256 = 1.16e77``.
+MAX_RATIO = 2.0**256
+
+
 def _require_finite(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    """A real scalar (int or float, numpy's too) as a float; strings, bools, arrays and NaN
+    are a ValueError naming the parameter."""
+    if isinstance(value, (bool, str, bytes)) or not isinstance(value, numbers.Real) or (hasattr(value, "ndim") and value.ndim):
+        raise ValueError(f"{name} must be a real number (int or float), got {type(value).__name__} {value!r}")
+    value = float(value)
     if math.isnan(value):
         raise ValueError(f"{name} must be a finite number, got nan")
     return value
@@ -37,17 +46,18 @@ class Design:
     Parameters
     ----------
     prestretch:
-        ``b/B``, the equibiaxial prestretch of the membrane; valid range ``(1, inf)``.
+        ``b/B``, the equibiaxial prestretch of the membrane; valid range ``(1, 2**256)``
+        (:data:`MAX_RATIO`: beyond it the model's fourth powers overflow).
     volume:
         ``v/a^3``, the liquid volume of ONE cap over the cube of the prestretched lens radius
-        ``a = (b/B) A``; valid range ``(0, inf)``.
+        ``a = (b/B) A``; valid range ``(0, (2**256 / (b/B))^3)``.
     size:
-        ``B/A``, outer radius of the actuator over the lens radius; valid range ``(1, inf)``.
+        ``B/A``, outer radius of the actuator over the lens radius; valid range ``(1, 2**256)``.
     jlim:
         Gent limit ``J_lim`` (eq 16); ``inf`` gives the neo-Hookean model. Must exceed the
         invariant of the prestretch, ``2 (b/B)^2 + (b/B)^-4 - 3``.
     breakdown_field:
-        Electrical breakdown strength over ``sqrt(mu/eps)``; valid range ``(0, inf)``.
+        Electrical breakdown strength over ``sqrt(mu/eps)``; valid range ``(0, 2**256)``.
         Default: 200 MV/m / 2.84e7 V/m = 7.042 (paper, Sec. V).
     """
 
@@ -63,20 +73,24 @@ class Design:
         size = _require_finite("size", self.size)
         jlim = _require_finite("jlim", self.jlim)
         breakdown = _require_finite("breakdown_field", self.breakdown_field)
-        if not (1.0 < prestretch < math.inf):
-            raise ValueError(f"prestretch (b/B) must be in (1, inf), got {prestretch}")
-        if not (0.0 < volume < math.inf):
-            raise ValueError(f"volume (v/a^3) must be in (0, inf), got {volume}")
-        if not (1.0 < size < math.inf):
-            raise ValueError(f"size (B/A) must be in (1, inf), got {size}")
+        if not (1.0 < prestretch < MAX_RATIO):
+            raise ValueError(f"prestretch (b/B) must be in (1, {MAX_RATIO:.3g}), got {prestretch}")
+        cap_limit = (MAX_RATIO / prestretch) ** 3
+        if not (0.0 < volume < cap_limit):
+            raise ValueError(
+                f"volume (v/a^3) must be in (0, {cap_limit:.3g}) for prestretch {prestretch} "
+                f"(the cap's length scale (v/a^3)^(1/3) b/B must stay below {MAX_RATIO:.3g}), got {volume}"
+            )
+        if not (1.0 < size < MAX_RATIO):
+            raise ValueError(f"size (B/A) must be in (1, {MAX_RATIO:.3g}), got {size}")
         invariant = prestretch_invariant(prestretch)
         if not (jlim > invariant):
             raise ValueError(
                 f"jlim must be in ({invariant:.6g}, inf] for prestretch {prestretch} "
                 f"(the prestretched state has Gent invariant I = {invariant:.6g}), got {jlim}"
             )
-        if not (0.0 < breakdown < math.inf):
-            raise ValueError(f"breakdown_field must be in (0, inf), got {breakdown}")
+        if not (0.0 < breakdown < MAX_RATIO):
+            raise ValueError(f"breakdown_field must be in (0, {MAX_RATIO:.3g}), got {breakdown}")
         for name, value in (
             ("prestretch", prestretch),
             ("volume", volume),
@@ -100,6 +114,6 @@ class Design:
 def check_voltage(phi: float) -> float:
     """Validate a dimensionless voltage ``phi = Phi/(H sqrt(mu/eps))``; valid range ``[0, inf)``."""
     phi = _require_finite("voltage", phi)
-    if not (0.0 <= phi < math.inf):
-        raise ValueError(f"voltage (phi) must be in [0, inf), got {phi}")
+    if not (0.0 <= phi < MAX_RATIO):
+        raise ValueError(f"voltage (phi) must be in [0, {MAX_RATIO:.3g}), got {phi}")
     return phi

@@ -11,6 +11,8 @@ BAD_INPUT = 5
 NO_FAILURE = 6
 ELECTRICAL_BREAKDOWN = 7
 NON_FINITE = 8
+#: Not a kernel code: the sweep's name for a design whose solve raised (delens.sweep.isolate).
+ERROR = 9
 
 NAMES = {
     CONVERGED: "converged",
@@ -22,6 +24,7 @@ NAMES = {
     NO_FAILURE: "no_failure_found",
     ELECTRICAL_BREAKDOWN: "electrical_breakdown",
     NON_FINITE: "non_finite",
+    ERROR: "error",
 }
 
 #: Every status name a result or a table row can carry.

@@ -1,20 +1,46 @@
-"""``delens sweep SCENE.toml [--out PATH] [--workers N] [--resume] [--scheduler ADDRESS]``: run a scene into Parquet.
+"""``delens sweep SCENE [--out PATH] [--workers auto|N] [--resume | --overwrite] [--yes] [--scheduler ADDRESS]``.
 
-A progress bar (points done, rate, ETA) on stderr while it runs; one summary line at the end
-(points, failures by status, wall time). Exit status 0 when the sweep completed (designs that
-failed are rows with their status, not an error of the run), 2 on bad input.
+Runs a scene into Parquet. A progress bar (designs done; rate and ETA from the end of the first
+chunk) on stderr while it runs; one summary line at the end (designs by first-failure mode and
+by non-converged status, wall time). A one-line notice when numba compiles the kernels (cold
+cache, first run only).
+
+Exit status: 0 when the sweep completed (designs that failed are rows with their status, not an
+error of the run); 1 when it completed but no design could be computed (every row bad_input,
+error, non_finite or no_convergence); 2 on bad input and on every file, path, permission or
+disk error (one line, no traceback); 130 on Ctrl-C (the finished chunks are kept: rerun with
+``--resume``).
 """
 
 from __future__ import annotations
 
-from delens.sweep import MECHANISMS, execute_scene
+import errno
+import os
+import sys
+import warnings
+
+from delens.sweep import MECHANISMS, SweepInterrupted, execute_scene
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scene", help="scene file (sweeps/*.toml)")
+    parser.add_argument("scene", help="scene file (TOML), or the name of a shipped scene")
     parser.add_argument("--out", help="table path (default results/<name>.parquet); other outputs go beside it")
-    parser.add_argument("--workers", type=int, default=1, help="parallel workers (default 1); this machine: use 2")
-    parser.add_argument("--resume", action="store_true", help="keep the finished chunks of a killed run of the same scene")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    parser.add_argument(
+        "--workers",
+        default="auto",
+        help=f"parallel workers: a number, or auto / -1 for every core (default: auto, here {cores})",
+    )
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the finished (verified) chunks of a killed or interrupted run of the same scene",
+    )
+    group.add_argument("--overwrite", action="store_true", help="delete an existing output of this --out and start again")
+    parser.add_argument(
+        "--yes", action="store_true", help="run a grid of more than 1e7 designs (without it: an estimate, and exit 2)"
+    )
     parser.add_argument(
         "--mechanism",
         choices=MECHANISMS,
@@ -38,19 +64,72 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _say(text: str) -> None:
+    print(f"delens sweep: {text}", file=sys.stderr, flush=True)
+
+
+def _os_error(error: OSError, args) -> str:
+    text = str(error)
+    code = error.errno
+    if code is None and "errno 28" in text.lower():
+        code = errno.ENOSPC
+    if code in (errno.ENOSPC, errno.EDQUOT):
+        return f"disk full ({os.strerror(code)}) writing {error.filename or args.out or 'the output'}; the finished chunks are kept: free space and rerun with --resume"
+    what = error.strerror or text
+    return f"{what}: {error.filename}" if error.filename else what
+
+
+def _warning(message, category, filename, lineno, file=None, line=None) -> None:
+    _say(f"warning: {message}")
+
+
 def run(args) -> int:
-    report = execute_scene(
-        args.scene,
-        out=args.out,
-        workers=args.workers,
-        resume=args.resume,
-        progress=not args.no_progress,
-        mechanism=args.mechanism,
-        chunk_size=args.chunk_size,
-        layout=args.layout,
-        scheduler=args.scheduler,
-    )
+    from delens.sweep.driver import kernels_cached
+    from delens.sweep.scene import find_scene
+
+    previous_show = warnings.showwarning
+    warnings.showwarning = _warning
+    try:
+        scene = find_scene(args.scene)
+        if not kernels_cached():
+            _say("compiling numba kernels (first run only, ~20 s)")
+        report = execute_scene(
+            scene,
+            out=args.out,
+            workers=args.workers,
+            resume=args.resume,
+            progress=not args.no_progress,
+            mechanism=args.mechanism,
+            chunk_size=args.chunk_size,
+            layout=args.layout,
+            scheduler=args.scheduler,
+            overwrite=args.overwrite,
+            yes=args.yes,
+        )
+    except SweepInterrupted as interrupted:
+        _say(str(interrupted))
+        if interrupted.abandoned and args.mechanism == "thread":
+            # Threads still finishing abandoned chunks (their results are dropped): do not wait for them.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
+        return 130
+    except KeyboardInterrupt:
+        _say("interrupted before any chunk was computed")
+        return 130
+    except OSError as error:
+        _say(f"error: {_os_error(error, args)}")
+        return 2
+    finally:
+        warnings.showwarning = previous_show
     print(report.summary())
+    for note in report.notes:
+        print(f"  note: {note}")
     for key, path in report.paths.items():
         print(f"  {key}: {path}")
+    if report.designs and report.uncomputed == sum(report.status_counts.values()):
+        _say(
+            f"error: no design of the grid could be computed ({', '.join(f'{k} {v}' for k, v in report.status_counts.items())}); see the reason column"
+        )
+        return 1
     return 0

@@ -185,7 +185,7 @@ def compute_task(job: dict, chunk: int, start: int, stop: int):
 
     Returns ``(chunk, (tables, status counts, seconds), worker address)``.
     """
-    from delens.sweep.chunk import compute_chunk
+    from delens.sweep.isolate import compute_isolated as compute_chunk
 
     scene = worker_scene(job)
     try:
@@ -205,7 +205,7 @@ class WarmUp(_WorkerPlugin):
         self.job = job
 
     def _warm(self) -> None:
-        from delens.sweep.chunk import compute_chunk
+        from delens.sweep.isolate import compute_isolated as compute_chunk
 
         compute_chunk(worker_scene(self.job), -1, 0, 1)
 

@@ -40,7 +40,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
+import signal
+import sys
+import threading
 import time
 from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
@@ -50,10 +54,14 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 import delens
-from delens.sweep.chunk import compute_chunk, default_chunk_size
+from delens.sweep import manifest as chunk_manifest
+from delens.sweep.chunk import default_chunk_size
+from delens.sweep.isolate import compute_isolated
+from delens.sweep.lock import OutputLock
 from delens.sweep.provenance import code_fingerprint
 from delens.sweep.scene import Scene, as_scene
 from delens.sweep.schema import schema
@@ -62,22 +70,43 @@ from delens.sweep.store import (
     _atomic_text,
     _atomic_write,
     _chunk_name,
-    _merge,
+    _merge_all,
     _metadata,
     _prepare,
+    _remove_temporaries,
     _resumed_chunk_size,
-    _stem,
-    _table_path,
+    lock_path,
     output_paths,
+    partial_path,
     read_metadata,
 )
 
 #: Scenes with at least this many designs write partitioned dataset directories by default.
 DATASET_MIN_DESIGNS = 4096
+#: Grids above this many designs run only when confirmed (``yes=True``, ``--yes``).
+MAX_DESIGNS = 10_000_000
 MECHANISMS = ("thread", "process", "prange")
+#: Seconds an interrupted run waits for its running chunks (to keep them) before abandoning them.
+INTERRUPT_GRACE = 1.0
+#: Chunks queued per worker (lazy submission: memory stays bounded whatever the grid size).
+QUEUE_PER_WORKER = 2
+#: Statuses of designs that were not computed (the sweep ran, but these rows hold no result).
+UNCOMPUTED = ("bad_input", "error", "non_finite", "no_convergence")
 
 # ---------------------------------------------------------------------------------------------
 # The run.
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C (SIGINT): the finished chunks are on disk, resumable."""
+
+    def __init__(self, kept: int, chunks: int, out: Path, abandoned: int = 0):
+        self.kept, self.chunks, self.out, self.abandoned = kept, chunks, out, abandoned
+        super().__init__(f"interrupted: {kept} chunks kept ({kept} of {chunks}, in {out}); rerun with --resume")
+
+
+class GridTooLarge(ValueError):
+    """A grid above :data:`MAX_DESIGNS` designs that was not confirmed."""
 
 
 @dataclass
@@ -96,37 +125,135 @@ class SweepReport:
     chunk_size: int
     compute_seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
+    mode_counts: dict[str, int] = field(default_factory=dict)
+    counted: str = "designs"
+
+    @property
+    def uncomputed(self) -> int:
+        """Designs (or points) with a status of :data:`UNCOMPUTED`."""
+        return sum(self.status_counts.get(k, 0) for k in UNCOMPUTED)
 
     def summary(self) -> str:
-        failures = {k: v for k, v in sorted(self.status_counts.items()) if k != "converged"}
-        failed = ", ".join(f"{k} {v}" for k, v in failures.items()) or "none"
+        converged = self.status_counts.get("converged", 0)
+        others = {k: v for k, v in sorted(self.status_counts.items()) if k != "converged" and v}
+        not_converged = ", ".join(f"{k} {v}" for k, v in others.items()) or "none"
+        modes = ", ".join(f"{k} {v}" for k, v in self.mode_counts.items() if v and k != "none")
         rate = self.computed / self.wall_time if self.wall_time > 0 else math.nan
         resumed = f", {self.resumed} resumed" if self.resumed else ""
+        first = f"; first failure by mode: {modes}" if modes else ""
+        unit = "" if self.counted == "designs" else f" (counted by {self.counted})"
         return (
-            f"{self.scene}: {self.designs} points ({self.computed} computed{resumed}), "
-            f"converged {self.status_counts.get('converged', 0)}, failures: {failed}; "
-            f"wall time {self.wall_time:.2f} s ({rate:.1f} points/s, {self.workers} worker(s), {self.mechanism})"
+            f"{self.scene}: {self.designs} designs ({self.computed} computed{resumed}); "
+            f"converged {converged}{unit}{first}; not converged: {not_converged}; "
+            f"wall time {self.wall_time:.2f} s ({rate:.1f} designs/s, {self.workers} worker(s), {self.mechanism})"
         )
+
+
+def resolve_workers(workers) -> int:
+    """``"auto"`` or ``-1``: every core this process may use; else an integer in [1, 256]."""
+    if workers == "auto" or (isinstance(workers, (int, np.integer)) and not isinstance(workers, bool) and workers == -1):
+        try:
+            return max(1, min(256, len(os.sched_getaffinity(0))))
+        except AttributeError:  # pragma: no cover - not Linux
+            return max(1, min(256, os.cpu_count() or 1))
+    if isinstance(workers, str) and workers.lstrip("-").isdigit():
+        return resolve_workers(int(workers))
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not (1 <= workers <= 256):
+        raise ValueError(f"workers must be 'auto', -1 (all cores) or an integer in [1, 256], got {workers!r}")
+    return int(workers)
+
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache of the core kernels exists (else the first run compiles, ~20 s)."""
+    from delens._core import cache_directory
+
+    directory = cache_directory()
+    return directory.is_dir() and any(directory.glob("*.nbi"))
 
 
 _WORKER_SCENE: Scene | None = None
 
 
-def _init_worker(scene: Scene) -> None:
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != parent:  # the driver died (kill -9): do not linger
+            os._exit(1)
+
+
+def _init_worker(scene: Scene, parent: int) -> None:
     global _WORKER_SCENE
     _WORKER_SCENE = scene
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     # Load the cached kernels now (from numba's on-disk cache), not inside the first task.
-    compute_chunk(scene, -1, 0, 1)
+    compute_isolated(scene, -1, 0, 1)
 
 
 def _worker_chunk(chunk: int, start: int, stop: int):
-    return chunk, compute_chunk(_WORKER_SCENE, chunk, start, stop)
+    return chunk, compute_isolated(_WORKER_SCENE, chunk, start, stop)
+
+
+def estimate_seconds(scene: Scene, workers: int, budget: float = 1.0, samples: int = 64) -> tuple[float, int]:
+    """``(estimated run time in s, designs timed)`` from a short timed sample of designs spread
+    over the grid (the first one is not timed: it loads the kernels)."""
+    ids = np.unique(np.linspace(0, scene.size - 1, samples).astype(np.int64))
+    compute_isolated(scene, -1, int(ids[0]), int(ids[0]) + 1)
+    began = time.perf_counter()
+    timed = 0
+    for design_id in ids[1:] if len(ids) > 1 else ids:
+        compute_isolated(scene, -1, int(design_id), int(design_id) + 1)
+        timed += 1
+        if time.perf_counter() - began > budget:
+            break
+    per_design = (time.perf_counter() - began) / timed
+    return per_design * scene.size / workers, timed
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 3 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
+
+
+def _mode_counts(tables: dict) -> dict[str, int]:
+    """First-failure modes of the designs of a chunk (from the table, else the curves)."""
+    if "table" in tables:
+        column = tables["table"].column("mode")
+    elif "curves" in tables:
+        curves = tables["curves"]
+        column = curves.filter(pc.equal(curves.column("point"), 0)).column("failure_mode")
+    else:
+        return {}
+    counts = pc.value_counts(pc.cast(column, pa.string()))
+    return {item["values"].as_py(): item["counts"].as_py() for item in counts}
+
+
+def _is_delens_file(path: Path) -> dict | None:
+    try:
+        return read_metadata(path)
+    except Exception:  # noqa: BLE001 - unreadable or not ours
+        return None
+
+
+def _existing_layout(paths: dict[str, Path], work: Path) -> str | None:
+    if work.is_dir():
+        return "file"
+    if all((p / _MANIFEST).is_file() for p in paths.values()):
+        return "dataset"
+    if all(p.is_file() for p in paths.values()):
+        return "file"
+    return None
 
 
 def execute_scene(
     scene,
     out=None,
-    workers: int = 1,
+    workers=1,
     resume: bool = False,
     progress: bool = True,
     *,
@@ -134,13 +261,15 @@ def execute_scene(
     chunk_size: int | None = None,
     layout: str = "auto",
     scheduler: str | None = None,
+    overwrite: bool = False,
+    yes: bool = False,
 ) -> SweepReport:
     """Run a scene (see :func:`run_scene`) and report what was done."""
     began = time.perf_counter()
     scene = as_scene(scene)
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not (1 <= workers <= 256):
-        raise ValueError(f"workers must be an integer in [1, 256], got {workers!r}")
-    workers = int(workers)
+    workers = resolve_workers(workers)
+    if resume and overwrite:
+        raise ValueError("resume and overwrite exclude each other: keep the finished chunks, or delete them")
     if scheduler is not None:  # the Dask backend (delens.sweep.dask); fails here if dask is missing
         from delens.sweep import dask as dask_backend
 
@@ -154,167 +283,331 @@ def execute_scene(
     chosen_chunk_size = chunk_size is not None
     if not chosen_chunk_size:
         chunk_size = dask_backend.chunk_size(designs) if mechanism == "dask" else default_chunk_size(designs)
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or not (1 <= chunk_size <= 1_000_000):
+        raise ValueError(f"chunk_size must be an integer in [1, 1000000], got {chunk_size!r}")
     chunk_size = int(chunk_size)
-    if not (1 <= chunk_size <= 1_000_000):
-        raise ValueError(f"chunk_size must be in [1, 1000000], got {chunk_size}")
-    if layout == "auto":
-        layout = "dataset" if designs >= DATASET_MIN_DESIGNS else "file"
-    paths = output_paths(scene, out)
-    if layout == "file":
-        stem = _stem(_table_path(scene, out))
-        work = stem.with_name(stem.name + ".partial")
-        directories = {k: work / k for k in paths}
-    else:
-        work = None
-        directories = dict(paths)
-    if resume and not chosen_chunk_size:  # a resume keeps the chunks of the run it resumes (any backend)
-        chunk_size = _resumed_chunk_size(directories, scene, designs) or chunk_size
-    chunks = [(c, s, min(s + chunk_size, designs)) for c, s in enumerate(range(0, designs, chunk_size))]
-    manifest = {
-        "fingerprint": scene.fingerprint(),
-        "code": code_fingerprint(),
-        "chunk_size": chunk_size,
-        "designs": designs,
-        "chunks": len(chunks),
-        "outputs": list(paths),
-        "layout": layout,
-        "delens_version": delens.__version__,
-        "scene_name": scene.name,
-    }
-    report = SweepReport(
-        scene.name,
-        paths,
-        designs,
-        0,
-        0,
-        {},
-        0.0,
-        workers,
-        mechanism if workers > 1 or mechanism == "dask" else "serial",
-        chunk_size,
-    )
+    say = (lambda text: print(f"delens sweep: {text}", file=sys.stderr, flush=True)) if progress else (lambda text: None)
 
-    if resume and layout == "file" and not work.exists() and all(p.is_file() for p in paths.values()):
-        try:
-            previous = read_metadata(next(iter(paths.values())))
-        except (OSError, KeyError, ValueError, pa.ArrowInvalid):
-            previous = {}
-        if previous.get("scene_fingerprint") == manifest["fingerprint"] and previous.get("code_fingerprint") == manifest["code"]:
+    notes: list[str] = []
+    if designs > MAX_DESIGNS:
+        estimate, timed = estimate_seconds(scene, workers if mechanism != "dask" else 1)
+        text = (
+            f"the grid has {designs:.3g} designs (more than {MAX_DESIGNS:.0e}); estimated time "
+            f"{_duration(estimate)} on {workers} worker(s) (from a timed sample of {timed} designs)"
+        )
+        if not yes:
+            raise GridTooLarge(f"{text}; pass --yes (yes=True) to run it")
+        say(text)
+        notes.append(text)
+
+    paths = output_paths(scene, out)
+    work = partial_path(scene, out)
+    lock = OutputLock(lock_path(scene, out), scene.name)
+    with lock:
+        for path in paths.values():
+            _remove_temporaries(path.parent, tuple(p.name for p in paths.values()))
+        existing = _existing_layout(paths, work)
+        if resume and existing is not None and existing != layout:
+            if layout != "auto":
+                notes.append(f"layout {existing}: the layout of the run it resumes (not {layout})")
+            layout = existing
+        if layout == "auto":
+            layout = "dataset" if designs >= DATASET_MIN_DESIGNS else "file"
+        directories = {k: work / k for k in paths} if layout == "file" else dict(paths)
+        if resume and not chosen_chunk_size:  # a resume keeps the chunks of the run it resumes (any backend)
+            chunk_size = _resumed_chunk_size(directories, scene, designs) or chunk_size
+        chunks = -(-designs // chunk_size)
+        manifest = {
+            "fingerprint": scene.fingerprint(),
+            "code": code_fingerprint(),
+            "chunk_size": chunk_size,
+            "designs": designs,
+            "chunks": chunks,
+            "outputs": list(paths),
+            "layout": layout,
+            "delens_version": delens.__version__,
+            "scene_name": scene.name,
+        }
+        report = SweepReport(
+            scene.name,
+            paths,
+            designs,
+            0,
+            0,
+            {},
+            0.0,
+            workers,
+            mechanism if workers > 1 or mechanism == "dask" else "serial",
+            chunk_size,
+            notes=notes,
+            counted="designs" if scene.needs_failure else "profile points",
+        )
+        done = _complete_output(scene, paths, work, layout, manifest, overwrite)
+        if done is not None:
             report.resumed = designs
-            report.status_counts = previous.get("status_counts", {})
+            report.status_counts = done.get("status_counts", {})
+            report.mode_counts = done.get("mode_counts", {})
             report.notes.append("already complete")
             report.wall_time = time.perf_counter() - began
             return report
+        _run(scene, report, paths, work, directories, manifest, layout, resume, overwrite, scheduler, progress, began)
+    report.wall_time = time.perf_counter() - began
+    return report
 
-    finished = _prepare(directories, manifest, resume)
+
+def _complete_output(scene: Scene, paths, work: Path, layout: str, manifest: dict, overwrite: bool) -> dict | None:
+    """The metadata of a complete output of the same scene and code (nothing to do), None if
+    there is none; refuses to replace another complete sweep without ``overwrite``, and never
+    replaces what is not a delens output."""
+    found = []
+    for path in paths.values():
+        if not path.exists():
+            continue
+        if path.is_dir():
+            try:
+                state = json.loads((path / _MANIFEST).read_text())
+            except (OSError, ValueError):
+                state = None
+            if state is None and any(path.iterdir()):
+                raise ValueError(f"out: refusing to overwrite {path}: not a delens sweep output")
+            if state is not None and state.get("complete"):
+                found.append((path, state.get("fingerprint"), state.get("code"), state))
+        else:
+            meta = _is_delens_file(path)
+            if meta is None:
+                raise ValueError(f"out: refusing to overwrite {path}: not a delens sweep output")
+            found.append((path, meta.get("scene_fingerprint"), meta.get("code_fingerprint"), meta))
+    if not found:
+        return None
+    same = all(f == manifest["fingerprint"] and c == manifest["code"] for _p, f, c, _m in found)
+    right_layout = all(p.is_dir() == (layout == "dataset") for p, *_ in found)
+    if same and len(found) == len(paths) and right_layout and not work.exists() and not overwrite:
+        return found[0][3]
+    if overwrite:
+        for path, *_ in found:
+            if path.is_dir() and layout == "file":
+                shutil.rmtree(path)
+            elif path.is_file() and layout == "dataset":
+                path.unlink()
+        return None
+    path, fingerprint, code, meta = next(
+        (x for x in found if (x[1], x[2]) != (manifest["fingerprint"], manifest["code"])), found[0]
+    )
+    what = (
+        "another scene"
+        if fingerprint != manifest["fingerprint"]
+        else ("other solver code" if code != manifest["code"] else "another layout")
+    )
+    raise ValueError(
+        f"out: {path} holds a finished sweep of {what} (scene {meta.get('scene_name', '?')}); "
+        "pass --overwrite (overwrite=True) to replace it, or choose another --out"
+    )
+
+
+def _run(scene, report, paths, work, directories, manifest, layout, resume, overwrite, scheduler, progress, began) -> None:
+    if overwrite and layout == "file" and work.exists():
+        shutil.rmtree(work)
+    _prepare(directories, manifest, resume, overwrite)
+    designs, chunk_size, chunks = manifest["designs"], manifest["chunk_size"], manifest["chunks"]
+    finished, problems = chunk_manifest.verify(directories, manifest)
+    chunk_manifest.warn_problems(problems)
+    report.notes += [f"{p}; recomputed" for p in problems]
     counts: Counter = Counter()
-    first = next(iter(directories.values()))
-    for chunk in sorted(finished):
-        meta = pq.read_schema(first / _chunk_name(chunk)).metadata or {}
-        counts.update(json.loads(meta.get(b"delens_chunk", b"{}")).get("status_counts", {}))
-    pending = [c for c in chunks if c[0] not in finished]
-    report.resumed = sum(stop - start for c, start, stop in chunks if c in finished)
+    modes: Counter = Counter()
+    for record in finished.values():
+        counts.update(record.get("status_counts", {}))
+        modes.update(record.get("mode_counts", {}))
+    report.resumed = sum(r["stop"] - r["start"] for r in finished.values())
+    committed = set(finished)
+
+    def bounds(chunk: int) -> tuple[int, int, int]:
+        return chunk, chunk * chunk_size, min((chunk + 1) * chunk_size, designs)
+
+    pending = (bounds(c) for c in range(chunks) if c not in finished)
 
     def write(chunk: int, result) -> None:
         tables, chunk_counts, seconds = result
-        counts.update(chunk_counts)
-        report.compute_seconds += seconds
+        _c, start, stop = bounds(chunk)
+        chunk_modes = _mode_counts(tables)
         extra = {b"delens_chunk": json.dumps({"chunk": chunk, "status_counts": chunk_counts, "seconds": seconds}).encode()}
-        # The first output is written last: its file marks the chunk as finished for the counts.
-        for key in reversed(list(directories)):
-            table = tables[key]
+        outputs = {}
+        for directory in directories.values():
+            chunk_manifest.record_path(directory, chunk).unlink(missing_ok=True)
+        for key, directory in directories.items():
             metadata = _metadata(scene, key, {"chunk": chunk, "chunk_seconds": seconds, "chunk_size": chunk_size})
-            _atomic_write(table.replace_schema_metadata({**metadata, **extra}), directories[key] / _chunk_name(chunk))
+            path = directory / _chunk_name(chunk)
+            sha, nbytes = _atomic_write(tables[key].replace_schema_metadata({**metadata, **extra}), path)
+            outputs[key] = {"file": path.name, "rows": tables[key].num_rows, "bytes": nbytes, "sha256": sha}
+        record = chunk_manifest.make_record(
+            manifest, chunk, start, stop, outputs, chunk_counts, {"mode_counts": chunk_modes, "seconds": seconds}
+        )
+        text = json.dumps(record, indent=1)
+        for directory in directories.values():  # the commit: a record in every output directory
+            _atomic_text(text, chunk_manifest.record_path(directory, chunk))
+        counts.update(chunk_counts)
+        modes.update(chunk_modes)
+        report.compute_seconds += seconds
+        report.computed += stop - start
+        committed.add(chunk)
 
-    from tqdm.auto import tqdm
-
-    bar = tqdm(
-        total=designs,
-        initial=report.resumed,
-        unit="design",
-        desc=scene.name,
-        disable=not progress,
-        dynamic_ncols=True,
-        smoothing=0.1,
-    )
+    bar = _Bar(designs, report.resumed, scene.name, progress)
+    where = work if layout == "file" else next(iter(paths.values()))
     try:
-        if mechanism == "dask":
-            report.workers = dask_backend.run_chunks(scene, pending, write, bar.update, scheduler)
-        elif workers == 1 or mechanism == "prange":
-            if mechanism == "prange" and workers > 1:
+        if scheduler is not None:
+            from delens.sweep import dask as dask_backend
+
+            used = dask_backend.run_chunks(scene, list(pending), write, bar.update, scheduler)
+            kind, value = dask_backend.parse_scheduler(scheduler)
+            report.workers = max(used, value) if kind == "local" else used
+        elif report.workers == 1 or report.mechanism == "prange":
+            if report.mechanism == "prange":
                 import numba
 
-                numba.set_num_threads(min(workers, numba.config.NUMBA_NUM_THREADS))
+                numba.set_num_threads(min(report.workers, numba.config.NUMBA_NUM_THREADS))
             for chunk, start, stop in pending:
-                write(chunk, compute_chunk(scene, chunk, start, stop, parallel=mechanism == "prange" and workers > 1))
+                write(chunk, compute_isolated(scene, chunk, start, stop, parallel=report.mechanism == "prange"))
                 bar.update(stop - start)
         else:
-            if mechanism == "process":
-                executor = ProcessPoolExecutor(
-                    workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(scene,)
-                )
-                submit = lambda c, s, e: executor.submit(_worker_chunk, c, s, e)  # noqa: E731
-            else:
-                executor = ThreadPoolExecutor(workers)
-                submit = lambda c, s, e: executor.submit(lambda: (c, compute_chunk(scene, c, s, e)))  # noqa: E731
-            with executor:
-                sizes = {}
-                futures = set()
-                for chunk, start, stop in pending:
-                    future = submit(chunk, start, stop)
-                    sizes[future] = stop - start
-                    futures.add(future)
-                try:
-                    while futures:
-                        done, futures = wait(futures, return_when=FIRST_COMPLETED)
-                        for future in done:
-                            chunk, result = future.result()
-                            write(chunk, result)
-                            bar.update(sizes[future])
-                except BaseException:
-                    for future in futures:
-                        future.cancel()
-                    raise
+            _run_pool(scene, report, pending, write, bar)
+    except KeyboardInterrupt as interrupt:
+        abandoned = getattr(interrupt, "abandoned", 0)
+        raise SweepInterrupted(len(committed), chunks, where, abandoned) from None
     finally:
         bar.close()
-    report.computed = sum(stop - start for _c, start, stop in pending)
     report.status_counts = dict(sorted(counts.items()))
+    report.mode_counts = dict(sorted(modes.items()))
+    _finish(scene, report, paths, work, directories, manifest, layout, began)
+
+
+def _run_pool(scene, report, pending, write, bar) -> None:
+    """Chunks over a thread or process pool, submitted lazily (at most QUEUE_PER_WORKER per
+    worker in flight); on Ctrl-C keep what finishes within INTERRUPT_GRACE s, abandon the rest."""
+    workers = report.workers
+    if report.mechanism == "process":
+        executor = ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(scene, os.getpid())
+        )
+        submit = lambda c, s, e: executor.submit(_worker_chunk, c, s, e)  # noqa: E731
+    else:
+        executor = ThreadPoolExecutor(workers, thread_name_prefix="delens-chunk")
+        submit = lambda c, s, e: executor.submit(lambda: (c, compute_isolated(scene, c, s, e)))  # noqa: E731
+    inflight: dict = {}
+
+    def top_up() -> None:
+        while len(inflight) < QUEUE_PER_WORKER * workers:
+            spec = next(pending, None)
+            if spec is None:
+                return
+            inflight[submit(*spec)] = spec
+
+    def collect(done) -> None:
+        for future in done:
+            chunk, start, stop = inflight.pop(future)
+            _chunk, result = future.result()
+            write(chunk, result)
+            bar.update(stop - start)
+
+    try:
+        top_up()
+        while inflight:
+            done, _ = wait(list(inflight), timeout=0.25, return_when=FIRST_COMPLETED)
+            collect(done)
+            top_up()
+    except KeyboardInterrupt as interrupt:
+        for future in list(inflight):
+            if future.cancel():
+                del inflight[future]
+        try:  # keep the chunks that finish within the grace period (a second Ctrl-C: abandon at once)
+            deadline = time.monotonic() + INTERRUPT_GRACE
+            while inflight and time.monotonic() < deadline:
+                done, _ = wait(list(inflight), timeout=max(0.0, deadline - time.monotonic()), return_when=FIRST_COMPLETED)
+                collect(done)
+        except KeyboardInterrupt:
+            pass
+        interrupt.abandoned = len(inflight)
+        if report.mechanism == "process":
+            for process in list(getattr(executor, "_processes", {}).values()):
+                process.terminate()
+        executor.shutdown(wait=False, cancel_futures=True)
+        raise
+    except BaseException:
+        executor.shutdown(wait=False, cancel_futures=True)
+        raise
+    executor.shutdown(wait=True)
+
+
+class _Bar:
+    """The progress bar (tqdm): designs done; its rate and ETA start after the first chunk (the
+    first one may include loading or compiling the kernels)."""
+
+    def __init__(self, total: int, initial: int, name: str, enabled: bool):
+        from tqdm.auto import tqdm
+
+        self.first = True
+        self.bar = tqdm(
+            total=total,
+            initial=initial,
+            unit="design",
+            desc=name,
+            disable=not enabled,
+            dynamic_ncols=True,
+            smoothing=0.1,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}, first chunk]",
+        )
+
+    def update(self, n: int) -> None:
+        if self.first and not self.bar.disable:
+            self.first = False
+            done = self.bar.n + n
+            self.bar.bar_format = None  # tqdm's default: rate and ETA
+            self.bar.reset(self.bar.total)
+            self.bar.n = self.bar.last_print_n = self.bar.initial = done
+            self.bar.refresh()
+            return
+        self.first = False
+        self.bar.update(n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _finish(scene, report, paths, work, directories, manifest, layout, began) -> None:
     report.wall_time = time.perf_counter() - began
     extra = {
         "wall_time_s": report.wall_time,
         "compute_seconds": report.compute_seconds,
-        "workers": workers,
+        "workers": report.workers,
         "mechanism": report.mechanism,
-        "chunk_size": chunk_size,
-        "chunks": len(chunks),
-        "designs": designs,
+        "chunk_size": manifest["chunk_size"],
+        "chunks": manifest["chunks"],
+        "designs": manifest["designs"],
         "computed_designs": report.computed,
         "resumed_designs": report.resumed,
         "status_counts": report.status_counts,
+        "mode_counts": report.mode_counts,
         "layout": layout,
     }
-    for key, directory in directories.items():
-        metadata = _metadata(scene, key, extra)
-        if layout == "file":
-            _merge(directory, key, paths[key], metadata)
-        else:
-            pq.write_metadata(schema(key, chunk=True).with_metadata(metadata), directory / "_common_metadata")
-            _atomic_text(json.dumps({**manifest, **extra, "complete": True}, indent=1, default=str), directory / _MANIFEST)
-    if work is not None:
+    metadata = {key: _metadata(scene, key, extra) for key in directories}
+    if layout == "file":
+        _merge_all(directories, paths, manifest["chunks"], metadata)
         shutil.rmtree(work)
-    return report
+    else:
+        for key, directory in directories.items():
+            pq.write_metadata(schema(key, chunk=True).with_metadata(metadata[key]), directory / "_common_metadata")
+        for directory in directories.values():
+            _atomic_text(json.dumps({**manifest, **extra, "complete": True}, indent=1, default=str), directory / _MANIFEST)
 
 
-def run_scene(
-    scene_path_or_dict, out=None, workers: int = 1, resume: bool = False, progress: bool = True, **options
-) -> dict[str, Path]:
+def run_scene(scene_path_or_dict, out=None, workers=1, resume: bool = False, progress: bool = True, **options) -> dict[str, Path]:
     """Run a scene and return ``{output: path}`` for the outputs it asks for.
 
     ``scene_path_or_dict``: a scene file, a scene dict (as ``tomllib`` reads one) or a Scene.
     ``out``: the table path (default ``results/<name>.parquet``). ``workers``: threads (or
-    processes, ``mechanism=...``). ``resume``: keep the finished chunks of a killed run.
-    Options: ``mechanism`` ("thread" (default), "process", "prange"), ``chunk_size``, ``layout``
-    ("auto", "file", "dataset"), ``scheduler`` (a Dask scheduler address or "local:N",
-    see :mod:`delens.sweep.dask`).
+    processes, ``mechanism=...``); ``"auto"`` or -1 for every core. ``resume``: keep the finished
+    (and verified) chunks of a killed run. Options: ``mechanism`` ("thread" (default), "process",
+    "prange"), ``chunk_size``, ``layout`` ("auto", "file", "dataset"), ``scheduler`` (a Dask
+    scheduler address or "local:N", see :mod:`delens.sweep.dask`), ``overwrite`` (replace an
+    existing output; without it an existing output is never deleted), ``yes`` (run a grid of
+    more than :data:`MAX_DESIGNS` designs).
     """
     return execute_scene(scene_path_or_dict, out, workers, resume, progress, **options).paths

@@ -30,12 +30,18 @@ _PARAMETERS = [
     ("breakdown_field", pa.float64(), "breakdown strength over sqrt(mu/eps)"),
 ]
 _NOT_CONVERGED = "NaN unless status is converged"
+_REASON = (
+    "reason",
+    pa.string(),
+    "why the design could not be computed, for rows whose status is bad_input (the ValueError of delens.Design) or error (the exception the solver raised); null otherwise",
+)
 _TABLE = [
     (
         "status",
         _DICTIONARY,
-        "converged (failure limit found) or the reason it was not (delens._core.status); bad_input: jlim not above the Gent invariant of the prestretch",
+        "converged (failure limit found) or the reason it was not (delens._core.status); bad_input: a design delens.Design refuses (see reason); error: the solver raised (see reason)",
     ),
+    _REASON,
     (
         "mode",
         _DICTIONARY,
@@ -101,6 +107,7 @@ _CURVES = [
         _DICTIONARY,
         "converged; loss_of_tension / electrical_breakdown: solved but beyond that failure (in the scene's tension_loss reading); else the reason it was not solved, or the design's failure-search status when it has no failure voltage",
     ),
+    _REASON,
     ("failure_mode", _DICTIONARY, "the design's first failure (see the table's mode)"),
     ("failure_voltage", pa.float64(), "the design's phi_fail (see the table's voltage)"),
     ("beyond_failure", pa.bool_(), "voltage > failure_voltage (false when there is none)"),
@@ -110,6 +117,7 @@ _PROFILE_STATUS = (
     _DICTIONARY,
     "status of the state at this voltage (as in the curves); its profile columns are NaN (one row) unless it was solved",
 )
+_PROFILE_FIELDS = [_PROFILE_STATUS, _REASON]
 _LENS = [
     ("point", pa.int32(), "index of the voltage in the scene's profile list"),
     (
@@ -118,7 +126,7 @@ _LENS = [
         "phi of the profile; NaN if given as a fraction of a phi_fail that was not found (status says why)",
     ),
     *[(c, pa.float64(), f"lens profile column {c} (delens._core.profiles.LENS_COLUMNS; z with z(A) = 0)") for c in LENS_COLUMNS],
-    _PROFILE_STATUS,
+    *_PROFILE_FIELDS,
 ]
 _ACTUATOR = [
     ("point", pa.int32(), "index of the voltage in the scene's profile list"),
@@ -127,7 +135,7 @@ _ACTUATOR = [
         (c, pa.float64(), f"actuator profile column {c} (delens._core.profiles.ACTUATOR_COLUMNS; e is the true field)")
         for c in ACTUATOR_COLUMNS
     ],
-    _PROFILE_STATUS,
+    *_PROFILE_FIELDS,
 ]
 _COLUMNS = {"table": _TABLE, "curves": _CURVES, "lens_profiles": _LENS, "actuator_profiles": _ACTUATOR}
 _CHUNK_FIELD = ("chunk", pa.int32(), "index of the chunk (partition) the row was computed in")
@@ -172,4 +180,5 @@ def _parameter_columns(scene: Scene, design_ids: np.ndarray, repeat=None) -> dic
 def _table(output: str, columns: dict, chunk: int) -> pa.Table:
     columns = dict(columns)
     columns["chunk"] = np.full(len(columns["design_id"]), chunk, dtype=np.int32)
+    columns.setdefault("reason", pa.nulls(len(columns["design_id"]), pa.string()))
     return pa.Table.from_pydict(columns, schema=schema(output, chunk=True))

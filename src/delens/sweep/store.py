@@ -1,10 +1,16 @@
-"""Files of a sweep: atomic writes, chunk names, output paths, metadata, merge, reading."""
+"""Files of a sweep: atomic writes, chunk names, output paths, metadata, merge, reading.
+
+Writes are atomic (a temp file ``.NAME.PID.tmp`` beside the target, then ``os.replace``); a
+temp file left by a killed run is removed by the next run on the same output (it holds the
+output's lock, :mod:`delens.sweep.lock`, so no other writer can own it).
+"""
 
 from __future__ import annotations
 
 import json
 import os
 import shutil
+import warnings
 from dataclasses import asdict
 from pathlib import Path
 
@@ -12,27 +18,58 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import delens
+from delens.sweep.manifest import MANIFEST_DIR, chunk_index, chunk_name, file_digest
 from delens.sweep.provenance import code_fingerprint, machine
 from delens.sweep.scene import Scene
 from delens.sweep.schema import column_descriptions, schema
 
 _MANIFEST = "_sweep.json"
+_chunk_name = chunk_name
 
 
-def _atomic_write(table: pa.Table, path: Path) -> None:
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, temporary)
-    os.replace(temporary, path)
+class PartialOutputWarning(UserWarning):
+    """A sweep output read before its sweep finished."""
+
+
+def _temporary(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+def _atomic_write(table: pa.Table, path: Path) -> tuple[str, int]:
+    """Write a Parquet file atomically; returns ``(sha256, bytes)`` of what was written."""
+    temporary = _temporary(path)
+    try:
+        pq.write_table(table, temporary)
+        digest = file_digest(temporary)
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    return digest
 
 
 def _atomic_text(text: str, path: Path) -> None:
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    temporary.write_text(text)
-    os.replace(temporary, path)
+    temporary = _temporary(path)
+    try:
+        temporary.write_text(text)
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
 
 
-def _chunk_name(chunk: int) -> str:
-    return f"chunk-{chunk:05d}.parquet"
+def _remove_temporaries(directory: Path, names: tuple[str, ...] | None = None) -> int:
+    """Remove the temp files ``.*.tmp`` of killed runs in ``directory`` (only those of ``names``
+    if given); returns how many."""
+    if not directory.is_dir():
+        return 0
+    removed = 0
+    for entry in os.scandir(directory):
+        if entry.name.startswith(".") and entry.name.endswith(".tmp") and entry.is_file():
+            if names is None or any(entry.name.startswith(f".{n}.") for n in names):
+                os.unlink(entry.path)
+                removed += 1
+    return removed
 
 
 def _table_path(scene: Scene, out) -> Path:
@@ -41,6 +78,18 @@ def _table_path(scene: Scene, out) -> Path:
 
 def _stem(table: Path) -> Path:
     return table.with_suffix("") if table.suffix == ".parquet" else table
+
+
+def lock_path(scene: Scene, out=None) -> Path:
+    """The lock file of a scene's outputs: ``<stem>.lock`` beside the table path."""
+    stem = _stem(_table_path(scene, out))
+    return stem.with_name(stem.name + ".lock")
+
+
+def partial_path(scene: Scene, out=None) -> Path:
+    """The working directory of a file-layout run: ``<stem>.partial`` beside the table path."""
+    stem = _stem(_table_path(scene, out))
+    return stem.with_name(stem.name + ".partial")
 
 
 def output_paths(scene: Scene, out=None) -> dict[str, Path]:
@@ -83,18 +132,37 @@ def read_metadata(path) -> dict:
     return json.loads(pq.read_schema(path).metadata[b"delens"])
 
 
-def _prepare(directories: dict[str, Path], manifest: dict, resume: bool) -> set[int]:
-    """Make the chunk directories; on resume return the chunks already finished in all of them."""
-    done = None
+def _is_sweep_directory(directory: Path) -> bool:
+    return directory.is_dir() and ((directory / _MANIFEST).exists() or not any(directory.iterdir()))
+
+
+def _existing(directories: dict[str, Path]) -> list[Path]:
+    """The chunk directories that exist and hold something."""
+    return [d for d in directories.values() if d.exists() and (not d.is_dir() or any(d.iterdir()))]
+
+
+def _prepare(directories: dict[str, Path], manifest: dict, resume: bool, overwrite: bool) -> None:
+    """Make the chunk directories; check (on resume) that they are of the same sweep; clear them
+    only with ``overwrite``. Never deletes anything that is not a delens sweep output."""
     for directory in directories.values():
         manifest_path = directory / _MANIFEST
-        if directory.exists() and not resume:
-            if directory.is_dir() and (manifest_path.exists() or not any(directory.iterdir())):
-                shutil.rmtree(directory)
-            else:
-                raise ValueError(f"out: refusing to overwrite {directory}: not a delens sweep output")
+        if directory.exists() and not directory.is_dir():
+            raise ValueError(f"out: {directory} exists and is not a directory")
+        if directory.exists() and not _is_sweep_directory(directory):
+            raise ValueError(f"out: refusing to overwrite {directory}: not a delens sweep output")
+        if directory.exists() and not resume and any(directory.iterdir()):
+            if not overwrite:
+                chunks = sum(1 for e in os.scandir(directory) if chunk_index(e.name) is not None)
+                raise ValueError(
+                    f"out: {directory} holds an unfinished or earlier sweep ({chunks} chunk file(s)); "
+                    "rerun with --resume to continue it, or --overwrite to delete it and start again"
+                )
+            shutil.rmtree(directory)
         if resume and manifest_path.exists():
-            previous = json.loads(manifest_path.read_text())
+            try:
+                previous = json.loads(manifest_path.read_text())
+            except ValueError:
+                previous = {}
             for key, what in (
                 ("fingerprint", "scene"),
                 ("code", "solver code"),
@@ -104,42 +172,99 @@ def _prepare(directories: dict[str, Path], manifest: dict, resume: bool) -> set[
                 if previous.get(key) != manifest[key]:
                     raise ValueError(
                         f"resume: {directory} was written by a different sweep (its {what} differs: "
-                        f"{previous.get(key)!r} != {manifest[key]!r}); rerun without --resume"
+                        f"{previous.get(key)!r} != {manifest[key]!r}); rerun with --overwrite to replace it"
                     )
-            finished = {int(p.name[6:11]) for p in directory.glob("chunk-*.parquet")}
-        else:
-            if directory.exists() and not directory.is_dir():
-                raise ValueError(f"out: {directory} exists and is not a directory")
-            finished = set()
         directory.mkdir(parents=True, exist_ok=True)
-        _atomic_text(json.dumps(manifest, indent=1), manifest_path)
-        done = finished if done is None else done & finished
-    return done or set()
+        (directory / MANIFEST_DIR).mkdir(exist_ok=True)
+        _remove_temporaries(directory)
+        _remove_temporaries(directory / MANIFEST_DIR)
+        _atomic_text(json.dumps({**manifest, "complete": False}, indent=1), manifest_path)
+
+
+def _previous_manifest(directories: dict[str, Path]) -> dict | None:
+    try:
+        return json.loads((next(iter(directories.values())) / _MANIFEST).read_text())
+    except (OSError, ValueError, StopIteration):
+        return None
 
 
 def _resumed_chunk_size(directories: dict[str, Path], scene: Scene, designs: int) -> int | None:
     """The chunk size of an unfinished run of the same scene in ``directories`` (None if there is none)."""
-    try:
-        previous = json.loads((next(iter(directories.values())) / _MANIFEST).read_text())
-    except (OSError, ValueError):
-        return None
-    if previous.get("fingerprint") == scene.fingerprint() and previous.get("designs") == designs:
+    previous = _previous_manifest(directories)
+    if previous and previous.get("fingerprint") == scene.fingerprint() and previous.get("designs") == designs:
         return int(previous["chunk_size"])
     return None
 
 
-def _merge(directory: Path, output: str, path: Path, metadata: dict[bytes, bytes]) -> None:
-    files = sorted(directory.glob("chunk-*.parquet"))
+def _merged(directory: Path, output: str, chunks: int, metadata: dict[bytes, bytes]) -> pa.Table:
+    files = [directory / chunk_name(c) for c in range(chunks)]
     table = pa.concat_tables([pq.read_table(f, schema=schema(output, chunk=True)) for f in files])
     table = table.drop_columns(["chunk"]).replace_schema_metadata(metadata)
-    table = table.cast(schema(output).with_metadata(metadata))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(table, path)
+    return table.cast(schema(output).with_metadata(metadata))
 
 
-def read_output(path):
-    """A sweep output as a pandas DataFrame (file or dataset directory), rows by design_id."""
+def _merge_all(directories: dict[str, Path], paths: dict[str, Path], chunks: int, metadata: dict[str, dict]) -> None:
+    """Merge every output's chunks into its file: all temp files first, then the renames."""
+    temporaries = {}
+    try:
+        for key, directory in directories.items():
+            paths[key].parent.mkdir(parents=True, exist_ok=True)
+            temporaries[key] = _temporary(paths[key])
+            pq.write_table(_merged(directory, key, chunks, metadata[key]), temporaries[key])
+        for key, temporary in temporaries.items():
+            os.replace(temporary, paths[key])
+    except BaseException:
+        for temporary in temporaries.values():
+            temporary.unlink(missing_ok=True)
+        raise
+
+
+def read_output(path, *, allow_partial: bool = False):
+    """A sweep output as a pandas DataFrame (file or dataset directory), rows by design_id.
+
+    A dataset whose sweep has not finished (killed, or still running), or a file-layout output
+    of which only the ``<stem>.partial`` directory exists, is refused with a ValueError; with
+    ``allow_partial=True`` its finished chunks are read, with a :class:`PartialOutputWarning`.
+    """
     import pandas as pd
 
-    frame = pd.read_parquet(path)
-    return frame.drop(columns=["chunk"], errors="ignore").reset_index(drop=True)
+    path = Path(path)
+    source = path
+    partial_reason = None
+    if path.is_dir():
+        try:
+            state = json.loads((path / _MANIFEST).read_text())
+        except (OSError, ValueError):
+            state = {}
+        if state and not state.get("complete"):
+            partial_reason = f"{path} is the output of an unfinished sweep"
+    elif not path.exists():
+        stem = _stem(path)
+        for output, suffix in (
+            ("table", ""),
+            ("curves", "_curves"),
+            ("lens_profiles", "_lens_profiles"),
+            ("actuator_profiles", "_actuator_profiles"),
+        ):
+            if stem.name.endswith(suffix) and (suffix or output == "table"):
+                work = stem.with_name(stem.name[: len(stem.name) - len(suffix)] + ".partial") / output
+                if work.is_dir():
+                    source = work
+                    partial_reason = f"{path} does not exist yet: its sweep is unfinished ({work} holds its finished chunks)"
+                    break
+    if partial_reason is not None:
+        if not allow_partial:
+            raise ValueError(f"{partial_reason}; rerun the sweep with --resume, or read_output(..., allow_partial=True)")
+        warnings.warn(f"{partial_reason}: reading the finished chunks only", PartialOutputWarning, stacklevel=2)
+        files = sorted(
+            (e.path for e in os.scandir(source) if chunk_index(e.name) is not None), key=lambda p: chunk_index(Path(p).name)
+        )
+        if not files:
+            return pd.DataFrame()
+        frame = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+    else:
+        frame = pd.read_parquet(source)
+    frame = frame.drop(columns=["chunk"], errors="ignore")
+    if len(frame) and not frame.design_id.is_monotonic_increasing:
+        frame = frame.sort_values("design_id", kind="stable")
+    return frame.reset_index(drop=True)
