@@ -270,7 +270,7 @@ def test_resume_refuses_a_different_scene_or_code(tmp_path, monkeypatch):
         run_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6, resume=True)
     monkeypatch.undo()
     report = execute_scene(MIXED, out, progress=False, layout="dataset", chunk_size=6, resume=True)
-    assert report.computed == 0 and report.resumed == 24 and report.notes == ["already complete"]
+    assert report.computed == 0 and report.resumed == 24 and report.notes == ["already complete (every chunk verified)"]
     # an unfinished dataset of another chunking or scene: resume refuses, naming what differs
     (out / "_sweep.json").write_text((out / "_sweep.json").read_text().replace('"complete": true', '"complete": false'))
     with pytest.raises(ValueError, match="different sweep .its chunk size differs"):

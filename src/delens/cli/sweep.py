@@ -75,6 +75,8 @@ def _os_error(error: OSError, args) -> str:
         code = errno.ENOSPC
     if code in (errno.ENOSPC, errno.EDQUOT):
         return f"disk full ({os.strerror(code)}) writing {error.filename or args.out or 'the output'}; the finished chunks are kept: free space and rerun with --resume"
+    if code in (errno.EEXIST, errno.ENOTDIR) and error.filename:
+        return f"{error.filename} is not a directory (the output {args.out} needs it to be one)"
     what = error.strerror or text
     return f"{what}: {error.filename}" if error.filename else what
 

@@ -168,7 +168,7 @@ def kernels_cached() -> bool:
     from delens._core import cache_directory
 
     directory = cache_directory()
-    return directory.is_dir() and any(directory.glob("*.nbi"))
+    return directory.is_dir() and any(directory.rglob("continuation.failure_kernel-*.nbi"))
 
 
 _WORKER_SCENE: Scene | None = None
@@ -286,7 +286,6 @@ def execute_scene(
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or not (1 <= chunk_size <= 1_000_000):
         raise ValueError(f"chunk_size must be an integer in [1, 1000000], got {chunk_size!r}")
     chunk_size = int(chunk_size)
-    say = (lambda text: print(f"delens sweep: {text}", file=sys.stderr, flush=True)) if progress else (lambda text: None)
 
     notes: list[str] = []
     if designs > MAX_DESIGNS:
@@ -297,7 +296,7 @@ def execute_scene(
         )
         if not yes:
             raise GridTooLarge(f"{text}; pass --yes (yes=True) to run it")
-        say(text)
+        print(f"delens sweep: {text}", file=sys.stderr, flush=True)
         notes.append(text)
 
     paths = output_paths(scene, out)
@@ -343,7 +342,9 @@ def execute_scene(
             counted="designs" if scene.needs_failure else "profile points",
         )
         done = _complete_output(scene, paths, work, layout, manifest, overwrite)
-        if done is not None:
+        if done is not None and layout == "dataset":  # verify its chunks (and recompute bad ones)
+            resume = True
+        elif done is not None:
             report.resumed = designs
             report.status_counts = done.get("status_counts", {})
             report.mode_counts = done.get("mode_counts", {})
@@ -351,6 +352,8 @@ def execute_scene(
             report.wall_time = time.perf_counter() - began
             return report
         _run(scene, report, paths, work, directories, manifest, layout, resume, overwrite, scheduler, progress, began)
+        if done is not None and report.computed == 0:
+            report.notes.append("already complete (every chunk verified)")
     report.wall_time = time.perf_counter() - began
     return report
 
@@ -433,17 +436,23 @@ def _run(scene, report, paths, work, directories, manifest, layout, resume, over
         outputs = {}
         for directory in directories.values():
             chunk_manifest.record_path(directory, chunk).unlink(missing_ok=True)
-        for key, directory in directories.items():
-            metadata = _metadata(scene, key, {"chunk": chunk, "chunk_seconds": seconds, "chunk_size": chunk_size})
-            path = directory / _chunk_name(chunk)
-            sha, nbytes = _atomic_write(tables[key].replace_schema_metadata({**metadata, **extra}), path)
-            outputs[key] = {"file": path.name, "rows": tables[key].num_rows, "bytes": nbytes, "sha256": sha}
-        record = chunk_manifest.make_record(
-            manifest, chunk, start, stop, outputs, chunk_counts, {"mode_counts": chunk_modes, "seconds": seconds}
-        )
-        text = json.dumps(record, indent=1)
-        for directory in directories.values():  # the commit: a record in every output directory
-            _atomic_text(text, chunk_manifest.record_path(directory, chunk))
+        try:
+            for key, directory in directories.items():
+                metadata = _metadata(scene, key, {"chunk": chunk, "chunk_seconds": seconds, "chunk_size": chunk_size})
+                path = directory / _chunk_name(chunk)
+                sha, nbytes = _atomic_write(tables[key].replace_schema_metadata({**metadata, **extra}), path)
+                outputs[key] = {"file": path.name, "rows": tables[key].num_rows, "bytes": nbytes, "sha256": sha}
+            record = chunk_manifest.make_record(
+                manifest, chunk, start, stop, outputs, chunk_counts, {"mode_counts": chunk_modes, "seconds": seconds}
+            )
+            text = json.dumps(record, indent=1)
+            for directory in directories.values():  # the commit: a record in every output directory
+                _atomic_text(text, chunk_manifest.record_path(directory, chunk))
+        except BaseException:  # not committed (disk full, Ctrl-C while writing): leave no half of it
+            for directory in directories.values():
+                chunk_manifest.record_path(directory, chunk).unlink(missing_ok=True)
+                (directory / _chunk_name(chunk)).unlink(missing_ok=True)
+            raise
         counts.update(chunk_counts)
         modes.update(chunk_modes)
         report.compute_seconds += seconds

@@ -1,0 +1,516 @@
+"""Faults the sweep store must survive, each a real one (no mocks): concurrent writers, chunks
+overwritten / truncated / byte-flipped / deleted / from another scene, Ctrl-C, a 1e9-design
+grid, extreme designs, a full disk, stale temp files, a killed driver's worker processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import uuid
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import delens
+from delens import cli
+from delens.sweep import GridTooLarge, OutputLocked, PartialOutputWarning, execute_scene, read_output, run_scene
+from delens.sweep.lock import StaleLockWarning
+from delens.sweep.manifest import ChunkWarning, chunk_index, chunk_name, record_path, verify
+from delens.sweep.scene import parse_scene, to_toml
+
+#: 24 designs with varied outcomes (bad_input at jlim = 20 for b/B = 4, 6; LT and EB).
+MIXED = {
+    "scene": {"name": "mixed"},
+    "grid": {"prestretch": [2.0, 4.0, 6.0], "volume": [0.05, 0.3], "size": [1.6, 4.0], "jlim": [20.0, 120.0]},
+    "failure": {"both_modes": True},
+    "outputs": {"table": True},
+}
+OTHER = dict(MIXED, scene={"name": "other"}, grid=dict(MIXED["grid"], volume=[0.1, 0.2]))
+#: 200 designs, a few seconds: long enough to act on a running sweep.
+SLOW = {
+    "scene": {"name": "slow"},
+    "grid": {"prestretch": {"linspace": [2.0, 5.0, 10]}, "volume": [0.1, 0.2], "size": {"linspace": [2.0, 4.0, 10]}},
+    "outputs": {"table": True},
+}
+
+
+def sweep_command(scene_file: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress", *extra]
+
+
+def committed(directory: Path) -> int:
+    return len(list(directory.glob("_manifest/chunk-*.json")))
+
+
+def wait_for(condition, process, seconds: float = 120.0) -> None:
+    deadline = time.monotonic() + seconds
+    while not condition():
+        assert process.poll() is None, process.communicate()[1].decode()
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.005)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reference") / "mixed.parquet"
+    return read_output(run_scene(MIXED, out, progress=False)["table"])
+
+
+@pytest.fixture
+def scene_files(tmp_path):
+    files = {}
+    for scene in (MIXED, OTHER, SLOW):
+        files[scene["scene"]["name"]] = tmp_path / f"{scene['scene']['name']}.toml"
+        files[scene["scene"]["name"]].write_text(to_toml(scene))
+    return files
+
+
+# ---------------------------------------------------------------------------------------------
+# One writer per output.
+
+
+#: 600 designs: a serial run of several seconds, to act on while it runs.
+LONG = dict(SLOW, scene={"name": "long"}, grid=dict(SLOW["grid"], prestretch={"linspace": [2.0, 5.0, 30]}))
+
+
+def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scene_files):
+    long_file = tmp_path / "long.toml"
+    long_file.write_text(to_toml(LONG))
+    out = tmp_path / "shared.parquet"
+    first = subprocess.Popen(
+        sweep_command(long_file, out, "--workers", "1", "--chunk-size", "5", "--layout", "dataset"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        wait_for(lambda: committed(out) >= 1, first)
+        for second in (long_file, scene_files["other"]):  # the same scene, and another one
+            for resume, overwrite in ((False, False), (True, False), (False, True)):
+                with pytest.raises(OutputLocked, match=rf"being written by another sweep, pid {first.pid} on host .*lock file"):
+                    execute_scene(second, out, progress=False, resume=resume, overwrite=overwrite, layout="dataset")
+        # the CLI says so in one line, exit 2
+        refused = subprocess.run(sweep_command(scene_files["other"], out), capture_output=True, text=True, timeout=120)
+        assert refused.returncode == 2 and "being written by another sweep" in refused.stderr
+        assert "Traceback" not in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+        assert first.poll() is None, "the first run must still be running"
+    finally:
+        _stdout, stderr = first.communicate(timeout=300)
+    assert first.returncode == 0, stderr.decode()
+    rows = read_output(out)
+    clean = read_output(run_scene(LONG, tmp_path / "clean.parquet", workers=2, progress=False)["table"])
+    pd.testing.assert_frame_equal(rows, clean, check_exact=True)
+    assert not (tmp_path / "shared.lock").exists()
+
+
+def test_stale_lock_is_explained_and_taken_over(tmp_path):
+    out = tmp_path / "m.parquet"
+    (tmp_path / "m.lock").write_text(json.dumps({"pid": 2**22 + 12345, "host": "gone-host", "started": 0, "scene": "mixed"}))
+    with pytest.warns(StaleLockWarning, match=r"stale lock of pid 4206649 on host gone-host .*taking it over"):
+        report = execute_scene(MIXED, out, progress=False)
+    assert report.computed == 24 and not (tmp_path / "m.lock").exists()
+
+
+def test_existing_results_are_never_deleted_without_overwrite(tmp_path, reference):
+    out = tmp_path / "m.parquet"
+    run_scene(MIXED, out, progress=False)
+    before = out.read_bytes()
+    report = execute_scene(MIXED, out, progress=False)  # the same scene again: nothing to do
+    assert report.notes == ["already complete"] and report.computed == 0 and out.read_bytes() == before
+    with pytest.raises(ValueError, match="finished sweep of another scene .*--overwrite"):
+        run_scene(OTHER, out, progress=False)
+    with pytest.raises(ValueError, match="finished sweep of another scene"):
+        run_scene(OTHER, out, progress=False, resume=True)  # a resume with a changed grid too
+    assert out.read_bytes() == before
+    run_scene(OTHER, out, progress=False, overwrite=True)
+    assert read_output(out).volume.unique().tolist() == [0.1, 0.2]
+    # an unfinished run is kept: a fresh start is refused, naming --resume
+    partial = tmp_path / "p.partial" / "table"
+    partial.mkdir(parents=True)
+    (partial / "_sweep.json").write_text("{}")
+    (partial / "chunk-00000.parquet").write_bytes(b"rows of a killed run")
+    with pytest.raises(ValueError, match=r"unfinished or earlier sweep \(1 chunk file\(s\)\); rerun with --resume"):
+        run_scene(MIXED, tmp_path / "p.parquet", progress=False)
+    assert (partial / "chunk-00000.parquet").exists()
+    # something that is not a delens output is never touched, even with overwrite
+    mine = tmp_path / "mine.parquet"
+    mine.write_text("my notes")
+    with pytest.raises(ValueError, match="not a delens sweep output"):
+        run_scene(MIXED, mine, progress=False, overwrite=True)
+    assert mine.read_text() == "my notes"
+
+
+# ---------------------------------------------------------------------------------------------
+# Chunks that are not what their manifest says.
+
+
+def flip_bytes(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 3  # inside the column data, not the footer
+    data[middle : middle + 8] = bytes(b ^ 0xFF for b in data[middle : middle + 8])
+    path.write_bytes(bytes(data))
+
+
+def test_corrupt_chunks_are_found_named_and_recomputed(tmp_path, reference):
+    out = tmp_path / "m.parquet"
+    run_scene(MIXED, out, progress=False, chunk_size=4, layout="dataset")  # 6 chunks
+    other = tmp_path / "o.parquet"
+    run_scene(OTHER, other, progress=False, chunk_size=4, layout="dataset")
+    shutil.copy(out / chunk_name(1), out / chunk_name(3))  # a chunk copied over another
+    with open(out / chunk_name(2), "r+b") as handle:  # truncated
+        handle.truncate(os.path.getsize(out / chunk_name(2)) // 2)
+    flip_bytes(out / chunk_name(4))  # bytes flipped in a data page
+    (out / chunk_name(5)).unlink()  # deleted
+    shutil.copy(other / chunk_name(0), out / chunk_name(0))  # a chunk of another scene
+    # a chunk and its record both copied over another: the record names the wrong chunk
+    with pytest.warns(ChunkWarning) as caught:
+        report = execute_scene(MIXED, out, progress=False, chunk_size=4, layout="dataset", resume=True)
+    messages = sorted(str(w.message) for w in caught)
+    assert len(messages) == 5 and report.computed == 20 and report.resumed == 4
+    assert any(chunk_name(0) in m and "written by another scene (other)" in m for m in messages)
+    assert any(chunk_name(2) in m and "not a readable Parquet file (truncated or corrupt)" in m for m in messages)
+    assert any(chunk_name(3) in m and "holds the rows of chunk 1 (a misplaced copy)" in m for m in messages)
+    assert any(chunk_name(4) in m and "checksum" in m for m in messages)
+    assert any(chunk_name(5) in m and "missing" in m for m in messages)
+    pd.testing.assert_frame_equal(read_output(out), reference, check_exact=True)
+    # the record copied with its chunk
+    shutil.copy(out / chunk_name(1), out / chunk_name(3))
+    shutil.copy(record_path(out, 1), record_path(out, 3))
+    with pytest.warns(ChunkWarning, match=r"records chunk 1 \(designs 4..8\), not chunk 3"):
+        report = execute_scene(MIXED, out, progress=False, chunk_size=4, layout="dataset", resume=True)
+    assert report.computed == 4
+    pd.testing.assert_frame_equal(read_output(out), reference, check_exact=True)
+    # a clean resume verifies every chunk and recomputes nothing
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        report = execute_scene(MIXED, out, progress=False, chunk_size=4, layout="dataset", resume=True)
+    assert report.computed == 0 and report.resumed == 24
+
+
+def test_corrupt_chunk_of_a_killed_file_layout_run_with_two_outputs(tmp_path, kill_after):
+    scene = dict(SLOW, outputs={"table": True, "curves": {"points": 3}})
+    scene_file = tmp_path / "two.toml"
+    scene_file.write_text(to_toml(scene))
+    out = tmp_path / "two.parquet"
+    work = tmp_path / "two.partial"
+    kill_after(sweep_command(scene_file, out, "--workers", "1", "--chunk-size", "20"), work / "table", 3)
+    assert not out.exists()
+    with pytest.raises(ValueError, match="unfinished.*allow_partial=True"):
+        read_output(out)
+    with pytest.warns(PartialOutputWarning):
+        partial = read_output(out, allow_partial=True)
+    assert len(partial) >= 60 and partial.design_id.is_unique
+    flip_bytes(work / "curves" / chunk_name(1))  # a later output's chunk: found before anything is written
+    (work / "table" / f".{chunk_name(7)}.99999.tmp").write_bytes(b"left by a kill")
+    (tmp_path / f".{out.name}.99999.tmp").write_bytes(b"left by a kill")
+    with pytest.warns(ChunkWarning, match=r"curves/chunk-00001.parquet: its bytes differ"):
+        report = execute_scene(scene_file, out, progress=False, resume=True)
+    assert report.chunk_size == 20 and report.resumed >= 40
+    assert not list(tmp_path.glob(".*.tmp")) and not work.exists()
+    clean = run_scene(scene, tmp_path / "clean.parquet", progress=False)
+    for key in ("table", "curves"):
+        pd.testing.assert_frame_equal(read_output(report.paths[key]), read_output(clean[key]), check_exact=True)
+
+
+def test_chunk_numbers_beyond_five_digits():
+    assert chunk_name(123456) == "chunk-123456.parquet" and chunk_index("chunk-123456.parquet") == 123456
+    assert chunk_index("chunk-00042.parquet") == 42 and chunk_index("chunk-1.json") is None
+
+
+def test_verify_reads_six_digit_chunks(tmp_path):
+    """A record of chunk 100000 is found and checked as chunk 100000 (it was misread before)."""
+    directory = tmp_path / "d"
+    (directory / "_manifest").mkdir(parents=True)
+    (directory / chunk_name(100000)).write_bytes(b"x")
+    expected = {"fingerprint": "f", "code": "c", "chunk_size": 1, "designs": 100001, "chunks": 100001}
+    record = {"scene_fingerprint": "f", "code_fingerprint": "c", "chunk": 100000, "start": 100000, "stop": 100001}
+    record["outputs"] = {"table": {"bytes": 1, "sha256": __import__("hashlib").sha256(b"x").hexdigest()}}
+    record_path(directory, 100000).write_text(json.dumps(record))
+    finished, problems = verify({"table": directory}, expected)
+    assert list(finished) == [100000] and problems == []
+
+
+# ---------------------------------------------------------------------------------------------
+# One design never stops a sweep.
+
+EXTREME = {
+    "scene": {"name": "extreme"},
+    "grid": {
+        "prestretch": [4.0, 1.4e154],
+        "volume": [0.16, 1e-6, 1e300],
+        "size": [2.76, 1e20, 1e50],
+        "jlim": [120.0, math.inf],
+    },
+    "outputs": {"table": True},
+}
+
+
+def test_extreme_designs_are_rows_with_named_statuses(tmp_path):
+    report = execute_scene(EXTREME, tmp_path / "x.parquet", progress=False, chunk_size=6)
+    frame = read_output(report.paths["table"])
+    assert len(frame) == 36 and frame.design_id.tolist() == list(range(36))
+    status = frame.status.astype(str)
+    huge = frame.prestretch == 1.4e154
+    assert (status[huge] == "bad_input").all()
+    assert frame.reason[huge].str.startswith("prestretch (b/B) must be in (1, 1.16e+77)").all()
+    volume = (frame.volume == 1e300) & ~huge
+    assert (status[volume] == "bad_input").all() and frame.reason[volume].str.startswith("volume (v/a^3) must be in").all()
+    # ZeroDivisionError inside the compiled solver (B/A = 1e20; B/A = 1e50 with v/a^3 = 1e-6): status error
+    raising = status == "error"
+    assert ((frame["size"][raising] == 1e20) | ((frame["size"][raising] == 1e50) & (frame.volume[raising] == 1e-6))).all()
+    assert ((frame["size"] == 1e20) & (frame.jlim == 120.0) & (frame.volume == 0.16) & raising).any()
+    assert ((frame["size"] == 1e50) & (frame.jlim == 120.0) & (frame.volume == 1e-6) & raising).any()
+    assert frame.reason[raising].str.startswith("ZeroDivisionError").all()
+    assert frame.voltage[raising].isna().all() and (frame.newton_iterations[raising] == 0).all()
+    assert frame.reason[~status.isin(["bad_input", "error"])].isna().all()
+    assert report.status_counts["error"] == raising.sum()
+    # the designs beside them (same chunks) are exactly what the API gives
+    for row in frame[(frame["size"] == 2.76) & ~huge & ~volume].itertuples():
+        limit = delens.failure_limit(delens.Design(prestretch=row.prestretch, volume=row.volume, size=row.size, jlim=row.jlim))
+        assert row.status == limit.status and (row.voltage == limit.voltage or math.isnan(limit.voltage))
+
+
+def test_an_all_bad_input_sweep_exits_non_zero(tmp_path, capsys):
+    scene = tmp_path / "bad.toml"
+    scene.write_text(
+        to_toml({"scene": {"name": "bad"}, "grid": {"prestretch": [4.0, 6.0], "volume": [0.1], "size": [2.0], "jlim": [10.0]}})
+    )
+    assert cli.main(["sweep", str(scene), "--out", str(tmp_path / "bad.parquet"), "--no-progress"]) == 1
+    captured = capsys.readouterr()
+    assert "no design of the grid could be computed (bad_input 2)" in captured.err
+    assert "not converged: bad_input 2" in captured.out
+    frame = read_output(tmp_path / "bad.parquet")
+    assert frame.reason.str.startswith("jlim must be in").all()
+
+
+def test_design_refuses_non_numbers_and_overflowing_values():
+    for value in ("4", True, np.array([2.0, 3.0]), None, [4.0]):
+        with pytest.raises(ValueError, match="prestretch must be a real number"):
+            delens.Design(prestretch=value, volume=0.16, size=2.76)
+    assert delens.Design(prestretch=np.float64(4.0), volume=np.int64(1), size=np.float32(2.5)).prestretch == 4.0
+    for field, value, message in (
+        ("prestretch", 1.34e154, r"prestretch \(b/B\) must be in \(1, 1.16e\+77\)"),
+        (
+            "volume",
+            1e300,
+            r"volume \(v/a\^3\) must be in \(0, " + re.escape(f"{(2**256 / 4) ** 3:.3g}") + r"\) for prestretch 4.0",
+        ),
+        ("size", 1e80, r"size \(B/A\) must be in \(1, 1.16e\+77\)"),
+        ("breakdown_field", 1e78, "breakdown_field must be in"),
+    ):
+        arguments = {"prestretch": 4.0, "volume": 0.16, "size": 2.76, field: value}
+        with pytest.raises(ValueError, match=message):
+            delens.Design(**arguments)
+
+
+# ---------------------------------------------------------------------------------------------
+# Ctrl-C, huge grids.
+
+#: 1200 designs, 48 chunks of 25: several seconds on 2 threads.
+INTERRUPTED = {
+    "scene": {"name": "ctrlc"},
+    "grid": {"prestretch": {"linspace": [2.0, 6.0, 12]}, "volume": [0.05, 0.1, 0.2, 0.3], "size": {"linspace": [1.6, 4.0, 25]}},
+    "outputs": {"table": True},
+}
+
+
+@pytest.mark.parametrize("when, layout", [("1 s", "dataset"), ("30 %", "file")])
+def test_ctrl_c_keeps_the_finished_chunks(tmp_path, when, layout):
+    scene_file = tmp_path / "ctrlc.toml"
+    scene_file.write_text(to_toml(INTERRUPTED))
+    out = tmp_path / "ctrlc.parquet"
+    chunks_dir = out if layout == "dataset" else tmp_path / "ctrlc.partial" / "table"
+    command = sweep_command(scene_file, out, "--workers", "2", "--chunk-size", "25", "--layout", layout)
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if when == "1 s":
+        wait_for(lambda: (tmp_path / "ctrlc.lock").exists(), process)
+        time.sleep(1.0)
+    else:
+        wait_for(lambda: committed(chunks_dir) >= 0.3 * 48, process)
+    sent = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=60)
+    took = time.monotonic() - sent
+    print(f"SIGINT at {when}: exit after {took:.2f} s (load average {os.getloadavg()[0]:.2f})")
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr and "chunks kept" in stderr and "rerun with --resume" in stderr
+    assert took < 30  # a hang guard (the measured time is printed), not a benchmark
+    kept = committed(chunks_dir)
+    assert 0 <= kept < 48 and f"interrupted: {kept} chunks kept" in stderr  # at 1 s on a busy machine: maybe none yet
+    assert not (tmp_path / "ctrlc.lock").exists()
+    with pytest.raises(ValueError, match="unfinished"):
+        read_output(out)
+    # resume, asking for the other layout: the run's own layout is kept (and said)
+    other = "file" if layout == "dataset" else "dataset"
+    report = execute_scene(scene_file, out, workers=2, resume=True, progress=False, layout=other)
+    assert report.resumed == 25 * kept and report.computed == 1200 - report.resumed
+    assert any(f"layout {layout}" in note for note in report.notes)
+    rows = read_output(out)
+    assert rows.design_id.tolist() == list(range(1200)) and sum(report.status_counts.values()) == 1200
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process and its children, MB (from /proc)."""
+    total = 0.0
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(entry.name) != pid and int(stat[1]) != pid:
+                continue
+            for line in (entry / "status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) / 1024
+        except (OSError, IndexError, ValueError):
+            continue
+    return total
+
+
+def test_a_billion_design_grid_asks_then_starts_with_bounded_memory(tmp_path):
+    huge = {
+        "scene": {"name": "huge"},
+        "grid": {
+            "prestretch": {"linspace": [2.0, 6.0, 1000]},
+            "volume": {"geomspace": [0.02, 0.3, 1000]},
+            "size": {"linspace": [1.6, 4.0, 1000]},
+        },
+        "outputs": {"table": True},
+    }
+    with pytest.raises(GridTooLarge, match=r"1e\+09 designs .*estimated time .* pass --yes"):
+        execute_scene(huge, tmp_path / "no.parquet", progress=False)
+    assert not list(tmp_path.iterdir())
+    scene_file = tmp_path / "huge.toml"
+    scene_file.write_text(to_toml(huge))
+    out = tmp_path / "huge.parquet"
+    began = time.monotonic()
+    process = subprocess.Popen(sweep_command(scene_file, out, "--yes", "--workers", "2"), stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: committed(out) >= 1, process)
+    started = time.monotonic() - began
+    peak = rss_mb(process.pid)
+    for _ in range(20):  # a second more of running: memory stays flat
+        time.sleep(0.05)
+        peak = max(peak, rss_mb(process.pid))
+    process.send_signal(signal.SIGINT)
+    _stdout, stderr = process.communicate(timeout=60)
+    print(f"1e9 designs: first chunk after {started:.1f} s, peak RSS {peak:.0f} MB (load {os.getloadavg()[0]:.2f})")
+    assert process.returncode == 130 and "chunks kept" in stderr and "estimated time" in stderr
+    assert peak < 1000, f"{peak:.0f} MB"
+    assert json.loads((out / "_sweep.json").read_text())["chunks"] == 1953125
+
+
+# ---------------------------------------------------------------------------------------------
+# Disks, paths, processes.
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 2 MB tmpfs (needs root); skipped where it cannot be mounted."""
+    mount = tmp_path / f"disk-{uuid.uuid4().hex[:6]}"
+    mount.mkdir()
+    result = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount)], capture_output=True)
+    if result.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {result.stderr.decode().strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_disk_full_is_one_line_and_resumable(small_disk, tmp_path, capsys):
+    scene_file = tmp_path / "slow.toml"
+    scene_file.write_text(to_toml(SLOW))
+    out = small_disk / "slow.parquet"
+    code = cli.main(["sweep", str(scene_file), "--out", str(out), "--chunk-size", "1", "--workers", "1", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "disk full (No space left on device)" in err and "rerun with --resume" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    work = small_disk / "slow.partial" / "table"
+    kept = committed(work)
+    assert 0 < kept < 200 and not list(work.glob(".*.tmp")) and not out.exists()
+    finished, problems = verify({"table": work}, json.loads((work / "_sweep.json").read_text()))
+    assert len(finished) == kept and problems == []
+    subprocess.run(["mount", "-o", "remount,size=64m", str(small_disk)], check=True)
+    report = execute_scene(scene_file, out, resume=True, progress=False)
+    assert report.resumed == kept
+    clean = read_output(run_scene(SLOW, tmp_path / "clean.parquet", progress=False)["table"])
+    pd.testing.assert_frame_equal(read_output(out), clean, check_exact=True)
+
+
+def test_path_errors_are_one_line(tmp_path, capsys, scene_files):
+    (tmp_path / "file").write_text("x")
+    cases = [
+        (["sweep", str(scene_files["mixed"]), "--out", str(tmp_path / "file" / "x.parquet")], "file is not a directory"),
+        (["sweep", str(tmp_path / "missing.toml")], "not found"),
+        (["sweep", str(scene_files["mixed"]), "--workers", "zero"], "workers must be"),
+    ]
+    readonly = tmp_path / "ro"
+    readonly.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(readonly)], capture_output=True).returncode == 0:
+        cases.append((["sweep", str(scene_files["mixed"]), "--out", str(readonly / "x.parquet")], "Read-only file system"))
+    try:
+        for argv, message in cases:
+            assert cli.main([*argv, "--no-progress"]) == 2, argv
+            err = capsys.readouterr().err
+            assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    finally:
+        subprocess.run(["umount", "-l", str(readonly)], check=False, capture_output=True)
+
+
+def children(pid: int) -> set[int]:
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    found.add(int(entry.name))
+            except (OSError, IndexError, ValueError):
+                continue
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_process_workers_exit_when_the_driver_is_killed(tmp_path, scene_files):
+    out = tmp_path / "p.parquet"
+    command = sweep_command(scene_files["slow"], out, "--workers", "2", "--mechanism", "process", "--chunk-size", "2")
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    wait_for(lambda: committed(tmp_path / "p.partial" / "table") >= 1, process)
+    workers = children(process.pid)
+    assert len(workers) >= 2  # the two workers (and the resource tracker)
+    process.kill()  # the driver only, not its process group
+    process.wait()
+    deadline = time.monotonic() + 30
+    while any(alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(alive(p) for p in workers), "worker processes outlived the driver"
+
+
+def test_cli_workers_auto_and_summary(tmp_path, capsys, scene_files):
+    assert cli.main(["sweep", str(scene_files["mixed"]), "--out", str(tmp_path / "a.parquet"), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    cores = len(os.sched_getaffinity(0))
+    assert f"{cores} worker(s)" in out or cores == 1
+    assert "mixed: 24 designs (24 computed); converged " in out and "first failure by mode: " in out
+    assert "bad_input 8" in out and "designs/s" in out and "points" not in out
+    assert (
+        cli.main(["sweep", str(scene_files["mixed"]), "--out", str(tmp_path / "b.parquet"), "--workers", "-1", "--no-progress"])
+        == 0
+    )
+    assert f"{cores} worker(s)" in capsys.readouterr().out or cores == 1
+    assert parse_scene(MIXED).size == 24
