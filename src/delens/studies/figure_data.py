@@ -170,7 +170,7 @@ def add_profiles_at_failures(frames: dict, scene: dict) -> int:
                     if profile is not None
                     else pd.DataFrame({c: [math.nan] for c in columns})
                 )
-                added[key].append(block.assign(**keys, point=-1, voltage=state.voltage, status=state.status))
+                added[key].append(block.assign(**keys, point=-1, voltage=state.voltage, status=state.status, reason=None))
     for key, blocks in added.items():
         if blocks and key in frames:
             frame = frames[key]

@@ -11,26 +11,46 @@ N only). Every design is solved independently from its own rest-state guess (no 
 the rest solve is ~8% of a design's cost, see the README), so results are bit-identical for
 any number of workers or mechanism. Each finished chunk is written at once, atomically (temp
 file + ``os.replace``), as ``chunk-NNNNN.parquet`` with an int32 ``chunk`` column: the
-partition key is an integer, never a float. A killed sweep rerun with ``resume=True`` keeps
-every chunk file on disk and computes only the missing ones.
+partition key is an integer, never a float. The chunk is committed by its manifest record
+(:mod:`delens.sweep.manifest`: fingerprints, design range, rows, SHA-256 of every output's
+file), written after the files of all its outputs. A killed sweep rerun with ``resume=True``
+verifies every chunk on disk against its record, keeps those that match and recomputes the
+others (missing, truncated, corrupt, misplaced, of another scene), with a warning naming each.
+
+Safety. One writer per output: :class:`~delens.sweep.lock.OutputLock` (``<stem>.lock``) refuses
+a second run on the same ``out`` while the first is alive (a stale lock of a killed run is
+taken over, with a warning). Nothing existing is deleted without ``overwrite=True``: the same
+finished sweep again is a no-op ("already complete"; a dataset is verified chunk by chunk), a
+finished sweep of another scene or code, or an unfinished one without ``resume``, is refused.
+Temp files of killed runs are removed. Every design is isolated
+(:func:`delens.sweep.isolate.compute_isolated`): an exception in one design is that row's
+status ``error`` with the exception in ``reason``.
 
 Layouts. ``layout="file"`` (default for scenes of fewer than :data:`DATASET_MIN_DESIGNS`
 designs) keeps the chunks in ``<stem>.partial/<output>/`` and merges them at the end into one
-file per output (without the ``chunk`` column). ``layout="dataset"`` (larger scenes) makes
-each output path a directory of chunk files plus ``_common_metadata`` and ``_sweep.json``;
-``pandas.read_parquet(path)`` reads it whole.
+file per output (without the ``chunk`` column), all outputs renamed into place together.
+``layout="dataset"`` (larger scenes) makes each output path a directory of chunk files plus
+``_common_metadata``, ``_sweep.json`` (``"complete": true`` once finished) and ``_manifest/``;
+``pandas.read_parquet(path)`` reads it whole; :func:`~delens.sweep.store.read_output` refuses
+an unfinished one unless ``allow_partial=True``. A resume keeps the layout and chunk size of
+the run it resumes.
 
-Workers. ``workers=1`` runs in this process. With more: ``mechanism="thread"`` (default)
-Python threads, one chunk each at a time, over the core kernels, which release the GIL;
-``"process"`` a ``ProcessPoolExecutor`` (spawn; each worker imports delens once and loads the
-numba on-disk cache, never compiling per task); ``"prange"`` numba's ``prange`` over the
-designs of each chunk (:mod:`delens._core.batch`; compiled once per process, 5-9 s). Measured on
-this 2-core machine, idle, 4000 designs of the grid scene (``benchmarks/bench_sweep.py``):
-serial 327 designs/s; 2 threads 646 (parallel efficiency 0.99); 2 prange threads 632 (0.97,
-plus the compile); 2 processes 511 (0.78: the workers' start, ~1.6 s, is not amortised).
-``scheduler="tcp://HOST:PORT"`` or ``"local:N"``: the chunks as tasks on a Dask cluster
-(:mod:`delens.sweep.dask`), written here like local ones. ``resume`` without a chunk size keeps
-the chunk size of the run it resumes, so local and Dask runs resume each other.
+Workers. ``workers=1`` runs in this process; ``"auto"`` or -1 every core. With more:
+``mechanism="thread"`` (default) Python threads, one chunk each at a time, over the core
+kernels, which release the GIL; ``"process"`` a ``ProcessPoolExecutor`` (spawn; each worker
+imports delens once and loads the numba on-disk cache, never compiling per task; a worker
+exits when the driver dies); ``"prange"`` numba's ``prange`` over the designs of each chunk
+(:mod:`delens._core.batch`; compiled once per process, 5-9 s). Chunks are submitted lazily,
+:data:`QUEUE_PER_WORKER` per worker in flight, so any grid starts at once in bounded memory;
+grids above :data:`MAX_DESIGNS` designs need ``yes=True`` (the refusal carries a time estimate
+from a short timed sample). Ctrl-C (SIGINT) stops submitting, keeps the chunks that finish
+within :data:`INTERRUPT_GRACE` s, abandons the rest and raises :class:`SweepInterrupted`
+("N chunks kept; rerun with --resume"). Measured on this 2-core machine, idle, 4000 designs
+of the grid scene (``benchmarks/bench_sweep.py``): serial 327 designs/s; 2 threads 646
+(parallel efficiency 0.99); 2 prange threads 632 (0.97, plus the compile); 2 processes 511
+(0.78: the workers' start, ~1.6 s, is not amortised). ``scheduler="tcp://HOST:PORT"`` or
+``"local:N"``: the chunks as tasks on a Dask cluster (:mod:`delens.sweep.dask`), written here
+like local ones.
 
 Every row has a ``status``; a NaN appears only in a row whose status (or the column's
 description in the file metadata) says why.
