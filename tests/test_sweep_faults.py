@@ -83,7 +83,7 @@ def scene_files(tmp_path):
 LONG = dict(SLOW, scene={"name": "long"}, grid=dict(SLOW["grid"], prestretch={"linspace": [2.0, 5.0, 30]}))
 
 
-def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scene_files):
+def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scene_files, capsys):
     long_file = tmp_path / "long.toml"
     long_file.write_text(to_toml(LONG))
     out = tmp_path / "shared.parquet"
@@ -99,9 +99,9 @@ def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scen
                 with pytest.raises(OutputLocked, match=rf"being written by another sweep, pid {first.pid} on host .*lock file"):
                     execute_scene(second, out, progress=False, resume=resume, overwrite=overwrite, layout="dataset")
         # the CLI says so in one line, exit 2
-        refused = subprocess.run(sweep_command(scene_files["other"], out), capture_output=True, text=True, timeout=120)
-        assert refused.returncode == 2 and "being written by another sweep" in refused.stderr
-        assert "Traceback" not in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+        assert cli.main(["sweep", str(scene_files["other"]), "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert "being written by another sweep" in err and len(err.strip().splitlines()) == 1
         assert first.poll() is None, "the first run must still be running"
     finally:
         _stdout, stderr = first.communicate(timeout=300)

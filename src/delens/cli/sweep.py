@@ -117,7 +117,7 @@ def run(args) -> int:
             os._exit(130)
         return 130
     except KeyboardInterrupt:
-        _say("interrupted before any chunk was computed")
+        _say("interrupted; the finished chunks (if any) are kept: rerun with --resume")
         return 130
     except OSError as error:
         _say(f"error: {_os_error(error, args)}")
