@@ -141,6 +141,16 @@ def test_existing_results_are_never_deleted_without_overwrite(tmp_path, referenc
     with pytest.raises(ValueError, match=r"unfinished or earlier sweep \(1 chunk file\(s\)\); rerun with --resume"):
         run_scene(MIXED, tmp_path / "p.parquet", progress=False)
     assert (partial / "chunk-00000.parquet").exists()
+    # an unfinished dataset where a file-layout run would write its file: refused, then continued in its layout
+    dataset = tmp_path / "d.parquet"
+    run_scene(MIXED, dataset, progress=False, layout="dataset", chunk_size=6)
+    state = json.loads((dataset / "_sweep.json").read_text())
+    (dataset / "_sweep.json").write_text(json.dumps(dict(state, complete=False)))
+    with pytest.raises(ValueError, match="holds an unfinished dataset-layout sweep; rerun with --resume"):
+        run_scene(MIXED, dataset, progress=False, layout="file")
+    report = execute_scene(MIXED, dataset, progress=False, layout="file", resume=True)
+    assert report.computed == 0 and report.resumed == 24 and dataset.is_dir()
+    pd.testing.assert_frame_equal(read_output(dataset), reference, check_exact=True)
     # something that is not a delens output is never touched, even with overwrite
     mine = tmp_path / "mine.parquet"
     mine.write_text("my notes")

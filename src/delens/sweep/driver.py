@@ -395,6 +395,13 @@ def _complete_output(scene: Scene, paths, work: Path, layout: str, manifest: dic
                 raise ValueError(f"out: refusing to overwrite {path}: not a delens sweep output")
             if state is not None and state.get("complete"):
                 found.append((path, state.get("fingerprint"), state.get("code"), state))
+            elif state is not None and layout == "file":  # an unfinished dataset where a file is to go
+                if not overwrite:
+                    raise ValueError(
+                        f"out: {path} holds an unfinished dataset-layout sweep; rerun with --resume to continue it "
+                        "(in its layout), or --overwrite to delete it"
+                    )
+                shutil.rmtree(path)
         else:
             meta = _is_delens_file(path)
             if meta is None:
@@ -412,6 +419,8 @@ def _complete_output(scene: Scene, paths, work: Path, layout: str, manifest: dic
                 shutil.rmtree(path)
             elif path.is_file() and layout == "dataset":
                 path.unlink()
+        return None
+    if same and right_layout:  # the same sweep, unfinished (e.g. killed while merging): this run replaces them
         return None
     path, fingerprint, code, meta = next(
         (x for x in found if (x[1], x[2]) != (manifest["fingerprint"], manifest["code"])), found[0]
