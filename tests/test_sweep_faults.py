@@ -79,16 +79,11 @@ def scene_files(tmp_path):
 # One writer per output.
 
 
-#: 600 designs: a serial run of several seconds, to act on while it runs.
-LONG = dict(SLOW, scene={"name": "long"}, grid=dict(SLOW["grid"], prestretch={"linspace": [2.0, 5.0, 30]}))
-
-
 def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scene_files, capsys):
-    long_file = tmp_path / "long.toml"
-    long_file.write_text(to_toml(LONG))
+    long_file = scene_files["slow"]
     out = tmp_path / "shared.parquet"
     first = subprocess.Popen(
-        sweep_command(long_file, out, "--workers", "1", "--chunk-size", "5", "--layout", "dataset"),
+        sweep_command(long_file, out, "--workers", "1", "--chunk-size", "2", "--layout", "dataset"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
@@ -107,7 +102,7 @@ def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scen
         _stdout, stderr = first.communicate(timeout=300)
     assert first.returncode == 0, stderr.decode()
     rows = read_output(out)
-    clean = read_output(run_scene(LONG, tmp_path / "clean.parquet", workers=2, progress=False)["table"])
+    clean = read_output(run_scene(SLOW, tmp_path / "clean.parquet", workers=2, progress=False)["table"])
     pd.testing.assert_frame_equal(rows, clean, check_exact=True)
     assert not (tmp_path / "shared.lock").exists()
 
@@ -164,8 +159,14 @@ def test_existing_results_are_never_deleted_without_overwrite(tmp_path, referenc
 
 
 def flip_bytes(path: Path) -> None:
+    """Flip 8 bytes in the middle of the data page of a float column (the footer stays readable)."""
+    import pyarrow.parquet as pq
+
+    metadata = pq.ParquetFile(path).metadata
+    names = [metadata.schema.column(i).name for i in range(metadata.num_columns)]
+    column = metadata.row_group(0).column(names.index("voltage"))
+    middle = column.data_page_offset + column.total_compressed_size // 2
     data = bytearray(path.read_bytes())
-    middle = len(data) // 3  # inside the column data, not the footer
     data[middle : middle + 8] = bytes(b ^ 0xFF for b in data[middle : middle + 8])
     path.write_bytes(bytes(data))
 
