@@ -136,11 +136,6 @@ def _is_sweep_directory(directory: Path) -> bool:
     return directory.is_dir() and ((directory / _MANIFEST).exists() or not any(directory.iterdir()))
 
 
-def _existing(directories: dict[str, Path]) -> list[Path]:
-    """The chunk directories that exist and hold something."""
-    return [d for d in directories.values() if d.exists() and (not d.is_dir() or any(d.iterdir()))]
-
-
 def _prepare(directories: dict[str, Path], manifest: dict, resume: bool, overwrite: bool) -> None:
     """Make the chunk directories; check (on resume) that they are of the same sweep; clear them
     only with ``overwrite``. Never deletes anything that is not a delens sweep output."""
