@@ -29,6 +29,7 @@ from delens._core.records import (
     columns,
 )
 from delens.design import Design, check_voltage
+from delens.results import Curve, ResultMixin
 
 TensionReading = Literal["anywhere", "outer_edge"]
 TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE}
@@ -143,8 +144,8 @@ def classify_states(equilibria: np.ndarray, breakdown_field, tension_loss: str =
     return names
 
 
-@dataclass(frozen=True)
-class State:
+@dataclass(frozen=True, repr=False)
+class State(ResultMixin):
     """An equilibrium at one voltage (``voltage = 0``: the rest state).
 
     ``status`` is "converged", "loss_of_tension" or "electrical_breakdown" for a solved state
@@ -174,14 +175,15 @@ class State:
     lens_profile: dict | None = field(default=None, repr=False)
     actuator_profile: dict | None = field(default=None, repr=False)
     tension_loss: str = "anywhere"
+    _SUMMARY = ("voltage", "status", "rho_over_a", "lens_radius_over_a")
 
     @property
     def solved(self) -> bool:
         return self.status in ("converged", "loss_of_tension", "electrical_breakdown")
 
 
-@dataclass(frozen=True)
-class FailureLimit:
+@dataclass(frozen=True, repr=False)
+class FailureLimit(ResultMixin):
     """The failure-limited state of a design as the voltage ramps from 0.
 
     ``mode`` is "LT" (loss of tension), "EB" (electrical breakdown), "EMI" (the continuation
@@ -225,6 +227,7 @@ class FailureLimit:
     steps: int = 0
     actuator_steps: int = 0
     estimated_error: float = math.nan
+    _SUMMARY = ("status", "mode", "voltage", "rho_min_over_a", "rho_min_over_rho0")
 
 
 def _settings(settings: Settings | None) -> Settings:
@@ -309,8 +312,9 @@ def characteristic_curve(
     profiles: bool = False,
     settings: Settings | None = None,
     tension_loss: TensionReading = "anywhere",
-) -> list[State]:
-    """Equilibria at increasing ``voltages`` (one continuation from rest, not one per point)."""
+) -> Curve:
+    """Equilibria at increasing ``voltages`` (one continuation from rest, not one per point): a
+    list of :class:`State` with ``to_frame()`` (:class:`delens.results.Curve`)."""
     design = _check_design(design)
     settings = _settings(settings)
     tension_reading_code(tension_loss)
@@ -320,7 +324,7 @@ def characteristic_curve(
     out = np.empty(len(voltages), EQUILIBRIUM_DTYPE)
     unknowns = np.empty((len(voltages), 3))
     curve_kernel(design_parameters(design), voltages, settings.kernel_settings(), out, unknowns)
-    return [_state(design, v, out[j], unknowns[j], profiles, settings, tension_loss) for j, v in enumerate(voltages)]
+    return Curve(_state(design, v, out[j], unknowns[j], profiles, settings, tension_loss) for j, v in enumerate(voltages))
 
 
 def rest_state(

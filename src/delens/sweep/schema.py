@@ -7,6 +7,7 @@ import pyarrow as pa
 
 from delens._core import status as status_codes
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
+from delens.optics import columns as optics_columns
 from delens.sweep.scene import AXES, Scene
 
 STATUS_NAMES = tuple(status_codes.ALL_NAMES)
@@ -30,12 +31,18 @@ _PARAMETERS = [
     ("breakdown_field", pa.float64(), "breakdown strength over sqrt(mu/eps)"),
 ]
 _NOT_CONVERGED = "NaN unless status is converged"
+_REASON = (
+    "reason",
+    pa.string(),
+    "why the design could not be computed, for rows whose status is bad_input (the ValueError of delens.Design) or error (the exception the solver raised); null otherwise",
+)
 _TABLE = [
     (
         "status",
         _DICTIONARY,
-        "converged (failure limit found) or the reason it was not (delens._core.status); bad_input: jlim not above the Gent invariant of the prestretch",
+        "converged (failure limit found) or the reason it was not (delens._core.status); bad_input: a design delens.Design refuses (see reason); error: the solver raised (see reason)",
     ),
+    _REASON,
     (
         "mode",
         _DICTIONARY,
@@ -124,6 +131,7 @@ _CURVES = [
         _DICTIONARY,
         "converged; loss_of_tension / electrical_breakdown: solved but beyond that failure (in the scene's tension_loss reading); else the reason it was not solved, or the design's failure-search status when it has no failure voltage",
     ),
+    _REASON,
     ("failure_mode", _DICTIONARY, "the design's first failure (see the table's mode)"),
     ("failure_voltage", pa.float64(), "the design's phi_fail (see the table's voltage)"),
     ("beyond_failure", pa.bool_(), "voltage > failure_voltage (false when there is none)"),
@@ -133,6 +141,7 @@ _PROFILE_STATUS = (
     _DICTIONARY,
     "status of the state at this voltage (as in the curves); its profile columns are NaN (one row) unless it was solved",
 )
+_PROFILE_FIELDS = [_PROFILE_STATUS, _REASON]
 _LENS = [
     ("point", pa.int32(), "index of the voltage in the scene's profile list"),
     (
@@ -141,7 +150,7 @@ _LENS = [
         "phi of the profile; NaN if given as a fraction of a phi_fail that was not found (status says why)",
     ),
     *[(c, pa.float64(), f"lens profile column {c} (delens._core.profiles.LENS_COLUMNS; z with z(A) = 0)") for c in LENS_COLUMNS],
-    _PROFILE_STATUS,
+    *_PROFILE_FIELDS,
 ]
 _ACTUATOR = [
     ("point", pa.int32(), "index of the voltage in the scene's profile list"),
@@ -150,20 +159,23 @@ _ACTUATOR = [
         (c, pa.float64(), f"actuator profile column {c} (delens._core.profiles.ACTUATOR_COLUMNS; e is the true field)")
         for c in ACTUATOR_COLUMNS
     ],
-    _PROFILE_STATUS,
+    *_PROFILE_FIELDS,
 ]
 _COLUMNS = {"table": _TABLE, "curves": _CURVES, "lens_profiles": _LENS, "actuator_profiles": _ACTUATOR}
 _CHUNK_FIELD = ("chunk", pa.int32(), "index of the chunk (partition) the row was computed in")
 
 
-def schema(output: str, *, chunk: bool = False) -> pa.Schema:
-    """The Arrow schema of an output (``chunk=True``: with the partition column, as in datasets)."""
-    columns = _PARAMETERS + _COLUMNS[output] + ([_CHUNK_FIELD] if chunk else [])
+def schema(output: str, *, chunk: bool = False, optics: bool = False) -> pa.Schema:
+    """The Arrow schema of an output (``chunk=True``: with the partition column, as in datasets;
+    ``optics=True``: the table with the optical columns of ``[outputs] optics``)."""
+    extra = optics_columns.FIELDS if optics and output == "table" else []
+    columns = _PARAMETERS + _COLUMNS[output] + extra + ([_CHUNK_FIELD] if chunk else [])
     return pa.schema([pa.field(n, t, metadata={"description": d}) for n, t, d in columns])
 
 
-def column_descriptions(output: str) -> dict[str, str]:
-    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output]}
+def column_descriptions(output: str, optics: bool = False) -> dict[str, str]:
+    extra = optics_columns.FIELDS if optics and output == "table" else []
+    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output] + extra}
 
 
 def _dictionary(names, values) -> pa.DictionaryArray:
@@ -195,4 +207,5 @@ def _parameter_columns(scene: Scene, design_ids: np.ndarray, repeat=None) -> dic
 def _table(output: str, columns: dict, chunk: int) -> pa.Table:
     columns = dict(columns)
     columns["chunk"] = np.full(len(columns["design_id"]), chunk, dtype=np.int32)
-    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True))
+    columns.setdefault("reason", pa.nulls(len(columns["design_id"]), pa.string()))
+    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True, optics="rest_optics_status" in columns))
