@@ -275,15 +275,13 @@ def test_extreme_designs_are_rows_with_named_statuses(tmp_path):
     assert frame.reason[huge].str.startswith("prestretch (b/B) must be in (1, 1.16e+77)").all()
     volume = (frame.volume == 1e300) & ~huge
     assert (status[volume] == "bad_input").all() and frame.reason[volume].str.startswith("volume (v/a^3) must be in").all()
-    # ZeroDivisionError inside the compiled solver (B/A = 1e20; B/A = 1e50 with v/a^3 = 1e-6): status error
-    raising = status == "error"
-    assert ((frame["size"][raising] == 1e20) | ((frame["size"][raising] == 1e50) & (frame.volume[raising] == 1e-6))).all()
-    assert ((frame["size"] == 1e20) & (frame.jlim == 120.0) & (frame.volume == 0.16) & raising).any()
-    assert ((frame["size"] == 1e50) & (frame.jlim == 120.0) & (frame.volume == 1e-6) & raising).any()
-    assert frame.reason[raising].str.startswith("ZeroDivisionError").all()
-    assert frame.voltage[raising].isna().all() and (frame.newton_iterations[raising] == 0).all()
+    # B/A = 1e20, or 1e50 with v/a^3 = 1e-6, once raised ZeroDivisionError inside the compiled
+    # solver; with numba's numpy error model they now end with a named status, never "converged"
+    extreme = ((frame["size"] == 1e20) | ((frame["size"] == 1e50) & (frame.volume == 1e-6))) & ~huge & ~volume
+    assert extreme.any()
+    assert (~status[extreme].isin(["converged", "error"])).all(), status[extreme].value_counts()
+    assert frame.voltage[extreme].isna().all()
     assert frame.reason[~status.isin(["bad_input", "error"])].isna().all()
-    assert report.status_counts["error"] == raising.sum()
     # the designs beside them (same chunks) are exactly what the API gives
     for row in frame[(frame["size"] == 2.76) & ~huge & ~volume].itertuples():
         limit = delens.failure_limit(delens.Design(prestretch=row.prestretch, volume=row.volume, size=row.size, jlim=row.jlim))
@@ -525,3 +523,29 @@ def test_cli_workers_auto_and_summary(tmp_path, capsys, scene_files):
     )
     assert f"{cores} worker(s)" in capsys.readouterr().out or cores == 1
     assert parse_scene(MIXED).size == 24
+
+
+def test_a_design_that_raises_is_one_error_row(tmp_path, monkeypatch):
+    """The isolation path: no kernel raises for valid input any more, so the fault is injected
+    (design 3's solve raises), and only that design's row says so; the others are as computed."""
+    from delens.sweep import chunk as sweep_chunk
+    from delens.sweep import isolate
+
+    scene = {"scene": {"name": "raise"}, "grid": {"prestretch": [3.0, 4.0], "volume": [0.1, 0.2], "size": [2.0, 3.0]}}
+    clean = read_output(execute_scene(scene, tmp_path / "clean.parquet", progress=False, chunk_size=4).paths["table"])
+    real = sweep_chunk.compute_chunk
+
+    def faulty(scene_, chunk, start, stop, parallel=False):
+        if start <= 3 < stop:
+            raise ZeroDivisionError("float division by zero (injected)")
+        return real(scene_, chunk, start, stop, parallel=parallel)
+
+    monkeypatch.setattr(isolate, "compute_chunk", faulty)
+    report = execute_scene(scene, tmp_path / "faulty.parquet", progress=False, chunk_size=4)
+    frame = read_output(report.paths["table"])
+    status = frame.status.astype(str)
+    assert status.tolist() == ["error" if i == 3 else s for i, s in enumerate(clean.status.astype(str))]
+    assert frame.reason[3].startswith("ZeroDivisionError") and frame.voltage.isna()[3]
+    others = frame.index != 3
+    assert np.array_equal(frame.voltage[others], clean.voltage[others], equal_nan=True)
+    assert report.status_counts["error"] == 1

@@ -2,7 +2,7 @@
 
 The axes make a scene (:func:`delens.sweep.scene.parse_scene`, the same validation as a scene
 file's ``[grid]``), computed by the sweep driver's chunk computation
-(:func:`delens.sweep.compute_chunk`: same chunks, same kernels, so the rows are those of the
+(:func:`delens.sweep.isolate.compute_isolated`: same chunks, same kernels, so the rows are those of the
 Parquet table of the same scene, bit for bit) over threads (the kernels release the GIL). The
 result is a pandas DataFrame with the columns and dtypes of the Parquet table as
 ``pandas.read_parquet`` gives them (``status`` and ``mode`` categorical); ``.to_xarray()`` puts
@@ -118,10 +118,11 @@ def explore_scene(
 
 
 def compute_scene(scene, *, workers="auto", progress=False, chunk_size: int | None = None) -> dict[str, pa.Table]:
-    """Every chunk of ``scene`` by :func:`delens.sweep.compute_chunk` over threads, as one Arrow
+    """Every chunk of ``scene`` by :func:`delens.sweep.isolate.compute_isolated` over threads, as one Arrow
     table per output (the schema of the Parquet file, without the ``chunk`` column)."""
     from delens.progress import tqdm
-    from delens.sweep.chunk import compute_chunk, default_chunk_size
+    from delens.sweep.chunk import default_chunk_size
+    from delens.sweep.isolate import compute_isolated
     from delens.sweep.schema import schema
 
     workers = resolve_workers(workers)
@@ -135,11 +136,11 @@ def compute_scene(scene, *, workers="auto", progress=False, chunk_size: int | No
     try:
         if workers == 1:
             for c, s, e in chunks:
-                results[c] = compute_chunk(scene, c, s, e)[0]
+                results[c] = compute_isolated(scene, c, s, e)[0]
                 bar.update(e - s)
         else:
             with ThreadPoolExecutor(min(workers, len(chunks))) as executor:
-                futures = {executor.submit(compute_chunk, scene, c, s, e): (c, e - s) for c, s, e in chunks}
+                futures = {executor.submit(compute_isolated, scene, c, s, e): (c, e - s) for c, s, e in chunks}
                 for future in futures:  # in chunk order; all run concurrently
                     c, n = futures[future]
                     results[c] = future.result()[0]
@@ -217,9 +218,9 @@ def frame_to_xarray(frame: pd.DataFrame, axes: dict | None = None, attrs: dict |
         if column in skip:
             continue
         values = frame[column]
-        if isinstance(values.dtype, pd.CategoricalDtype) or values.dtype == object:
+        if isinstance(values.dtype, (pd.CategoricalDtype, pd.StringDtype)) or values.dtype == object:
             array = np.full(int(np.prod(shape)), "", dtype=object)
-            array[flat] = values.astype(str).to_numpy()
+            array[flat] = values.astype(object).where(values.notna(), "").astype(str).to_numpy(dtype=object)
         elif values.dtype.kind == "f":
             array = np.full(int(np.prod(shape)), np.nan)
             array[flat] = values.to_numpy()

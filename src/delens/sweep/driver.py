@@ -188,7 +188,7 @@ def kernels_cached() -> bool:
     from delens._core import cache_directory
 
     directory = cache_directory()
-    return directory.is_dir() and any(directory.rglob("continuation.failure_kernel-*.nbi"))
+    return directory.is_dir() and any(directory.rglob("*failure_kernel-*.nbi"))
 
 
 _WORKER_SCENE: Scene | None = None
