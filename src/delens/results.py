@@ -39,6 +39,10 @@ STATUS_MESSAGES = {
     "work_limit": (
         "not solved: the kernel used up its work budget (continuation steps or Newton iterations) before reaching the state"
     ),
+    "inaccurate": (
+        "solved, but not to the accuracy target: the estimated error (estimated_error) is above Settings.rtol "
+        "at the finest mesh allowed (max_refinement); the numbers are those of that mesh"
+    ),
     "not_started": "not started",
 }
 

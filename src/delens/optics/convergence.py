@@ -62,7 +62,7 @@ def study(
     optics = dict(lens_radius_mm=lens_radius_mm, refractive_index=refractive_index, aperture=aperture)
     results = {}
     for n in (*steps, reference_steps):
-        settings = Settings(steps=n)
+        settings = Settings(steps=n, rtol=None)  # a fixed-step ladder: no per-design refinement
         for name, state in _states(design, settings, voltage).items():
             result = optical_performance(state, settings=settings, **optics)
             if result.status != "converged":
