@@ -17,6 +17,11 @@ COMMANDS = {
     "converge": ("delens.cli.converge", "work-precision study: error against run time"),
     "bench": ("delens.cli.bench", "benchmarks against the scipy baseline, with speed ratios"),
     "figure": ("delens.cli.figure", "regenerate a figure of the paper from its scene"),
+    "design": (
+        "delens.cli.design",
+        "search the best design within the failure limits (differential evolution; a [design] scene)",
+    ),
+    "sensitivity": ("delens.cli.sensitivity", "Sobol indices and Monte Carlo uncertainty of the failure-limited outputs"),
 }
 
 

@@ -1,0 +1,44 @@
+"""``delens sensitivity SCENE [--out-dir DIR] [--workers N]``: Sobol indices and Monte Carlo
+uncertainty of the failure-limited outputs (:mod:`delens.studies.sensitivity`; scene format there).
+"""
+
+from __future__ import annotations
+
+from delens.studies.sensitivity import load_sensitivity_scene, run_sensitivity
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scene", help="sensitivity scene file, or a shipped scene by name (e.g. sensitivity_paper)")
+    parser.add_argument(
+        "--out-dir", default="results", help="where <name>.parquet, <name>_samples.parquet, ... and <name>.png go"
+    )
+    parser.add_argument("--workers", type=int, default=None, help="threads evaluating the samples (default: all cores)")
+    parser.add_argument("--no-plot", action="store_true", help="do not draw <name>.png")
+
+
+def run(args) -> int:
+    problem = load_sensitivity_scene(args.scene)
+    result = run_sensitivity(problem, out_dir=args.out_dir, workers=args.workers, plot=not args.no_plot)
+    sobol = result.sobol
+    print(f"{problem.name}: Sobol indices from {problem.samples} x ({len(sobol.parameters)} + 2) designs")
+    for i, out in enumerate(sobol.outputs):
+        print(f"  {out} (not converged: {sobol.non_finite[i]}, treated by {sobol.treatment}):")
+        for j, par in enumerate(sobol.parameters):
+            ci = sobol.total_order_ci[:, i, j]
+            print(
+                f"    {par:>16}: first order {sobol.first_order[i, j]:7.4f}, total order {sobol.total_order[i, j]:7.4f} [{ci[0]:.4f}, {ci[1]:.4f}]"
+            )
+    if result.summary is not None:
+        print("  Monte Carlo:")
+        for _, row in result.summary.iterrows():
+            print(
+                f"    {row['design']:>8} {row['output']:>18}: median {row['median']:.5g}, 5-95 % [{row['q05']:.5g}, {row['q95']:.5g}], "
+                f"mean {row['mean']:.5g} sd {row['std']:.3g}; {row['converged']}/{row['samples']} converged; LT {row['fraction_LT']:.2f}, EB {row['fraction_EB']:.2f}"
+            )
+    load = result.load_average
+    print(
+        f"designs evaluated {result.designs}; wall time {result.wall_time:.1f} s with {result.workers} worker(s); load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"
+    )
+    for key, path in result.paths.items():
+        print(f"  {key}: {path}")
+    return 0
