@@ -102,6 +102,7 @@ def test_resume_reuses_stored_evaluations(tmp_path):
         parse_design_scene(scene(maxiter=6, refine="none")), out_dir=tmp_path / "r", workers=2, resume=True, plot=False
     )
     assert again.store.computed == 0 and np.array_equal(again.optimum.x, fresh.optimum.x)
+    assert [r["computed"] for r in again.runs] == [first, resumed.store.computed, 0]  # the cost of every run is kept
     stored = pd.read_parquet(tmp_path / "r" / "t_evaluations.parquet")
     assert len(stored) == len(fresh.store.rows)
     assert not stored.duplicated(subset=list(ds.PARAMETERS)).any()

@@ -708,7 +708,8 @@ class DesignRun:
     wall_time: float
     load_average: tuple[float, float, float]
     workers: int
-    slices: dict = field(default_factory=dict)  # (centre, parameter) -> (values, objective values)
+    slices: dict = field(default_factory=dict)  # (centre, parameter) -> (values, objective values, feasible)
+    runs: list = field(default_factory=list)  # cost of each run that built the store (resumed ones first)
     paths: dict[str, Path] = field(default_factory=dict)
 
 
@@ -807,6 +808,13 @@ def run_design(problem, out_dir="results", resume: bool = False, workers: int | 
     if not (1 <= workers <= 256):
         raise ValueError(f"workers must be in [1, 256], got {workers}")
     out_dir = Path(out_dir)
+    history = []  # the cost of the earlier runs this one resumes (from their result file)
+    previous = out_dir / f"{problem.name}.parquet"
+    if resume and previous.is_file():
+        try:
+            history = json.loads(pq.read_schema(previous).metadata[b"delens"]).get("runs", [])
+        except (KeyError, ValueError, OSError, pa.ArrowInvalid):
+            history = []
     store = EvaluationStore(out_dir / f"{problem.name}_evaluations.parquet", problem.store_key(), resume)
     evaluate = lambda points: evaluate_designs(points, problem.settings, problem.tension_loss, problem.margin, workers)  # noqa: E731
 
@@ -828,10 +836,22 @@ def run_design(problem, out_dir="results", resume: bool = False, workers: int | 
                 points[:, i] = np.linspace(problem.lower[i], problem.upper[i], problem.slices)
                 tag = f"slice:{name}" if centre == "optimum" else f"slice:{centre}:{name}"
                 rows = store.lookup(np.array([problem.point(p) for p in points]), tag, evaluate)
-                slices[(centre, name)] = (points[:, i].copy(), np.array([score(problem, r)[0] for r in rows]))
+                scores = [score(problem, r) for r in rows]
+                feasible = np.array([t == "feasible" for *_, t in scores])
+                slices[(centre, name)] = (points[:, i].copy(), np.array([v for v, *_ in scores]), feasible)
     run = DesignRun(problem, optimum, front, store, compare, 0.0, (0.0, 0.0, 0.0), workers, slices=slices)
     run.wall_time = time.perf_counter() - began
     run.load_average = os.getloadavg()
+    run.runs = [
+        *history,
+        {
+            "computed": store.computed,
+            "loaded": store.loaded,
+            "wall_time_s": run.wall_time,
+            "load_average": list(run.load_average),
+            "workers": workers,
+        },
+    ]
     run.paths = write_outputs(run, out_dir, plot=plot)
     return run
 
@@ -941,6 +961,7 @@ def run_metadata(run: DesignRun) -> dict:
         "wall_time_s": run.wall_time,
         "load_average": list(run.load_average),
         "workers": run.workers,
+        "runs": run.runs,
     }
 
 
@@ -974,22 +995,41 @@ def plot_design(run: DesignRun):
     for ax in axes[panels:]:
         ax.set_visible(False)
     label = problem.objective.name.replace("_over_", "/").replace("rho", "ρ")
-    ok = frame[frame["treatment"] != "failure_penalty"]
+    ok = frame[frame["treatment"] == "feasible"]
+    violating = frame[frame["treatment"] == "constraint_penalty"]
+
+    def slice_line(ax, key, color, style, label):
+        if key not in run.slices:
+            return
+        values, objective, feasible = run.slices[key]
+        ax.plot(values, np.where(feasible, objective, np.nan), color=color, lw=1.4, ls=style, label=label)
+        if not feasible.all():
+            ax.plot(values, np.where(feasible, np.nan, objective), color=color, lw=0.8, ls=":", alpha=0.7)
+
     for i, name in enumerate(problem.names):
         ax = axes[i]
-        ax.scatter(ok[name], ok["objective_value"], s=3, color="0.75", label="all evaluations", rasterized=True)
-        if ("optimum", name) in run.slices:
-            ax.plot(*run.slices[("optimum", name)], color="#0072B2", lw=1.4, label="slice through optimum")
+        ax.scatter(ok[name], ok["objective_value"], s=3, color="0.75", label="feasible evaluations", rasterized=True)
+        if len(violating):
+            ax.scatter(
+                violating[name], violating["objective_value"], s=3, color="#F4C7B0", label="violate a constraint", rasterized=True
+            )
+        slice_line(ax, ("optimum", name), "#0072B2", "-", "slice through optimum (dotted: infeasible)")
         ax.plot(run.optimum.x[i], run.optimum.objective, "*", color="#D55E00", ms=11, label="optimum")
         for clabel, row in run.compare.items():
-            if (clabel, name) in run.slices:
-                ax.plot(*run.slices[(clabel, name)], color="#009E73", lw=1.1, ls="--", label=f"slice through {clabel}")
+            slice_line(ax, (clabel, name), "#009E73", "--", f"slice through {clabel}")
             ax.plot(problem.compare[clabel][name], score(problem, row)[0], "D", color="#009E73", ms=6, label=clabel)
         for bound in problem.free[name]:
             ax.axvline(bound, color="0.4", ls=":", lw=0.8)
         ax.set_xlabel(LABELS.get(name, name))
         ax.set_ylabel(label)
-    axes[0].legend(fontsize=6.5, loc="best")
+    if panels < len(axes):  # the legend in the spare panel, off the data
+        handles, labels = axes[0].get_legend_handles_labels()
+        spare = axes[panels]
+        spare.set_visible(True)
+        spare.axis("off")
+        spare.legend(handles, labels, fontsize=7, loc="center")
+    else:
+        axes[0].legend(fontsize=6.5, loc="best")
     ax = axes[len(problem.names)]
     for s in [run.optimum, *run.front]:
         calls, best = zip(*s.history) if s.history else ((), ())

@@ -603,5 +603,8 @@ def plot_sensitivity(run: SensitivityRun):
                 ax.set_title(f"{label}: {fixed}\n{len(frame)} samples, {row['not_converged']} not converged", fontsize=6.5)
                 ax.legend(fontsize=6)
             axes[r, 0].set_ylabel("samples")
-        figure.suptitle(f"{problem.name}: Sobol indices (top); Monte Carlo with {what}", fontsize=7.5)
+        import textwrap
+
+        title = f"{problem.name}: Sobol indices (top, 95 % bootstrap intervals); Monte Carlo with {what}"
+        figure.suptitle("\n".join(textwrap.wrap(title, int(45 * s))), fontsize=7.5)
     return figure
