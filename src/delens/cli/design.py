@@ -9,13 +9,24 @@ from __future__ import annotations
 
 import math
 
+from delens.cli.figure import workers_argument
 from delens.studies.design_search import load_design_scene, result_frame, run_design
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("scene", help="design scene file, or a shipped scene by name (e.g. design_paper)")
-    parser.add_argument("--out-dir", default="results", help="where <name>.parquet, <name>_evaluations.parquet, <name>.png go")
-    parser.add_argument("--workers", type=int, default=None, help="threads evaluating a population (default: all cores)")
+    parser.add_argument(
+        "--out-dir",
+        default="delens-results",
+        help="where <name>.parquet, <name>_evaluations.parquet, <name>.png go (default %(default)s, outside the tracked "
+        "results/; the committed results: --out-dir results)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=workers_argument,
+        default="auto",
+        help="threads evaluating a population (over the GIL-free kernels): an integer, or auto (default) for every core",
+    )
     parser.add_argument("--resume", action="store_true", help="reuse the stored evaluations of an earlier (or killed) run")
     parser.add_argument("--no-plot", action="store_true", help="do not draw <name>.png")
 

@@ -4,6 +4,7 @@ uncertainty of the failure-limited outputs (:mod:`delens.studies.sensitivity`; s
 
 from __future__ import annotations
 
+from delens.cli.figure import workers_argument
 from delens.studies.sensitivity import load_sensitivity_scene, run_sensitivity
 
 
@@ -12,7 +13,12 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--out-dir", default="results", help="where <name>.parquet, <name>_samples.parquet, ... and <name>.png go"
     )
-    parser.add_argument("--workers", type=int, default=None, help="threads evaluating the samples (default: all cores)")
+    parser.add_argument(
+        "--workers",
+        type=workers_argument,
+        default="auto",
+        help="threads evaluating the samples (over the GIL-free kernels): an integer, or auto (default) for every core",
+    )
     parser.add_argument("--no-plot", action="store_true", help="do not draw <name>.png")
 
 

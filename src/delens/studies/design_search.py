@@ -11,7 +11,7 @@ with ``resume=True`` reuses them (a search is a sweep).
 Scene format (TOML; every section but ``[scene]``, ``[design]`` and ``[design.free]`` optional)::
 
     [scene]
-    name = "design_paper"            # outputs results/<name>.parquet, _evaluations.parquet, .png
+    name = "design_paper"            # outputs <out_dir>/<name>.parquet, _evaluations.parquet, .png
     description = "..."
     [design]
     objective = "rho0_over_rho_min"  # a key of OBJECTIVES
@@ -73,27 +73,10 @@ import pyarrow.parquet as pq
 import delens
 from delens._core import status as status_codes
 from delens._core.batch import failure_batch
-from delens._core.continuation import (
-    E_RHO,
-    E_STATUS,
-    EQUILIBRIUM_FIELDS,
-    F_ACTUATOR_SHOTS,
-    F_EB_VOLTAGE,
-    F_ERROR_ESTIMATE,
-    F_ITERATIONS,
-    F_LENS_SHOTS,
-    F_LT_VOLTAGE,
-    F_MODE,
-    F_RADIUS,
-    F_REST_RHO,
-    F_RHO,
-    F_STATUS,
-    F_VOLTAGE,
-    FAILURE_FIELDS,
-    equilibrium_kernel,
-)
+from delens._core.continuation import equilibrium_kernel
+from delens._core.records import DESIGN_DTYPE, EQUILIBRIUM_DTYPE, FAILURE_DTYPE, nan_records
 from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM, Design
-from delens.solver import MODE_NAMES, TENSION_READINGS, Settings, design_vector, tension_reading_code
+from delens.solver import MODE_NAMES, TENSION_READINGS, Settings, design_parameters, tension_reading_code
 from delens.sweep.provenance import code_fingerprint, machine
 
 #: Design parameters in the kernels' order.
@@ -141,30 +124,30 @@ def evaluate_designs(points: np.ndarray, settings: Settings, tension_loss: str, 
     """
     points = np.atleast_2d(np.asarray(points, dtype=np.float64))
     n = len(points)
-    designs = np.full((n, 5), np.nan)
+    designs = nan_records(n, DESIGN_DTYPE)
     valid = np.zeros(n, dtype=np.bool_)
     for i, row in enumerate(points):
         try:
-            designs[i] = design_vector(Design(*row))
+            designs[i] = design_parameters(Design(*row))
             valid[i] = True
         except ValueError:
             pass
     reading = tension_reading_code(tension_loss)
-    arguments = settings.kernel_arguments()
-    failure = np.empty((n, FAILURE_FIELDS))
-    operating = np.full((n, 2), np.nan)  # rho at phi_op / a (kernel units), status code
+    kernel_settings = settings.kernel_settings()
+    failure = np.empty(n, FAILURE_DTYPE)
+    operating = np.full((n, 2), np.nan)  # rho at phi_op / A (kernel units), status code
 
     def solve(bounds: tuple[int, int]) -> None:
         start, stop = bounds
-        failure_batch(designs[start:stop], valid[start:stop], reading, False, *arguments, failure[start:stop])
+        failure_batch(designs[start:stop], valid[start:stop], reading, False, kernel_settings, failure[start:stop])
         if margin > 0.0:
-            out = np.empty(EQUILIBRIUM_FIELDS)
+            out = np.empty(1, EQUILIBRIUM_DTYPE)
             x = np.empty(3)
             for i in range(start, stop):
-                phi = failure[i, F_VOLTAGE]
-                if valid[i] and failure[i, F_STATUS] == status_codes.CONVERGED and math.isfinite(phi):
-                    equilibrium_kernel(designs[i], (1.0 - margin) * phi, *arguments, out, x)
-                    operating[i] = out[E_RHO], out[E_STATUS]
+                phi = failure["voltage"][i]
+                if valid[i] and failure["status"][i] == status_codes.CONVERGED and math.isfinite(phi):
+                    equilibrium_kernel(design_parameters(Design(*points[i])), (1.0 - margin) * phi, kernel_settings, out[0], x)
+                    operating[i] = out["rho"][0], out["status"][0]
 
     workers = max(1, min(int(workers), n))
     edges = np.linspace(0, n, workers + 1).astype(int)
@@ -177,37 +160,38 @@ def evaluate_designs(points: np.ndarray, settings: Settings, tension_loss: str, 
 
     result = np.full((n, len(RESULT_COLUMNS)), np.nan)
     a = points[:, 0]
-    rho0 = failure[:, F_REST_RHO] / a
-    rho = failure[:, F_RHO] / a
+    rho0 = failure["rest_rho"] / a
+    rho = failure["rho"] / a
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = rho / rho0
-    converged = failure[:, F_STATUS] == status_codes.CONVERGED
-    result[:, _R["status_code"]] = failure[:, F_STATUS]
-    result[:, _R["mode_code"]] = failure[:, F_MODE]
-    result[:, _R["voltage"]] = failure[:, F_VOLTAGE]
-    result[:, _R["radius"]] = failure[:, F_RADIUS]
+    status = failure["status"].astype(np.float64)
+    converged = failure["status"] == status_codes.CONVERGED
+    result[:, _R["status_code"]] = status
+    result[:, _R["mode_code"]] = failure["mode"]
+    for column in (
+        "voltage",
+        "radius",
+        "lt_voltage",
+        "eb_voltage",
+        "error_estimate",
+        "newton_iterations",
+        "lens_shots",
+        "actuator_shots",
+    ):
+        result[:, _R[column]] = failure[column]
     result[:, _R["rho0_over_a"]] = rho0
     result[:, _R["rho_min_over_a"]] = rho
     result[:, _R["rho_min_over_rho0"]] = ratio
-    result[:, _R["lt_voltage"]] = failure[:, F_LT_VOLTAGE]
-    result[:, _R["eb_voltage"]] = failure[:, F_EB_VOLTAGE]
-    result[:, _R["error_estimate"]] = failure[:, F_ERROR_ESTIMATE]
-    for column, source in (
-        ("newton_iterations", F_ITERATIONS),
-        ("lens_shots", F_LENS_SHOTS),
-        ("actuator_shots", F_ACTUATOR_SHOTS),
-    ):
-        result[:, _R[column]] = failure[:, source]
     if margin > 0.0:
-        result[:, _R["operating_voltage"]] = np.where(converged, (1.0 - margin) * failure[:, F_VOLTAGE], np.nan)
+        result[:, _R["operating_voltage"]] = np.where(converged, (1.0 - margin) * failure["voltage"], np.nan)
         result[:, _R["operating_status_code"]] = np.where(converged, operating[:, 1], status_codes.BAD_INPUT)
         with np.errstate(invalid="ignore", divide="ignore"):
             result[:, _R["rho_op_over_rho0"]] = np.where(
                 converged & (operating[:, 1] == status_codes.CONVERGED), operating[:, 0] / a / rho0, np.nan
             )
     else:
-        result[:, _R["operating_voltage"]] = np.where(converged, failure[:, F_VOLTAGE], np.nan)
-        result[:, _R["operating_status_code"]] = failure[:, F_STATUS]
+        result[:, _R["operating_voltage"]] = np.where(converged, failure["voltage"], np.nan)
+        result[:, _R["operating_status_code"]] = status
         result[:, _R["rho_op_over_rho0"]] = np.where(converged, ratio, np.nan)
     return result
 
@@ -797,7 +781,9 @@ def active_bounds(problem: DesignProblem, x: np.ndarray, tolerance: float = 1e-6
     return active
 
 
-def run_design(problem, out_dir="results", resume: bool = False, workers: int | None = None, plot: bool = True) -> DesignRun:
+def run_design(
+    problem, out_dir="delens-results", resume: bool = False, workers: int | None = None, plot: bool = True
+) -> DesignRun:
     """Run a design scene: the optimum, the front (if asked), slices, compare points; write the
     outputs ``<out_dir>/<name>.parquet`` (optimum, front, compare rows with the run's metadata),
     ``<name>_evaluations.parquet`` (every evaluation) and ``<name>.png``."""

@@ -457,7 +457,7 @@ def monte_carlo_summary(frame, outputs):
     return pd.DataFrame.from_records(records)
 
 
-def run_sensitivity(problem, out_dir="results", workers: int | None = None, plot: bool = True) -> SensitivityRun:
+def run_sensitivity(problem, out_dir="delens-results", workers: int | None = None, plot: bool = True) -> SensitivityRun:
     """Sobol indices (and the Monte Carlo, if the scene asks) of a sensitivity scene; writes
     ``<name>.parquet`` (indices), ``<name>_samples.parquet``, ``<name>_monte_carlo.parquet``
     (and ``_monte_carlo_summary.parquet``), ``<name>.png``, each with the run's metadata."""
