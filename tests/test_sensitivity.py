@@ -116,3 +116,10 @@ def test_scene_errors(section, change, message):
     data[section] = {**data[section], **change}
     with pytest.raises(ValueError, match=message):
         parse_sensitivity_scene(data)
+
+
+def test_bootstrap_intervals_are_deterministic_under_the_seed():
+    one = sobol_analysis(ishigami, DISTS, 2**8, seed=4, bootstrap=50)
+    two = sobol_analysis(ishigami, DISTS, 2**8, seed=4, bootstrap=50)
+    assert np.array_equal(one.total_order_ci, two.total_order_ci) and np.array_equal(one.first_order_ci, two.first_order_ci)
+    assert np.all(np.isfinite(one.total_order_ci))

@@ -163,20 +163,28 @@ def sobol_analysis(
     total = np.atleast_2d(result.total_order).reshape(s, d)
     first_ci = np.full((2, s, d), np.nan)
     total_ci = np.full((2, s, d), np.nan)
-    if bootstrap:
-        boot = result.bootstrap(confidence_level=0.95, n_resamples=int(bootstrap))
-        first_ci = np.stack(
-            [
-                np.reshape(boot.first_order.confidence_interval.low, (s, d)),
-                np.reshape(boot.first_order.confidence_interval.high, (s, d)),
-            ]
+    if bootstrap:  # scipy's SobolResult.bootstrap draws from numpy's global state: resample here, seeded
+
+        def statistic(index):  # the estimators of scipy's saltelli_2010, on a resample of the rows
+            index = np.asarray(index, dtype=np.int64)
+            a_, b_, ab_ = f_a[:, index], f_b[:, index], f_ab[..., index]
+            variance = np.var([a_, b_], axis=(0, -1))
+            first_ = np.mean(b_ * (ab_ - a_), axis=-1) / variance  # (d, s)
+            total_ = 0.5 * np.mean((a_ - ab_) ** 2, axis=-1) / variance
+            return np.concatenate([np.ravel(first_.T), np.ravel(total_.T)])
+
+        boot = stats.bootstrap(
+            [np.arange(n)],
+            statistic,
+            method="BCa",
+            n_resamples=int(bootstrap),
+            confidence_level=0.95,
+            vectorized=False,
+            rng=np.random.default_rng(seed),
         )
-        total_ci = np.stack(
-            [
-                np.reshape(boot.total_order.confidence_interval.low, (s, d)),
-                np.reshape(boot.total_order.confidence_interval.high, (s, d)),
-            ]
-        )
+        low = np.asarray(boot.confidence_interval.low).reshape(2, s, d)
+        high = np.asarray(boot.confidence_interval.high).reshape(2, s, d)
+        first_ci, total_ci = np.stack([low[0], high[0]]), np.stack([low[1], high[1]])
     return SobolAnalysis(
         parameters=tuple(parameters or (f"x{k}" for k in range(d))),
         outputs=tuple(outputs or (f"y{i}" for i in range(s))),
