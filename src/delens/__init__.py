@@ -16,6 +16,7 @@ except PackageNotFoundError:  # running from a source tree that was not installe
 
 from delens.design import Design  # noqa: E402
 from delens.explore import explore  # noqa: E402
+from delens.optics import OpticalPerformance, optical_performance  # noqa: E402
 from delens.solver import (  # noqa: E402
     FailureLimit,
     Settings,
@@ -29,12 +30,14 @@ from delens.solver import (  # noqa: E402
 __all__ = [
     "Design",
     "FailureLimit",
+    "OpticalPerformance",
     "Settings",
     "State",
     "characteristic_curve",
     "equilibrium",
     "explore",
     "failure_limit",
+    "optical_performance",
     "rest_state",
     "__version__",
 ]

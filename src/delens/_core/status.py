@@ -12,6 +12,8 @@ NO_FAILURE = 6
 ELECTRICAL_BREAKDOWN = 7
 NON_FINITE = 8
 WORK_LIMIT = 9  # a kernel call spent its work budget (continuation steps or Newton iterations)
+#: Not a kernel code: the sweep's name for a design whose solve raised (delens.sweep.isolate).
+ERROR = 11
 
 NAMES = {
     CONVERGED: "converged",
@@ -24,6 +26,7 @@ NAMES = {
     ELECTRICAL_BREAKDOWN: "electrical_breakdown",
     NON_FINITE: "non_finite",
     WORK_LIMIT: "work_limit",
+    ERROR: "error",
 }
 
 #: Every status name a result or a table row can carry.
