@@ -249,3 +249,27 @@ def test_cli_design_and_resume(tmp_path, capsys):
     path.write_text(path.read_text().replace("popsize = 5", "popsize = 0"))
     assert main(["design", str(path), "--out-dir", str(tmp_path)]) == 2
     assert "popsize" in capsys.readouterr().err
+
+
+def test_power_range_objective_reads_the_optics_of_rest_and_failure():
+    import delens
+    from delens.design import Design
+
+    optics = {"lens_radius_mm": 3.8, "refractive_index": 1.4, "aperture": 0.9}
+    problem = parse_design_scene(scene(objective="power_range_diopters", optics=optics))
+    settings = Settings(**SOLVER)
+    point = problem.point([4.0, 3.0])
+    row = evaluate_designs(point[None, :], settings, "anywhere", 0.0, 1, problem.optics)[0]
+    design = Design(*point)
+    rest = delens.optical_performance(delens.rest_state(design, settings=settings), settings=settings, **optics)
+    failure = delens.optical_performance(delens.failure_limit(design, settings=settings), settings=settings, **optics)
+    value, violation, penalised, treatment = score(problem, row)
+    assert treatment == "feasible" and violation == 0.0
+    assert value == pytest.approx(failure.power_diopters - rest.power_diopters, rel=1e-12) and value > 0
+    assert penalised == -value < problem.objective.ceiling
+    demanding = parse_design_scene(scene(objective="power_range_diopters", optics=optics, constraints={"min_f_number": 100.0}))
+    assert score(demanding, row)[3] == "constraint_penalty"  # f-number at failure far below 100
+    with pytest.raises(ValueError, match=r"needs \[design.optics\]"):
+        parse_design_scene(scene(objective="power_range_diopters"))
+    with pytest.raises(ValueError, match="min_f_number"):
+        parse_design_scene(scene(constraints={"min_f_number": 2.0}))

@@ -110,17 +110,28 @@ RESULT_COLUMNS = (
     "newton_iterations",
     "lens_shots",
     "actuator_shots",
+    "power_rest_diopters",
+    "power_op_diopters",
+    "f_number_op",
+    "optics_converged",
 )
 _R = {name: i for i, name in enumerate(RESULT_COLUMNS)}
+#: Columns that only a problem with ``[design.optics]`` computes (NaN otherwise).
+OPTICS_COLUMNS = ("power_rest_diopters", "power_op_diopters", "f_number_op", "optics_converged")
 
 
-def evaluate_designs(points: np.ndarray, settings: Settings, tension_loss: str, margin: float, workers: int) -> np.ndarray:
+def evaluate_designs(
+    points: np.ndarray, settings: Settings, tension_loss: str, margin: float, workers: int, optics: dict | None = None
+) -> np.ndarray:
     """Failure limit (and, with ``margin > 0``, the equilibrium at ``(1 - margin) phi_fail``) of
     each row of ``points`` (columns :data:`PARAMETERS`): rows in :data:`RESULT_COLUMNS`.
 
     The rows are cut into ``workers`` contiguous slices solved in threads (the kernels release
     the GIL); each design is solved independently, so the result does not depend on ``workers``.
-    An invalid design (the model rejects it) gets the status ``bad_input``.
+    An invalid design (the model rejects it) gets the status ``bad_input``. With ``optics``
+    (``lens_radius_mm``, ``refractive_index``, ``aperture``) the device power (diopters) at rest
+    and at the operating voltage and the f-number there (:func:`delens.optical_performance`, on
+    the failure-limited state, or on the equilibrium at ``phi_op`` when ``margin > 0``).
     """
     points = np.atleast_2d(np.asarray(points, dtype=np.float64))
     n = len(points)
@@ -136,6 +147,7 @@ def evaluate_designs(points: np.ndarray, settings: Settings, tension_loss: str, 
     kernel_settings = settings.kernel_settings()
     failure = np.empty(n, FAILURE_DTYPE)
     operating = np.full((n, 2), np.nan)  # rho at phi_op / A (kernel units), status code
+    optical = np.full((n, len(OPTICS_COLUMNS)), np.nan)
 
     def solve(bounds: tuple[int, int]) -> None:
         start, stop = bounds
@@ -148,6 +160,10 @@ def evaluate_designs(points: np.ndarray, settings: Settings, tension_loss: str, 
                 if valid[i] and failure["status"][i] == status_codes.CONVERGED and math.isfinite(phi):
                     equilibrium_kernel(design_parameters(Design(*points[i])), (1.0 - margin) * phi, kernel_settings, out[0], x)
                     operating[i] = out["rho"][0], out["status"][0]
+        if optics is not None:
+            for i in range(start, stop):
+                if valid[i] and failure["status"][i] == status_codes.CONVERGED:
+                    optical[i] = _optics(Design(*points[i]), failure[i], settings, tension_loss, margin, optics)
 
     workers = max(1, min(int(workers), n))
     edges = np.linspace(0, n, workers + 1).astype(int)
@@ -193,7 +209,31 @@ def evaluate_designs(points: np.ndarray, settings: Settings, tension_loss: str, 
         result[:, _R["operating_voltage"]] = np.where(converged, failure["voltage"], np.nan)
         result[:, _R["operating_status_code"]] = status
         result[:, _R["rho_op_over_rho0"]] = np.where(converged, ratio, np.nan)
+    for k, column in enumerate(OPTICS_COLUMNS):
+        result[:, _R[column]] = optical[:, k]
     return result
+
+
+def _optics(design: Design, record, settings: Settings, tension_loss: str, margin: float, optics: dict) -> tuple:
+    """(power at rest, power at phi_op, f-number at phi_op, 1.0 if both optics converged else 0.0)."""
+    from delens.optics import optical_performance
+    from delens.solver import equilibrium, failure_from_record, rest_state
+
+    options = {
+        "lens_radius_mm": optics["lens_radius_mm"],
+        "refractive_index": optics["refractive_index"],
+        "aperture": optics["aperture"],
+    }
+    rest = optical_performance(rest_state(design, settings=settings, tension_loss=tension_loss), settings=settings, **options)
+    limit = failure_from_record(design, tension_loss, record)
+    state = (
+        limit
+        if margin == 0.0
+        else equilibrium(design, (1.0 - margin) * limit.voltage, settings=settings, tension_loss=tension_loss)
+    )
+    operating = optical_performance(state, settings=settings, **options)
+    ok = rest.status == "converged" and operating.status == "converged"
+    return rest.power_diopters, operating.power_diopters, operating.f_number, 1.0 if ok else 0.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -251,6 +291,24 @@ register_objective(
         lambda row: float(row[_R["rho_op_over_rho0"]]),
     )
 )
+
+
+def _power_range(row: np.ndarray) -> float:
+    if row[_R["optics_converged"]] != 1.0:
+        return math.nan
+    return float(row[_R["power_op_diopters"]] - row[_R["power_rest_diopters"]])
+
+
+register_objective(
+    Objective(
+        "power_range_diopters",
+        "maximise the tuning range in diopters, P(phi_op) - P(rest) of the device (needs [design.optics])",
+        "maximise",
+        0.0,
+        _power_range,
+        requires="delens.optics",
+    )
+)
 #: Second objectives of a front (minimised), read from the same row.
 FRONT_OBJECTIVES = {"operating_voltage": "phi_op = (1 - margin) phi_fail, the voltage the lens is driven to"}
 
@@ -281,6 +339,8 @@ class DesignProblem:
     thickness_mm: float | None = None
     sqrt_mu_over_eps: float | None = None
     front_budgets: tuple[float, ...] = ()
+    optics: dict | None = None  # lens_radius_mm, refractive_index, aperture ([design.optics])
+    min_f_number: float = 0.0
     compare: dict[str, dict[str, float]] = field(default_factory=dict)
     text: str = ""
 
@@ -314,6 +374,7 @@ class DesignProblem:
             "settings": asdict(self.settings),
             "tension_loss": self.tension_loss,
             "margin": self.margin,
+            "optics": self.optics,
             "code_fingerprint": code_fingerprint(),
         }
 
@@ -388,6 +449,7 @@ def parse_design_scene(data: dict, text: str = "") -> DesignProblem:
             "units",
             "front",
             "compare",
+            "optics",
         ),
     )
     objective_name = design.get("objective", "rho0_over_rho_min")
@@ -431,7 +493,29 @@ def parse_design_scene(data: dict, text: str = "") -> DesignProblem:
         if not (0 < thickness < math.inf and 0 < sqrt_mu < math.inf):
             _fail("[design.units]", f"thickness_mm and sqrt_mu_over_eps must be in (0, inf), got {thickness}, {sqrt_mu}")
 
-    constraints = _keys("[design.constraints]", design.get("constraints", {}), ("margin", "max_voltage", "max_voltage_kv"))
+    optics_table = _keys("[design.optics]", design.get("optics", {}), ("lens_radius_mm", "refractive_index", "aperture"))
+    optics = None
+    if optics_table:
+        for key in ("lens_radius_mm", "refractive_index"):
+            if key not in optics_table:
+                _fail("[design.optics]", f"needs {key}")
+        optics = {
+            "lens_radius_mm": _number("[design.optics] lens_radius_mm", optics_table["lens_radius_mm"]),
+            "refractive_index": _number("[design.optics] refractive_index", optics_table["refractive_index"]),
+            "aperture": _number("[design.optics] aperture", optics_table.get("aperture", 0.9)),
+        }
+        if not (0 < optics["lens_radius_mm"] < math.inf and optics["refractive_index"] > 1.0 and 0 < optics["aperture"] <= 1):
+            _fail("[design.optics]", f"needs lens_radius_mm > 0, refractive_index > 1 and aperture in (0, 1], got {optics}")
+    if objective.name == "power_range_diopters" and optics is None:
+        _fail("[design] objective", "power_range_diopters needs [design.optics] lens_radius_mm and refractive_index")
+    constraints = _keys(
+        "[design.constraints]", design.get("constraints", {}), ("margin", "max_voltage", "max_voltage_kv", "min_f_number")
+    )
+    min_f_number = _number("[design.constraints] min_f_number", constraints.get("min_f_number", 0.0))
+    if min_f_number < 0:
+        _fail("[design.constraints] min_f_number", f"must be >= 0, got {min_f_number}")
+    if min_f_number > 0 and optics is None:
+        _fail("[design.constraints] min_f_number", "needs [design.optics] (the f-number comes from the optics)")
     margin = _number("[design.constraints] margin", constraints.get("margin", 0.0))
     if not (0.0 <= margin < 1.0):
         _fail("[design.constraints] margin", f"must be in [0, 1), got {margin}")
@@ -502,6 +586,8 @@ def parse_design_scene(data: dict, text: str = "") -> DesignProblem:
         thickness_mm=thickness,
         sqrt_mu_over_eps=sqrt_mu,
         front_budgets=budgets,
+        optics=optics,
+        min_f_number=min_f_number,
         compare=compare,
         text=text,
     )
@@ -579,7 +665,7 @@ class EvaluationStore:
                     self.rows[values] = (
                         len(self.rows),
                         row.phase,
-                        np.array([getattr(row, c) for c in RESULT_COLUMNS], dtype=float),
+                        np.array([getattr(row, c, np.nan) for c in RESULT_COLUMNS], dtype=float),
                     )
         self.loaded = len(self.rows)
 
@@ -653,6 +739,11 @@ def score(problem: DesignProblem, row: np.ndarray, max_voltage: float | None = N
         return math.nan, math.nan, objective.ceiling + FAILURE_PENALTY, "failure_penalty"
     phi = row[_R["operating_voltage"]]
     violation = max(0.0, (phi - budget) / budget) if math.isfinite(budget) else 0.0
+    if problem.min_f_number > 0.0:
+        f_number = row[_R["f_number_op"]]
+        violation += (
+            max(0.0, (problem.min_f_number - f_number) / problem.min_f_number) if math.isfinite(f_number) else MAX_VIOLATION
+        )
     if violation > 0.0:
         return value, violation, objective.ceiling + min(violation, MAX_VIOLATION), "constraint_penalty"
     return value, 0.0, objective.minimised(value), "feasible"
@@ -802,7 +893,9 @@ def run_design(
         except (KeyError, ValueError, OSError, pa.ArrowInvalid):
             history = []
     store = EvaluationStore(out_dir / f"{problem.name}_evaluations.parquet", problem.store_key(), resume)
-    evaluate = lambda points: evaluate_designs(points, problem.settings, problem.tension_loss, problem.margin, workers)  # noqa: E731
+    evaluate = lambda points: evaluate_designs(  # noqa: E731
+        points, problem.settings, problem.tension_loss, problem.margin, workers, problem.optics
+    )
 
     optimum = _search(problem, store, evaluate, "optimum", problem.max_voltage)
     front = [_search(problem, store, evaluate, f"front:{b:g}", min(b, problem.max_voltage)) for b in problem.front_budgets]
