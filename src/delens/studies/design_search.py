@@ -31,6 +31,11 @@ Scene format (TOML; every section but ``[scene]``, ``[design]`` and ``[design.fr
                                      #   objective is then read at that voltage
     max_voltage = 0.3                # budget: operating voltage phi_op <= this (phi units)
     max_voltage_kv = 7.0             #   or in kV (needs [design.units])
+    min_f_number = 2.0               # f-number at phi_op >= this (needs [design.optics])
+    [design.optics]                  # for objective "power_range_diopters" (delens.optical_performance)
+    lens_radius_mm = 3.8             # a, the prestretched lens radius in mm
+    refractive_index = 1.40          # of the liquid (required: the paper gives none)
+    aperture = 0.9                   # clear aperture over the lens radius (default 0.9)
     [design.units]                   # to convert phi to volts: Phi = phi H sqrt(mu/eps)
     thickness_mm = 1.0               # H, undeformed thickness of the membrane (paper: H = 1 mm)
     sqrt_mu_over_eps = 2.84e7        # V/m (paper's fit)
