@@ -3,20 +3,18 @@ baseline at matched error, measured in this run, with a verdict."""
 
 from __future__ import annotations
 
-import math
 import os
 
 import pytest
 
 import delens
-from delens.cli.converge import machine_line
 from delens.studies import workprecision as wp
+from delens.studies.bench import BASELINE_LADDER, FIXED_LADDER, GOAL
+from delens.studies.tables import table_designs
+from delens.sweep.provenance import machine_line
 
 #: Matched relative error of the baseline comparisons.
 TARGET = 1e-6
-GOAL = 500.0
-BASELINE_LADDER = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
-FIXED_LADDER = (4, 6, 8, 12, 16, 24, 32, 48, 64)
 BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
 
 _RESULTS: dict[str, float] = {}
@@ -28,17 +26,13 @@ def record(name: str, seconds: float) -> None:
 
 def richardson_reference(design) -> dict:
     """Richardson extrapolation (order 5) of the fixed-step solver at N = 128/256."""
-    coarse = delens.failure_limit(design, settings=delens.Settings(steps=128, actuator_steps=128))
-    fine = delens.failure_limit(design, settings=delens.Settings(steps=256, actuator_steps=256))
-    if coarse.status != "converged" or fine.status != "converged":
-        pytest.fail(f"no reference for {wp.cell_label(design)}: {fine.status}")
-    return {q: getattr(fine, q) + (getattr(fine, q) - getattr(coarse, q)) / 31.0 for q in wp.QUANTITIES}
+    try:
+        return wp.richardson_reference(design)
+    except wp.NoReference as missing:
+        pytest.fail(str(missing))
 
 
-def worst_error(result, reference) -> float:
-    if result.status != "converged":
-        return math.inf
-    return max(abs(getattr(result, q) - reference[q]) / abs(reference[q]) for q in wp.QUANTITIES)
+worst_error = wp.worst_error
 
 
 def matched_rtol(design, reference) -> float:
@@ -72,7 +66,7 @@ def base_cell():
 
 @pytest.fixture(scope="session")
 def table_cells():
-    return wp.table_designs()
+    return table_designs()
 
 
 @pytest.fixture(scope="session")

@@ -1,13 +1,13 @@
 """The design parameters of a dielectric-elastomer lens and their validation.
 
-Dimensionless form (see ``shared/MODEL.md``): lengths over the reference lens radius ``A``,
+Dimensionless form (see ``docs/model.md``): lengths over the reference lens radius ``A``,
 stresses over the shear modulus ``mu``, voltage ``phi = Phi / (H sqrt(mu/eps))``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, fields
 
 #: Breakdown strength of the paper, 200 MV/m, over its fitted sqrt(mu/eps) = 2.84e7 V/m.
 DEFAULT_BREAKDOWN_FIELD = 200e6 / 2.84e7
@@ -95,6 +95,13 @@ class Design:
     def cap_volume(self) -> float:
         """Volume of one cap over ``A^3``: ``(v/a^3) (b/B)^3``."""
         return self.volume * self.prestretch**3
+
+
+#: The design parameters in order: the fields of :class:`Design`, the grid axes of a scene (in
+#: design-id order, the last varies fastest) and the parameter columns of every result frame.
+PARAMETERS = tuple(f.name for f in fields(Design))
+#: The optional parameters and their defaults.
+PARAMETER_DEFAULTS = {f.name: f.default for f in fields(Design) if f.default is not MISSING}
 
 
 def check_voltage(phi: float) -> float:

@@ -8,8 +8,8 @@ import time
 
 import delens
 from delens.solver import DEFAULT_SETTINGS, design_vector
-from delens.studies import workprecision as wp
 from delens.studies.bench import GOAL, best_time, grid_designs, measure_cell, run_grid
+from delens.studies.tables import table_designs
 from delens.sweep.provenance import machine_line
 
 
@@ -44,7 +44,7 @@ def run(args) -> int:
     print(f"compile / cache load: {time.perf_counter() - start:.2f} s")
     rest = best_time(lambda: delens.rest_state(base), args.repeats)
     cell = best_time(lambda: delens.failure_limit(base), args.repeats)
-    table = wp.table_designs()
+    table = table_designs()
     table_time = best_time(lambda: [delens.failure_limit(d) for d in table], max(1, args.repeats // 2))
     print(
         f"fixed-step, default settings: rest state {1e3 * rest:.3f} ms; failure-limited base cell {1e3 * cell:.3f} ms; "

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from delens.studies import workprecision as wp
+from delens.studies.tables import table_designs
 from delens.sweep.provenance import machine_line
 
 
@@ -147,7 +148,7 @@ def run_stability(args) -> int:
 def run(args) -> int:
     if args.stability:
         return run_stability(args)
-    designs = wp.scene_designs(args.scene) if args.scene else wp.table_designs()
+    designs = wp.scene_designs(args.scene) if args.scene else table_designs()
     steps = _ints(args.steps)
     uniform = steps if args.uniform_steps is None else _ints(args.uniform_steps)
     rtols = [] if args.no_baseline else _floats(args.rtols)

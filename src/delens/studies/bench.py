@@ -66,36 +66,24 @@ def run_grid(vectors, settings: Settings) -> int:
     return converged
 
 
-def _worst_error(values: dict, reference: dict) -> float:
-    worst = 0.0
-    for q in wp.QUANTITIES:
-        error = abs(values[q] - reference[q]) / abs(reference[q])
-        if not (error <= worst):
-            worst = error if math.isfinite(error) else math.inf
-    return worst
-
-
 def measure_cell(design, target: float, repeats: int) -> dict:
     """Both solvers on one cell at matched error, plus the fixed-step solver at its defaults."""
-    coarse = delens.failure_limit(design, settings=Settings(steps=128, actuator_steps=128))
-    fine = delens.failure_limit(design, settings=Settings(steps=256, actuator_steps=256))
     row = dict(cell=wp.cell_label(design), status="ok")
-    if coarse.status != "converged" or fine.status != "converged":
-        row["status"] = f"reference:{fine.status}"
+    try:
+        reference = wp.richardson_reference(design)
+    except wp.NoReference as missing:
+        row["status"] = f"reference:{missing.status}"
         return row
-    reference = {q: getattr(fine, q) + (getattr(fine, q) - getattr(coarse, q)) / 31.0 for q in wp.QUANTITIES}
     result = delens.failure_limit(design)
     row["default_time_s"], row["default_cpu_s"] = best_times(lambda: delens.failure_limit(design), repeats)
-    row["default_error"] = (
-        _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference) if result.status == "converged" else math.nan
-    )
+    row["default_error"] = wp.worst_error(result, reference) if result.status == "converged" else math.nan
     row["fixed_steps"] = -1
     for n in FIXED_LADDER:
         settings = Settings(steps=n, actuator_steps=n)
         result = delens.failure_limit(design, settings=settings)
-        if result.status == "converged" and _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference) <= target:
+        if wp.worst_error(result, reference) <= target:
             row["fixed_steps"] = n
-            row["fixed_error"] = _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference)
+            row["fixed_error"] = wp.worst_error(result, reference)
             row["fixed_time_s"], row["fixed_cpu_s"] = best_times(
                 lambda s=settings: delens.failure_limit(design, settings=s), repeats
             )
@@ -103,13 +91,13 @@ def measure_cell(design, target: float, repeats: int) -> dict:
     row["baseline_rtol"] = math.nan
     for rtol in BASELINE_LADDER:
         result, elapsed, cpu = wp.timed(lambda r=rtol: scipy_baseline.failure_limit(design, rtol=r))
-        if result.status == "converged" and _worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference) <= target:
+        if wp.worst_error(result, reference) <= target:
             row.update(
                 baseline_rtol=rtol,
                 baseline_time_s=elapsed,
                 baseline_cpu_s=cpu,
                 baseline_nfev=result.nfev,
-                baseline_error=_worst_error({q: getattr(result, q) for q in wp.QUANTITIES}, reference),
+                baseline_error=wp.worst_error(result, reference),
             )
             break
     if row["fixed_steps"] < 0 or not math.isfinite(row["baseline_rtol"]):

@@ -22,10 +22,12 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from delens.design import PARAMETERS
+
 #: Figure scenes drawn by ``delens figure all`` (fig6a-c: scenes of the sweep driver).
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6a", "fig6b", "fig6c", "fig_cap_deviation")
 FRAMES = ("table", "curves", "lens_profiles", "actuator_profiles")
-PARAMETER_COLUMNS = ("prestretch", "volume", "size", "jlim", "breakdown_field")
+PARAMETER_COLUMNS = PARAMETERS
 
 
 def plot_kind(name: str, scene: dict) -> str:

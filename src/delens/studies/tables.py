@@ -1,8 +1,13 @@
-"""Tables I and II of the paper: computed failure-limited rho_min beside the published values."""
+"""Tables I and II of the paper: computed failure-limited rho_min beside the published values.
+
+The 15 cells are defined once, by the grid of the shipped scene ``tables``
+(``delens/scenes/tables.toml``); the constants below are read from it.
+"""
 
 from __future__ import annotations
 
 import tempfile
+import tomllib
 from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
@@ -10,11 +15,26 @@ from pathlib import Path
 import pandas as pd
 
 from delens.design import Design
+from delens.scenes import scene_path
 from delens.solver import Settings, failure_limit
+from delens.sweep.scene import parse_grid
 
-TABLE_SIZE = 2.76
-TABLE_PRESTRETCHES = (2.0, 3.0, 4.0, 5.0, 6.0)
-TABLE_VOLUMES = (0.07, 0.16, 0.22)
+
+def _table_grid() -> dict:
+    with scene_path("tables").open("rb") as handle:
+        return parse_grid(tomllib.load(handle)["grid"])
+
+
+_GRID = _table_grid()
+(TABLE_SIZE,) = (float(s) for s in _GRID["size"])
+TABLE_PRESTRETCHES = tuple(float(p) for p in _GRID["prestretch"])
+TABLE_VOLUMES = tuple(float(v) for v in _GRID["volume"])
+
+
+def table_designs() -> list[Design]:
+    """The 15 cells of Tables I/II (the tables scene's grid), volume-major as the paper's
+    tables read (v/a^3 rows, b/B columns)."""
+    return [Design(prestretch=p, volume=v, size=TABLE_SIZE) for v in TABLE_VOLUMES for p in TABLE_PRESTRETCHES]
 
 
 def published_tables() -> pd.DataFrame:
@@ -26,25 +46,26 @@ def published_tables() -> pd.DataFrame:
 def compute_tables(tension_loss: str = "anywhere", settings: Settings | None = None) -> pd.DataFrame:
     """Compute the 15 cells and join them with the published values."""
     rows = []
-    for volume in TABLE_VOLUMES:
-        for prestretch in TABLE_PRESTRETCHES:
-            f = failure_limit(
-                Design(prestretch=prestretch, volume=volume, size=TABLE_SIZE), tension_loss=tension_loss, settings=settings
+    for design in table_designs():
+        f = failure_limit(design, tension_loss=tension_loss, settings=settings)
+        rows.append(
+            dict(
+                volume=design.volume,
+                prestretch=design.prestretch,
+                status=f.status,
+                mode=f.mode,
+                voltage=f.voltage,
+                radius=f.radius,
+                rho0_over_a=f.rho0_over_a,
+                computed_rho_min_over_a=f.rho_min_over_a,
+                computed_rho_min_over_rho0=f.rho_min_over_rho0,
             )
-            rows.append(
-                dict(
-                    volume=volume,
-                    prestretch=prestretch,
-                    status=f.status,
-                    mode=f.mode,
-                    voltage=f.voltage,
-                    radius=f.radius,
-                    rho0_over_a=f.rho0_over_a,
-                    computed_rho_min_over_a=f.rho_min_over_a,
-                    computed_rho_min_over_rho0=f.rho_min_over_rho0,
-                )
-            )
-    computed = pd.DataFrame(rows)
+        )
+    return _beside_published(pd.DataFrame(rows))
+
+
+def _beside_published(computed: pd.DataFrame) -> pd.DataFrame:
+    """The computed cells joined with the published values (``published_*`` columns)."""
     published = published_tables().rename(
         columns={"rho_min_over_a": "published_rho_min_over_a", "rho_min_over_rho0": "published_rho_min_over_rho0"}
     )
@@ -86,10 +107,8 @@ def tables_frame(
     ``tension_loss`` and ``settings`` (a :class:`delens.Settings`) override the scene's; the
     Parquet goes to ``out`` (default: a temporary directory, removed afterwards).
     """
-    import tomllib
-
-    from delens.sweep.scene import find_scene, parse_scene
     from delens.sweep import read_output, run_scene
+    from delens.sweep.scene import find_scene, parse_scene
 
     path = find_scene(scene)
     text = path.read_text()
@@ -109,8 +128,4 @@ def tables_frame(
     computed = computed.rename(
         columns={"rho_min_over_a": "computed_rho_min_over_a", "rho_min_over_rho0": "computed_rho_min_over_rho0"}
     )
-    computed = computed.sort_values(["volume", "prestretch"], kind="stable").reset_index(drop=True)
-    published = published_tables().rename(
-        columns={"rho_min_over_a": "published_rho_min_over_a", "rho_min_over_rho0": "published_rho_min_over_rho0"}
-    )
-    return computed.merge(published, on=["volume", "prestretch"], how="left")
+    return _beside_published(computed.sort_values(["volume", "prestretch"], kind="stable").reset_index(drop=True))

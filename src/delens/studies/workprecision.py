@@ -6,7 +6,7 @@ failure) are computed
 
 * by the fixed-step Dormand-Prince 5(4) solver (:func:`delens.failure_limit`) at a geometric
   ladder of step counts per ODE segment, on the graded lens mesh (``grading = 3``) and on the
-  uniform one (``grading = 1``, whose apex start collapses the order to 2, MODEL.md), and
+  uniform one (``grading = 1``, whose apex start collapses the order to 2, docs/model.md), and
 * by the independent scipy baseline (:mod:`delens.reference.scipy_baseline`, adaptive DOP853) at a ladder of
   relative tolerances.
 
@@ -39,14 +39,12 @@ import pandas as pd
 
 from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM, Design
 from delens.solver import Settings, failure_limit, rest_state
+from delens.studies.tables import TABLE_SIZE
+from delens.sweep.scene import grid_designs, parse_grid
 
 #: The quantities compared, as attributes of a FailureLimit / BaselineFailure.
 QUANTITIES = ("rho0_over_a", "voltage", "rho_min_over_a")
 QUANTITY_LABELS = {"rho0_over_a": "rho0/a", "voltage": "phi_fail", "rho_min_over_a": "rho_min/a"}
-#: The paper's table cells (Tables I/II): B/A = 2.76.
-TABLE_SIZE = 2.76
-TABLE_VOLUMES = (0.07, 0.16, 0.22)
-TABLE_PRESTRETCHES = (2.0, 3.0, 4.0, 5.0, 6.0)
 #: Default ladders.
 DEFAULT_STEPS = (4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096)
 DEFAULT_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
@@ -64,8 +62,6 @@ SOLVER_LABELS = {
     SOLVER_UNIFORM: "fixed-step RK45 (DP5), uniform mesh g=1",
     SOLVER_BASELINE: "scipy solve_ivp DOP853 + root (baseline)",
 }
-GRID_AXES = ("prestretch", "volume", "size", "jlim", "breakdown_field")
-GRID_DEFAULTS = {"jlim": DEFAULT_JLIM, "breakdown_field": DEFAULT_BREAKDOWN_FIELD}
 
 
 # --------------------------------------------------------------------------------- cells
@@ -78,44 +74,12 @@ def cell_label(design: Design) -> str:
     return label
 
 
-def table_designs() -> list[Design]:
-    """The 15 cells of Tables I/II: B/A = 2.76, v/a^3 in (0.07, 0.16, 0.22), b/B in 2..6."""
-    return [Design(prestretch=p, volume=v, size=TABLE_SIZE) for v in TABLE_VOLUMES for p in TABLE_PRESTRETCHES]
-
-
-def _axis(name: str, value) -> list[float]:
-    if isinstance(value, dict):
-        if set(value) == {"linspace"} or set(value) == {"geomspace"}:
-            kind = next(iter(value))
-            spec = value[kind]
-            if not (isinstance(spec, list) and len(spec) == 3):
-                raise ValueError(f"[grid] {name}: {kind} must be [start, stop, n], got {spec!r}")
-            start, stop, n = spec
-            if not (isinstance(n, int) and n >= 1):
-                raise ValueError(f"[grid] {name}: {kind} count must be an integer >= 1, got {n!r}")
-            try:
-                values = getattr(np, kind)(float(start), float(stop), n)
-            except (TypeError, ValueError) as error:
-                raise ValueError(f"[grid] {name}: bad {kind} {spec!r}: {error}") from None
-            return [float(v) for v in values]
-        raise ValueError(f"[grid] {name}: a table must be {{linspace = [a, b, n]}} or {{geomspace = [a, b, n]}}, got {value!r}")
-    if isinstance(value, bool):
-        raise ValueError(f"[grid] {name} must be numbers, got {value!r}")
-    if isinstance(value, (int, float)):
-        return [float(value)]
-    if isinstance(value, list) and value:
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-            raise ValueError(f"[grid] {name} must be a list of numbers, got {value!r}")
-        return [float(v) for v in value]
-    raise ValueError(f"[grid] {name} must be a number, a non-empty list or {{linspace = [a, b, n]}}, got {value!r}")
-
-
 def scene_designs(path: str | Path) -> list[Design]:
-    """The designs of a scene file's ``[grid]`` (the Cartesian product of its axes).
+    """The designs of a scene file's ``[grid]`` (the Cartesian product of its axes, in
+    design-id order), read by the sweep's own grid parser (:func:`delens.sweep.scene.parse_grid`).
 
-    Axes: ``prestretch``, ``volume``, ``size`` (required), ``jlim``, ``breakdown_field``;
-    each a number, a list of numbers or ``{linspace = [a, b, n]}`` / ``{geomspace = ...}``.
-    Other sections are ignored. Bad input raises ``ValueError`` naming the key.
+    Other sections are ignored (a file with only ``[grid]`` will do). Bad input raises
+    ``ValueError`` naming the key.
     """
     path = Path(path)
     try:
@@ -125,28 +89,9 @@ def scene_designs(path: str | Path) -> list[Design]:
         raise ValueError(f"scene file not found: {path}") from None
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"scene file {path} is not valid TOML: {error}") from None
-    grid = data.get("grid")
-    if not isinstance(grid, dict):
+    if not isinstance(data.get("grid"), dict):
         raise ValueError(f"scene file {path} has no [grid] table")
-    unknown = sorted(set(grid) - set(GRID_AXES))
-    if unknown:
-        raise ValueError(f"[grid] has unknown keys {unknown}; valid keys are {list(GRID_AXES)}")
-    axes = {}
-    for name in GRID_AXES:
-        if name not in grid:
-            if name in GRID_DEFAULTS:
-                axes[name] = [GRID_DEFAULTS[name]]
-                continue
-            raise ValueError(f"[grid] needs the key {name!r}")
-        axes[name] = _axis(name, grid[name])
-    designs = []
-    for p in axes["prestretch"]:
-        for v in axes["volume"]:
-            for s in axes["size"]:
-                for j in axes["jlim"]:
-                    for e in axes["breakdown_field"]:
-                        designs.append(Design(prestretch=p, volume=v, size=s, jlim=j, breakdown_field=e))
-    return designs
+    return grid_designs(parse_grid(data["grid"]))
 
 
 # ---------------------------------------------------------------------------------- runs
@@ -415,6 +360,50 @@ def baseline_ladder(
 
 
 # ---------------------------------------------------------------------------- references
+def richardson_correction(coarse: float, fine: float, order: float = FORMAL_ORDER) -> float:
+    """The Richardson step from ``f_N`` (coarse) and ``f_2N`` (fine) of a method of ``order``:
+    ``(f_2N - f_N) / (2^order - 1)``; the extrapolation is ``f_2N`` plus it."""
+    return (fine - coarse) / (2.0**order - 1.0)
+
+
+class NoReference(ValueError):
+    """No Richardson reference for a design: a run of the pair did not converge (``status``)."""
+
+    def __init__(self, design: Design, status: str):
+        super().__init__(f"no Richardson reference for {cell_label(design)}: {status}")
+        self.status = status
+
+
+def richardson_reference(
+    design: Design, *, steps: int = RICHARDSON_STEPS, order: float = FORMAL_ORDER, tension_loss: str = "anywhere"
+) -> dict[str, float]:
+    """Per quantity, the Richardson extrapolation of :func:`delens.failure_limit` at ``steps``
+    and ``2 steps`` (lens and actuator steps alike); :class:`NoReference` if a run fails."""
+    coarse = failure_limit(design, settings=Settings(steps=steps, actuator_steps=steps), tension_loss=tension_loss)
+    fine = failure_limit(design, settings=Settings(steps=2 * steps, actuator_steps=2 * steps), tension_loss=tension_loss)
+    if coarse.status != "converged" or fine.status != "converged":
+        raise NoReference(design, fine.status if coarse.status == "converged" else coarse.status)
+    return {q: getattr(fine, q) + richardson_correction(getattr(coarse, q), getattr(fine, q), order) for q in QUANTITIES}
+
+
+def worst_error(result, reference: dict[str, float]) -> float:
+    """The worst relative error ``|f - f*| / |f*|`` over :data:`QUANTITIES` of ``result`` (a
+    FailureLimit, a baseline result or a dict of the quantities) against ``reference``; ``inf``
+    if the result did not converge or an error is not finite."""
+    if isinstance(result, dict):
+        values = result
+    elif result.status != "converged":
+        return math.inf
+    else:
+        values = {q: getattr(result, q) for q in QUANTITIES}
+    worst = 0.0
+    for q in QUANTITIES:
+        error = abs(values[q] - reference[q]) / abs(reference[q])
+        if not (error <= worst):
+            worst = error if math.isfinite(error) else math.inf
+    return worst
+
+
 def richardson(fixed: pd.DataFrame, richardson_steps: int = RICHARDSON_STEPS, order: float = FORMAL_ORDER) -> pd.DataFrame:
     """Richardson extrapolation per cell and quantity from the graded fixed-step ladder.
 
@@ -445,7 +434,7 @@ def richardson(fixed: pd.DataFrame, richardson_steps: int = RICHARDSON_STEPS, or
                 continue
             n = pairs[-1]
             coarse, fine = float(by_steps.loc[n, q]), float(by_steps.loc[2 * n, q])
-            correction = (fine - coarse) / (2.0**order - 1.0)
+            correction = richardson_correction(coarse, fine, order)
             rows.append(
                 dict(
                     cell=cell,
@@ -554,6 +543,21 @@ def error_table(runs: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
 
 
 # ------------------------------------------------------------------------ order of accuracy
+def _local_order(base: dict, steps_low, steps_high, error_low: float, error_high: float, floor: float) -> dict:
+    """A ``kind = "local"`` order row: ``log2(e_low / e_high)`` if both errors exceed ``floor``."""
+    ok = error_low > floor and error_high > floor
+    return dict(
+        base,
+        kind="local",
+        steps_low=int(steps_low),
+        steps_high=int(steps_high),
+        error_low=error_low,
+        error_high=error_high,
+        order=math.log2(error_low / error_high) if ok else math.nan,
+        order_status="ok" if ok else "below_floor",
+    )
+
+
 def observed_orders(errors: pd.DataFrame, floor: float = ORDER_FIT_FLOOR, min_steps: int = 8) -> pd.DataFrame:
     """Observed orders of the fixed-step ladders, per solver, cell and quantity.
 
@@ -590,19 +594,7 @@ def observed_orders(errors: pd.DataFrame, floor: float = ORDER_FIT_FLOOR, min_st
         for i in range(len(steps) - 1):
             if steps[i + 1] != 2 * steps[i] or steps[i + 1] > top:
                 continue
-            ok = err[i] > cell_floor and err[i + 1] > cell_floor
-            rows.append(
-                dict(
-                    base,
-                    kind="local",
-                    steps_low=int(steps[i]),
-                    steps_high=int(steps[i + 1]),
-                    error_low=err[i],
-                    error_high=err[i + 1],
-                    order=math.log2(err[i] / err[i + 1]) if ok else math.nan,
-                    order_status="ok" if ok else "below_floor",
-                )
-            )
+            rows.append(_local_order(base, steps[i], steps[i + 1], err[i], err[i + 1], cell_floor))
         for i in range(len(steps) - 2):
             if steps[i + 1] != 2 * steps[i] or steps[i + 2] != 4 * steps[i]:
                 continue
@@ -661,7 +653,7 @@ def lens_shot_orders(
     ``(l1, r, theta, z, V)`` scaled by ``1 + |y|``, against the graded shot at
     ``reference_steps``. Same layout as :func:`observed_orders` (solver ``lens_shot_g<grading>``).
     This isolates the apex: ``grading = 1`` (uniform mesh, series start at the first node) gives
-    order 2 (MODEL.md), the graded mesh approaches 5 from below.
+    order 2 (docs/model.md, the apex), the graded mesh approaches 5 from below.
     """
     from delens._core.rk45 import MAX_STATE, STAGES
     from delens._core.shots import lens_shot
@@ -694,19 +686,7 @@ def lens_shot_orders(
             size=design.size,
         )
         for i in range(len(steps) - 1):
-            ok = errors[i] > 1e-13 and errors[i + 1] > 1e-13
-            rows.append(
-                dict(
-                    base,
-                    kind="local",
-                    steps_low=int(steps[i]),
-                    steps_high=int(steps[i + 1]),
-                    error_low=errors[i],
-                    error_high=errors[i + 1],
-                    order=math.log2(errors[i] / errors[i + 1]) if ok else math.nan,
-                    order_status="ok" if ok else "below_floor",
-                )
-            )
+            rows.append(_local_order(base, steps[i], steps[i + 1], errors[i], errors[i + 1], 1e-13))
     return pd.DataFrame(rows)
 
 

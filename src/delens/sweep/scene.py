@@ -47,13 +47,13 @@ from typing import Any
 
 import numpy as np
 
-from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM
+from delens.design import PARAMETER_DEFAULTS, PARAMETERS, Design
 from delens.solver import TENSION_READINGS, Settings
 
-#: Grid axes in design-id order (the last varies fastest).
-AXES = ("prestretch", "volume", "size", "jlim", "breakdown_field")
-REQUIRED_AXES = ("prestretch", "volume", "size")
-AXIS_DEFAULTS = {"jlim": DEFAULT_JLIM, "breakdown_field": DEFAULT_BREAKDOWN_FIELD}
+#: Grid axes in design-id order (the last varies fastest): the fields of :class:`delens.Design`.
+AXES = PARAMETERS
+REQUIRED_AXES = tuple(a for a in AXES if a not in PARAMETER_DEFAULTS)
+AXIS_DEFAULTS = PARAMETER_DEFAULTS
 #: Open lower bound of each axis, and whether inf is allowed.
 AXIS_RANGES = {
     "prestretch": (1.0, False),
@@ -216,6 +216,22 @@ def _increasing(where: str, value: Any) -> tuple[float, ...]:
     return values
 
 
+def parse_grid(grid: Any) -> dict[str, np.ndarray]:
+    """The axes of a scene's ``[grid]`` table (as ``tomllib`` reads it), defaults filled in;
+    ``ValueError`` naming the axis that is wrong."""
+    _check_keys("[grid]", grid, AXES)
+    for axis in REQUIRED_AXES:
+        if axis not in grid:
+            _fail("[grid]", f"missing required axis {axis!r}")
+    return {a: _axis(a, grid.get(a, [AXIS_DEFAULTS.get(a)])) for a in AXES}
+
+
+def grid_designs(axes: dict[str, np.ndarray]) -> list[Design]:
+    """The designs of a grid, in design-id order (C order over :data:`AXES`)."""
+    shape = tuple(len(axes[a]) for a in AXES)
+    return [Design(**{a: float(axes[a][i]) for a, i in zip(AXES, index)}) for index in np.ndindex(*shape)]
+
+
 def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None) -> Scene:
     """Validate a scene given as the dict ``tomllib`` reads; ``ValueError`` naming what is wrong."""
     _check_keys("file", data, SECTIONS)
@@ -231,12 +247,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
     if not isinstance(description, str):
         _fail("[scene] description", f"must be a string, got {description!r}")
 
-    grid = data["grid"]
-    _check_keys("[grid]", grid, AXES)
-    for axis in REQUIRED_AXES:
-        if axis not in grid:
-            _fail("[grid]", f"missing required axis {axis!r}")
-    axes = {a: _axis(a, grid.get(a, [AXIS_DEFAULTS.get(a)])) for a in AXES}
+    axes = parse_grid(data["grid"])
 
     solver = data.get("solver", {})
     _check_keys("[solver]", solver, tuple(f.name for f in fields(Settings)))
