@@ -1,4 +1,4 @@
-"""Physics identities a correct solver must satisfy (MODEL.md, "Checks a correct solver passes")."""
+"""Physics identities a correct solver must satisfy (docs/model.md, "Checks")."""
 
 import math
 
@@ -73,7 +73,7 @@ def test_laplace_law_matches_the_shape_at_the_apex(voltage):
 
 
 def _free_energy(design, voltage):
-    """G over (mu H A^2): both lens layers plus the actuator at fixed voltage (MODEL.md)."""
+    """G over (mu H A^2): both lens layers plus the actuator at fixed voltage (docs/model.md, "Checks")."""
     state = delens.equilibrium(design, voltage, profiles=True, settings=FINE)
     assert state.solved
     lens, act = state.lens_profile, state.actuator_profile

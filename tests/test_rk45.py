@@ -100,7 +100,7 @@ def test_graded_apex_mesh_gives_order_near_five_on_the_lens_shot(lens_reference)
 
 
 def test_uniform_mesh_with_series_start_collapses_to_order_two(lens_reference):
-    """MODEL.md's warning, measured: the 1/R terms at the apex cost the uniform mesh 3 orders."""
+    """The apex singularity (docs/model.md), measured: the 1/R terms at the apex cost the uniform mesh 3 orders."""
     reference = lens_reference[1.0]
     errors = [np.abs(_lens_end(n, 1.0) - reference)[[0, 1, 4]].max() for n in (32, 64, 128)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))

@@ -45,7 +45,7 @@ def test_observed_order_graded_mesh_above_3_5_uniform_mesh_near_2(small_study):
         & (orders.steps_low == 64)
         & (orders.quantity == "rho0_over_a")
     ].order.iloc[0]
-    assert 1.5 < uniform < 2.6  # the uniform-mesh apex start: order 2 (MODEL.md)
+    assert 1.5 < uniform < 2.6  # the uniform-mesh apex start: order 2 (docs/model.md)
 
 
 def test_richardson_and_scipy_references_agree(small_study):

@@ -11,7 +11,11 @@ from delens.studies.figure_data import FIGURES, make_figure
 def add_arguments(parser) -> None:
     parser.add_argument("name", help=f"figure scene ({', '.join(FIGURES)}) or 'all'")
     parser.add_argument(
-        "--out-dir", default="results/figures", help="where NAME.png and NAME_*.parquet go (default results/figures)"
+        "--out",
+        "--out-dir",
+        dest="out",
+        default="results/figures",
+        help="directory for NAME.png and NAME_*.parquet (default results/figures; --out-dir is an alias)",
     )
     parser.add_argument("--scene-dir", default=None, help="directory of the scene files (default: the shipped scenes)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes for the sweep (default 1)")
@@ -28,7 +32,7 @@ def run(args) -> int:
     failed = 0
     for name in names:
         start = time.perf_counter()
-        result = make_figure(name, out_dir=args.out_dir, scene_dir=args.scene_dir, workers=args.workers, points=args.points)
+        result = make_figure(name, out_dir=args.out, scene_dir=args.scene_dir, workers=args.workers, points=args.points)
         bad = result["bad_rows"]
         print(f"{name}: {result['png']} ({time.perf_counter() - start:.1f} s)" + (f"; {bad} row(s) not converged" if bad else ""))
         for path in result["parquet"]:

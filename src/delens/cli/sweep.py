@@ -11,7 +11,7 @@ from delens.sweep import MECHANISMS, execute_scene
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scene", help="scene file (sweeps/*.toml)")
+    parser.add_argument("scene", help="scene file, or the name of a shipped scene (grid, tables, fig2, ...)")
     parser.add_argument("--out", help="table path (default results/<name>.parquet); other outputs go beside it")
     parser.add_argument("--workers", type=int, default=1, help="parallel workers (default 1); this machine: use 2")
     parser.add_argument("--resume", action="store_true", help="keep the finished chunks of a killed run of the same scene")

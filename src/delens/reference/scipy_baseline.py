@@ -2,7 +2,7 @@
 
 This module solves the model of the paper (J. Appl. Phys. 114, 2013, "Computational model of
 deformable lenses actuated by dielectric elastomers") in the dimensionless form of
-``shared/MODEL.md`` with adaptive scipy tools only (``solve_ivp`` DOP853, ``optimize.root``,
+``docs/model.md`` with adaptive scipy tools only (``solve_ivp`` DOP853, ``optimize.root``,
 ``optimize.brentq``). It shares nothing with the compiled solver but the material formulas of
 :mod:`delens._core.material` and the :class:`~delens.design.Design` container, so that it can serve as
 an independent cross-check and as the speed reference.
@@ -773,7 +773,7 @@ def failure_limit(
 
 # ------------------------------------------------------------------------- consistency
 def energy_check(design: Design, phi: float, dv: float = 1e-4, rtol: float = 1e-12) -> tuple[float, float]:
-    """Thermodynamic check ``dG/dV = P`` at fixed ``phi`` (MODEL.md).
+    """Thermodynamic check ``dG/dV = P`` at fixed ``phi`` (docs/model.md, "Checks").
 
     ``G = 2 pi int_0^1 W_gent R dR + 2 pi int_1^(B/A) (W_gent - phi^2 (l1 l2)^2/2) R dR``
     (both lens layers together, over ``mu H A^2``) and ``V = 2 v/A^3``. ``dG/dV`` is taken by a

@@ -132,7 +132,7 @@ def _curve_value(curve: pd.DataFrame, column: str, voltage: float) -> float:
 def physical_scales(
     prestretch: float, size: float, *, outer_diameter_mm: float = 5.25, thickness_mm: float = 1.0, field_scale: float = 2.84e7
 ) -> dict:
-    """Lengths and voltage in physical units (MODEL.md, 'Physical units'): the reference outer
+    """Lengths and voltage in physical units (docs/model.md, "Physical units"): the reference outer
     radius ``B`` is half ``outer_diameter_mm``; ``A = B/(B/A)``, ``a = (b/B) A``;
     ``Phi = phi H sqrt(mu/eps)`` with ``H = thickness_mm`` (both layers)."""
     for name, value in (("outer_diameter_mm", outer_diameter_mm), ("thickness_mm", thickness_mm), ("field_scale", field_scale)):

@@ -324,13 +324,14 @@ def load_scene(path) -> Scene:
 
 
 def as_scene(scene) -> Scene:
-    """A :class:`Scene` from a Scene, a scene dict or a path to a scene file."""
+    """A :class:`Scene` from a Scene, a scene dict, a path to a scene file or the name of a
+    shipped scene (:func:`find_scene`)."""
     if isinstance(scene, Scene):
         return scene
     if isinstance(scene, dict):
         return parse_scene(scene)
     if isinstance(scene, (str, Path)):
-        return load_scene(scene)
+        return load_scene(find_scene(scene))
     raise ValueError(f"scene must be a path, a dict or a Scene, got {type(scene).__name__}")
 
 

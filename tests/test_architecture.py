@@ -1,0 +1,165 @@
+"""The layering of docs/architecture.md, checked on the source: every module is parsed with
+``ast`` and its imports of delens (module level and inside functions) are tested against the
+rules of its layer; the import graph between modules has no cycle. And the project cites its
+own docs: no file git tracks mentions notes that live outside the repository."""
+
+from __future__ import annotations
+
+import ast
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "delens"
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+MODULES = {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def resolve(name: str) -> str:
+    """The delens module an imported name lives in (a module, else its package)."""
+    while name not in MODULES and "." in name:
+        name = name.rsplit(".", 1)[0]
+    return name
+
+
+def imports_of(module: str) -> set[str]:
+    """The delens modules ``module`` imports (``from pkg import sub`` counts as ``pkg.sub`` when
+    ``sub`` is a module)."""
+    path = MODULES[module]
+    tree = ast.parse(path.read_text(), filename=str(path))
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative import
+                anchor = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                base = f"{anchor}.{base}" if base else anchor
+            names = [f"{base}.{alias.name}" for alias in node.names] if base else []
+        else:
+            continue
+        for name in names:
+            if name == "delens" or name.startswith("delens."):
+                target = resolve(name)
+                if target != module:
+                    found.add(target)
+    return found
+
+
+GRAPH = {m: imports_of(m) for m in MODULES}
+
+
+def layer(module: str) -> str:
+    if module == "delens":
+        return "package"
+    if module in ("delens.design", "delens.solver"):
+        return "api"
+    if module == "delens.__main__":
+        return "cli"
+    top = module.split(".")[1]
+    return {"_core": "core", "reference": "reference", "sweep": "sweep", "studies": "studies", "cli": "cli", "scenes": "scenes"}[
+        top
+    ]
+
+
+#: Layer -> the layers it may import (docs/architecture.md). ``reference`` is narrower still:
+#: only the material formulas and the Design container (see REFERENCE_MAY_IMPORT).
+MAY_IMPORT = {
+    "core": {"core"},
+    "api": {"core", "api"},
+    "reference": {"core", "api", "reference"},
+    "scenes": set(),
+    "sweep": {"core", "api", "scenes", "sweep", "package"},
+    "studies": {"core", "api", "reference", "scenes", "sweep", "studies", "package"},
+    "cli": {"core", "api", "reference", "scenes", "sweep", "studies", "cli", "package"},
+    "package": {"api"},
+}
+REFERENCE_MAY_IMPORT = {"delens._core.material", "delens.design"}
+
+
+def test_every_module_has_a_layer():
+    assert len(MODULES) > 30
+    for module in MODULES:
+        assert layer(module) in MAY_IMPORT, module
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_imports_follow_the_layers(module):
+    own = layer(module)
+    bad = sorted(t for t in GRAPH[module] if layer(t) not in MAY_IMPORT[own])
+    assert not bad, f"{module} ({own}) imports {bad}, outside what the {own} layer may import: {sorted(MAY_IMPORT[own])}"
+    if own == "reference":
+        outside = sorted(t for t in GRAPH[module] if layer(t) != "reference" and t not in REFERENCE_MAY_IMPORT)
+        assert not outside, f"{module} may share only {sorted(REFERENCE_MAY_IMPORT)} with the solver, imports {outside}"
+
+
+def test_the_rules_catch_a_violation():
+    # the checker itself: a sweep module importing studies, and a core module importing the API
+    assert layer("delens.studies.tables") not in MAY_IMPORT[layer("delens.sweep.driver")]
+    assert layer("delens.solver") not in MAY_IMPORT[layer("delens._core.newton")]
+    assert "delens.studies.tables" in GRAPH["delens.studies.workprecision"]  # the parser sees real imports
+    assert "delens._core.material" in GRAPH["delens.reference.scipy_baseline"]
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """A cycle of the directed graph as a list of nodes, or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        stack.append(node)
+        for target in sorted(graph.get(node, ())):
+            if state.get(target) == 1:
+                return stack[stack.index(target) :] + [target]
+            if target not in state:
+                cycle = visit(target)
+                if cycle:
+                    return cycle
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state:
+            cycle = visit(node)
+            if cycle:
+                return cycle
+    return None
+
+
+def test_no_import_cycle_between_modules():
+    cycle = find_cycle(GRAPH)
+    assert cycle is None, " -> ".join(cycle)
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+
+
+def test_no_file_cites_notes_outside_the_repository():
+    """The model is documented in docs/model.md; nothing may point at notes the repo lacks."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    needles = ("MODEL" + ".md", "shared" + "/")  # spelled apart, so this file does not match itself
+    listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout.split(b"\0")
+    hits = []
+    for name in filter(None, listed):
+        path = ROOT / name.decode()
+        if not path.is_file():
+            continue
+        text = path.read_bytes().decode("utf-8", errors="ignore")
+        for number, line in enumerate(text.splitlines(), 1):
+            if any(n in line for n in needles):
+                hits.append(f"{name.decode()}:{number}: {line.strip()[:100]}")
+    assert not hits, "\n".join(hits)
