@@ -193,8 +193,9 @@ def _fmt(value: float, spec: str) -> str:
 
 
 def markdown_table(summary: pd.DataFrame, settings: Settings | None = None, target: float = TARGET) -> str:
-    """The stability table in Markdown (for the README). Errors are the worst relative error
-    over rho0/a, phi_fail and rho_min/a against the reference (baseline at rtol 1e-12)."""
+    """The stability table in Markdown (results/stability.md, shown in docs/accuracy.md). Errors
+    are the worst relative error over rho0/a, phi_fail and rho_min/a against the reference
+    (baseline at rtol 1e-12)."""
     settings = DEFAULT_SETTINGS if settings is None else settings
     extra = [c[len("error_") :] for c in summary.columns if c.startswith("error_")]
     head = (
