@@ -163,3 +163,32 @@ def test_no_file_cites_notes_outside_the_repository():
             if any(n in line for n in needles):
                 hits.append(f"{name.decode()}:{number}: {line.strip()[:100]}")
     assert not hits, "\n".join(hits)
+
+
+def test_the_design_parameters_are_defined_once():
+    """The grid axes, the result frames' parameter columns and the figure code all follow the
+    fields of delens.Design (docs/architecture.md, "One source of truth")."""
+    from dataclasses import fields
+
+    from delens.design import PARAMETER_DEFAULTS, PARAMETERS, Design
+    from delens.studies.figure_data import PARAMETER_COLUMNS
+    from delens.sweep.scene import AXES, AXIS_DEFAULTS, REQUIRED_AXES
+    from delens.sweep.schema import schema
+
+    assert PARAMETERS == tuple(f.name for f in fields(Design)) == AXES == PARAMETER_COLUMNS
+    assert AXIS_DEFAULTS == PARAMETER_DEFAULTS and set(REQUIRED_AXES) == set(AXES) - set(PARAMETER_DEFAULTS)
+    names = schema("table").names
+    assert [n for n in names if n in PARAMETERS] == list(PARAMETERS)
+    assert [n for n in names if n.startswith("i_")] == [f"i_{a}" for a in PARAMETERS]
+
+
+def test_the_table_cells_are_the_tables_scene():
+    from delens.scenes import scene_path
+    from delens.studies import workprecision as wp
+    from delens.studies.tables import table_designs
+    from delens.sweep.scene import grid_designs, load_scene
+
+    scene = grid_designs(load_scene(scene_path("tables")).axes)
+    assert len(table_designs()) == 15 and set(table_designs()) == set(scene)
+    assert [d.volume for d in table_designs()][:5] == [0.07] * 5  # volume-major, as the paper's tables read
+    assert wp.scene_designs(scene_path("tables")) == scene
