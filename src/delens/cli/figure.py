@@ -5,7 +5,19 @@ from __future__ import annotations
 
 import time
 
+from delens.explore import resolve_workers
 from delens.studies.figure_data import FIGURES, make_figure
+
+
+def workers_argument(text: str):
+    """``--workers``: ``auto`` (every core), ``-1`` (the same) or an integer in [1, 256]."""
+    import argparse
+
+    value = text.strip().lower()
+    try:
+        return resolve_workers("auto" if value == "auto" else int(value))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected auto or an integer in [1, 256], got {text!r}") from None
 
 
 def add_arguments(parser) -> None:
@@ -14,11 +26,17 @@ def add_arguments(parser) -> None:
         "--out",
         "--out-dir",
         dest="out",
-        default="results/figures",
-        help="directory for NAME.png and NAME_*.parquet (default results/figures; --out-dir is an alias)",
+        default="delens-results/figures",
+        help="directory for NAME.png and NAME_*.parquet (default %(default)s, outside the tracked results/; "
+        "the committed figures: --out results/figures; --out-dir is an alias of --out)",
     )
     parser.add_argument("--scene-dir", default=None, help="directory of the scene files (default: the shipped scenes)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes for the sweep (default 1)")
+    parser.add_argument(
+        "--workers",
+        type=workers_argument,
+        default="auto",
+        help="threads for the sweep (over the GIL-free kernels): an integer, or auto (default) for every core",
+    )
     parser.add_argument(
         "--points",
         type=int,
