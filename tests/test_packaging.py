@@ -38,7 +38,7 @@ def test_figure_takes_out_and_the_old_out_dir_alias():
     parser = build_parser("figure")
     assert parser.parse_args(["figure", "fig2", "--out", "A"]).out == "A"
     assert parser.parse_args(["figure", "fig2", "--out-dir", "B"]).out == "B"
-    assert parser.parse_args(["figure", "fig2"]).out == "results/figures"
+    assert parser.parse_args(["figure", "fig2"]).out == "delens-results/figures"  # the committed ones: --out results/figures
 
 
 def test_the_version_is_written_once_in_pyproject():
