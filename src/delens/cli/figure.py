@@ -23,10 +23,12 @@ def workers_argument(text: str):
 def add_arguments(parser) -> None:
     parser.add_argument("name", help=f"figure scene ({', '.join(FIGURES)}) or 'all'")
     parser.add_argument(
+        "--out",
         "--out-dir",
+        dest="out",
         default="delens-results/figures",
-        help="where NAME.png and NAME_*.parquet go (default %(default)s, outside the tracked results/; "
-        "the committed figures: --out-dir results/figures)",
+        help="directory for NAME.png and NAME_*.parquet (default %(default)s, outside the tracked results/; "
+        "the committed figures: --out results/figures; --out-dir is an alias of --out)",
     )
     parser.add_argument("--scene-dir", default=None, help="directory of the scene files (default: the shipped scenes)")
     parser.add_argument(
@@ -48,7 +50,7 @@ def run(args) -> int:
     failed = 0
     for name in names:
         start = time.perf_counter()
-        result = make_figure(name, out_dir=args.out_dir, scene_dir=args.scene_dir, workers=args.workers, points=args.points)
+        result = make_figure(name, out_dir=args.out, scene_dir=args.scene_dir, workers=args.workers, points=args.points)
         bad = result["bad_rows"]
         print(f"{name}: {result['png']} ({time.perf_counter() - start:.1f} s)" + (f"; {bad} row(s) not converged" if bad else ""))
         for path in result["parquet"]:

@@ -23,7 +23,7 @@ from delens.sweep import MECHANISMS, SweepInterrupted, execute_scene
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scene", help="scene file (TOML), or the name of a shipped scene")
+    parser.add_argument("scene", help="scene file, or the name of a shipped scene (grid, tables, fig2, ...)")
     parser.add_argument("--out", help="table path (default results/<name>.parquet); other outputs go beside it")
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     parser.add_argument(
