@@ -65,16 +65,16 @@ GRAPH = {m: imports_of(m) for m in MODULES}
 def layer(module: str) -> str:
     if module == "delens":
         return "package"
-    if module in ("delens.design", "delens.solver", "delens.results", "delens.progress"):
+    if module in ("delens.design", "delens.solver", "delens.results", "delens.progress", "delens.refine"):
         return "api"
     if module == "delens.explore":
         return "explore"
     if module == "delens.__main__":
         return "cli"
     top = module.split(".")[1]
-    return {"_core": "core", "reference": "reference", "sweep": "sweep", "studies": "studies", "cli": "cli", "scenes": "scenes"}[
-        top
-    ]
+    layers = {"_core": "core", "reference": "reference", "sweep": "sweep", "studies": "studies", "cli": "cli", "scenes": "scenes"}
+    layers["optics"] = "optics"
+    return layers[top]
 
 
 #: Layer -> the layers it may import (docs/architecture.md). ``reference`` is narrower still:
@@ -84,11 +84,12 @@ MAY_IMPORT = {
     "api": {"core", "api"},
     "reference": {"core", "api", "reference"},
     "scenes": set(),
-    "sweep": {"core", "api", "scenes", "sweep", "package"},
-    "explore": {"core", "api", "scenes", "sweep", "package"},
-    "studies": {"core", "api", "reference", "scenes", "sweep", "explore", "studies", "package"},
-    "cli": {"core", "api", "reference", "scenes", "sweep", "explore", "studies", "cli", "package"},
-    "package": {"api", "explore"},
+    "optics": {"core", "api", "optics"},
+    "sweep": {"core", "api", "optics", "scenes", "sweep", "package"},
+    "explore": {"core", "api", "optics", "scenes", "sweep", "package"},
+    "studies": {"core", "api", "optics", "reference", "scenes", "sweep", "explore", "studies", "package"},
+    "cli": {"core", "api", "optics", "reference", "scenes", "sweep", "explore", "studies", "cli", "package"},
+    "package": {"api", "optics", "explore"},
 }
 REFERENCE_MAY_IMPORT = {"delens._core.material", "delens.design"}
 

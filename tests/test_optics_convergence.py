@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from delens.optics.convergence import QUANTITIES, study
+from delens.studies.optics_convergence import QUANTITIES, study
 
 
 def test_optical_outputs_converge_at_fifth_order():

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from delens.optics.figures import fig2_data
+from delens.studies.optics_figures import fig2_data
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"

@@ -16,8 +16,6 @@ The lens is the symmetric biconvex lens of the model: two caps of the computed m
 - :mod:`~delens.optics.result`: :class:`OpticalPerformance` and the status names.
 - :mod:`~delens.optics.performance`: :func:`optical_performance`, the typed entry point.
 - :mod:`~delens.optics.columns`: the optical columns of a sweep's table.
-- :mod:`~delens.optics.convergence`: convergence of the optical outputs with the ODE steps.
-- :mod:`~delens.optics.figures`: the Fig. 2 device against voltage, the grid maps.
 - :mod:`~delens.optics.compiled`: the kernels' decorator (the core's, with numpy's error model).
 
 Units and conventions: ``docs/optics.md``.

@@ -5,7 +5,7 @@ voltage) and at the failure limit, the optics (:func:`delens.optical_performance
 ``steps`` = 10 .. 160 against ``reference_steps``; the observed order between successive
 step counts is ``log2(e(N) / e(2N))``. The Dormand-Prince integrator is 5th order.
 
-``python -m delens.optics.convergence [out.csv]`` writes the table (default
+``python -m delens.studies.optics_convergence [out.csv]`` writes the table (default
 ``results/optics_convergence.csv``).
 """
 

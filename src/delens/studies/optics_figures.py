@@ -1,7 +1,7 @@
 """Optics figures: the Fig. 2 device's power and wavefront error against voltage, and maps of
 the failure-limited tuning range and wavefront error over the grid scene.
 
-``python -m delens.optics.figures fig2 [out_dir]`` and ``... grid GRID_TABLE [out_dir]`` write
+``python -m delens.studies.optics_figures fig2 [out_dir]`` and ``... grid GRID_TABLE [out_dir]`` write
 ``optics_fig2.png`` / ``optics_fig2.parquet`` and ``optics_grid.png`` / ``optics_grid.parquet``
 (default ``results/figures``). Every number is model output (``docs/optics.md``).
 """
