@@ -77,10 +77,10 @@ import pyarrow.parquet as pq
 
 import delens
 from delens._core import status as status_codes
-from delens._core.batch import failure_batch
 from delens._core.continuation import equilibrium_kernel
 from delens._core.records import DESIGN_DTYPE, EQUILIBRIUM_DTYPE, FAILURE_DTYPE, nan_records
 from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM, Design
+from delens.refine import failure_batch_to_target
 from delens.solver import MODE_NAMES, TENSION_READINGS, Settings, design_parameters, tension_reading_code
 from delens.sweep.provenance import code_fingerprint, machine
 
@@ -156,7 +156,11 @@ def evaluate_designs(
 
     def solve(bounds: tuple[int, int]) -> None:
         start, stop = bounds
-        failure_batch(designs[start:stop], valid[start:stop], reading, False, kernel_settings, failure[start:stop])
+        # to the accuracy target of the settings (docs/accuracy_contract.md), as failure_limit and sweeps do
+        out, _factor, _estimate, _accurate = failure_batch_to_target(
+            designs[start:stop], valid[start:stop], reading, False, settings
+        )
+        failure[start:stop] = out
         if margin > 0.0:
             out = np.empty(1, EQUILIBRIUM_DTYPE)
             x = np.empty(3)
