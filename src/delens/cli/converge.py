@@ -5,7 +5,8 @@ scene file gives its ``[grid]`` instead. Writes ``results/work_precision.parquet
 solver, setting, cell, quantity), ``results/work_precision.png``,
 ``results/convergence_order.csv`` and ``results/work_precision_references.csv``; with
 ``--defaults`` also ``results/default_settings_scan.csv``; ``--stability`` runs the stiff and
-extreme cases instead and writes ``results/stability.csv`` and its Markdown table.
+extreme cases instead and writes ``results/stability.csv`` and its Markdown table; ``--census``
+the census of random designs (:mod:`delens.studies.census`, ``results/census.parquet``, ``census.md``).
 """
 
 from __future__ import annotations
@@ -78,6 +79,24 @@ def add_arguments(parser) -> None:
     parser.add_argument("--margin", type=float, default=10.0, help="safety factor of --defaults (default %(default)s)")
     parser.add_argument("--stability", action="store_true", help="run the stiff/extreme cases table instead")
     parser.add_argument(
+        "--census",
+        action="store_true",
+        help="run the census instead: random designs over the wide domain, delens and the scipy baseline "
+        "(writes OUTPUT/census.parquet and OUTPUT/census.md)",
+    )
+    parser.add_argument("--census-size", type=int, default=2000, help="with --census: designs drawn (default %(default)s)")
+    parser.add_argument("--census-seed", type=int, default=20131104, help="with --census: the seed (default %(default)s)")
+    parser.add_argument(
+        "--census-sample",
+        type=int,
+        default=100,
+        help="with --census: baseline runs on this many random designs that delens solved (default %(default)s)",
+    )
+    parser.add_argument(
+        "--census-rtol", type=float, default=1e-10, help="with --census: baseline relative tolerance (default %(default)s)"
+    )
+    parser.add_argument("--workers", type=int, default=2, help="with --census: parallel baseline processes (default %(default)s)")
+    parser.add_argument(
         "--compare",
         default="20/12,20/24",
         help="with --stability: further LENS/ACTUATOR step counts whose errors are tabulated (default %(default)s)",
@@ -144,9 +163,41 @@ def run_stability(args) -> int:
     return 0
 
 
+def run_census(args) -> int:
+    from delens.studies import census
+
+    print(machine_line())
+    start = time.perf_counter()
+    out = Path(args.output)
+    timeout = _timeout(args)
+
+    def progress(row) -> None:
+        if row["baseline_status"] != "converged":
+            print(f"  baseline design {row['design']}: {row['baseline_status']} {row['baseline_seconds']:.3g} s", flush=True)
+
+    frame = census.run_census(
+        args.census_size,
+        args.census_seed,
+        baseline_sample=args.census_sample,
+        baseline_rtol=args.census_rtol,
+        baseline_timeout=timeout,
+        tension_loss=args.tension_loss,
+        workers=args.workers,
+        out=out / "census.parquet",
+        progress=progress,
+    )
+    table = census.census_tables(frame)
+    (out / "census.md").write_text(table + "\n")
+    print(table)
+    print(f"wall time {time.perf_counter() - start:.1f} s; wrote {out / 'census.parquet'}, {out / 'census.md'}")
+    return 0
+
+
 def run(args) -> int:
     if args.stability:
         return run_stability(args)
+    if args.census:
+        return run_census(args)
     designs = wp.scene_designs(args.scene) if args.scene else wp.table_designs()
     steps = _ints(args.steps)
     uniform = steps if args.uniform_steps is None else _ints(args.uniform_steps)

@@ -1,0 +1,299 @@
+"""The census: random designs over the wide domain, solved by delens and checked by scipy.
+
+``draw_designs`` draws the designs (fixed seed, so the census is reproducible);
+``run_census`` solves each with :func:`delens.failure_limit` at the default settings and, for
+every design without a delens result plus a random sample of the others, with the scipy
+baseline (:mod:`delens.reference.scipy_baseline`, each run in a worker process stopped after
+``baseline_timeout`` seconds, so one design cannot hang the census). ``load_census`` reads
+``results/census.parquet`` back; ``census_tables`` gives the Markdown tables (statuses by
+region; designs where one solver finds a result and the other does not, with the reason).
+
+Domain (issue 11): ``b/B`` in 1.1-8, ``v/a^3`` in 0.002-5 (log-uniform), ``B/A`` in 1.05-20
+(log-uniform), ``J_lim`` from 30 to infinity: a fifth of the designs neo-Hookean, the rest
+``J_lim`` log-uniform from ``max(30, 1.05 I_p)`` to 3000, where ``I_p = 2 (b/B)^2 + (b/B)^-4 - 3``
+is the Gent invariant of the prestretch (a smaller ``J_lim`` is not a valid design: the
+prestretched membrane would be beyond its Gent limit).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from delens.design import Design, prestretch_invariant
+
+#: Defaults of the census.
+CENSUS_SIZE = 2000
+CENSUS_SEED = 20131104
+BASELINE_SAMPLE = 100
+BASELINE_RTOL = 1e-10
+BASELINE_TIMEOUT = 120.0
+#: Relative agreement asked of delens where the baseline converges (issue 11).
+AGREEMENT = 1e-6
+
+PRESTRETCH_RANGE = (1.1, 8.0)
+VOLUME_RANGE = (0.002, 5.0)
+SIZE_RANGE = (1.05, 20.0)
+JLIM_RANGE = (30.0, 3000.0)
+NEO_HOOKEAN_FRACTION = 0.2
+
+#: Region bins for the status table.
+PRESTRETCH_BINS = (1.1, 2.0, 4.0, 8.0)
+VOLUME_BINS = (0.002, 0.05, 0.5, 5.0)
+
+COMPARED = ("voltage", "rho0_over_a", "rho_min_over_a")
+DEFAULT_PATH = Path("results") / "census.parquet"
+
+
+def draw_designs(count: int = CENSUS_SIZE, seed: int = CENSUS_SEED) -> pd.DataFrame:
+    """``count`` random designs over the wide domain (one row each: ``design`` index,
+    ``prestretch``, ``volume``, ``size``, ``jlim``, ``breakdown_field``, ``region``)."""
+    if count < 1:
+        raise ValueError(f"count must be >= 1, got {count}")
+    rng = np.random.default_rng(seed)
+    prestretch = rng.uniform(*PRESTRETCH_RANGE, count)
+    volume = np.exp(rng.uniform(math.log(VOLUME_RANGE[0]), math.log(VOLUME_RANGE[1]), count))
+    size = np.exp(rng.uniform(math.log(SIZE_RANGE[0]), math.log(SIZE_RANGE[1]), count))
+    neo = rng.uniform(0.0, 1.0, count) < NEO_HOOKEAN_FRACTION
+    u = rng.uniform(0.0, 1.0, count)
+    jlim = np.empty(count)
+    for i in range(count):
+        low = max(JLIM_RANGE[0], 1.05 * prestretch_invariant(float(prestretch[i])))
+        high = max(JLIM_RANGE[1], 2.0 * low)
+        jlim[i] = math.inf if neo[i] else math.exp(math.log(low) + u[i] * (math.log(high) - math.log(low)))
+    frame = pd.DataFrame(
+        dict(
+            design=np.arange(count, dtype=np.int64),
+            prestretch=prestretch,
+            volume=volume,
+            size=size,
+            jlim=jlim,
+            breakdown_field=np.full(count, Design.__dataclass_fields__["breakdown_field"].default),
+        )
+    )
+    frame["region"] = region_labels(frame)
+    return frame
+
+
+def region_labels(frame: pd.DataFrame) -> list[str]:
+    """``"b/B [lo,hi) v/a^3 [lo,hi)"`` labels of the status table."""
+    p = pd.cut(frame.prestretch, PRESTRETCH_BINS, right=False, include_lowest=True)
+    v = pd.cut(frame.volume, VOLUME_BINS, right=False, include_lowest=True)
+    return [f"b/B [{a.left:g},{a.right:g}) v/a^3 [{b.left:g},{b.right:g})" for a, b in zip(p, v)]
+
+
+def _design(row) -> Design:
+    return Design(
+        prestretch=float(row.prestretch),
+        volume=float(row.volume),
+        size=float(row.size),
+        jlim=float(row.jlim),
+        breakdown_field=float(row.breakdown_field),
+    )
+
+
+def solve_delens(designs: pd.DataFrame, *, tension_loss: str = "anywhere", settings=None) -> pd.DataFrame:
+    """delens on every design: status, mode, the compared quantities, work counts, search path."""
+    from delens.solver import failure_limit
+
+    rows = []
+    for row in designs.itertuples():
+        wall = time.perf_counter()
+        result = failure_limit(_design(row), tension_loss=tension_loss, settings=settings)
+        rows.append(
+            dict(
+                design=int(row.design),
+                delens_status=result.status,
+                delens_mode=result.mode,
+                delens_voltage=result.voltage,
+                delens_radius=result.radius,
+                delens_rho0_over_a=result.rho0_over_a,
+                delens_rho_min_over_a=result.rho_min_over_a,
+                delens_continuation_end=result.continuation_end,
+                delens_search=getattr(result, "search", "continuation"),
+                delens_newton_iterations=result.newton_iterations,
+                delens_lens_shots=result.lens_shots,
+                delens_seconds=time.perf_counter() - wall,
+            )
+        )
+    return pd.DataFrame(rows)
+
+
+def _baseline_rows(designs: pd.DataFrame, *, tension_loss: str, rtol: float, timeout: float | None, workers: int, progress):
+    from delens.studies.workprecision import BaselineRunner
+
+    chunks = [designs.iloc[i::workers] for i in range(workers)]
+
+    def work(chunk):
+        out = []
+        with BaselineRunner(timeout) as runner:
+            for row in chunk.itertuples():
+                result = runner(_design(row), rtol, cell=int(row.design), tension_loss=tension_loss)
+                record = dict(
+                    design=int(row.design),
+                    baseline_status=result["status"],
+                    baseline_mode=result["mode"],
+                    baseline_voltage=result["voltage"],
+                    baseline_rho0_over_a=result["rho0_over_a"],
+                    baseline_rho_min_over_a=result["rho_min_over_a"],
+                    baseline_detail=str(result.get("detail", "")),
+                    baseline_seconds=result["time_s"],
+                    baseline_rtol=rtol,
+                )
+                out.append(record)
+                if progress:
+                    progress(record)
+        return out
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        parts = list(pool.map(work, chunks))
+    return [r for part in parts for r in part]
+
+
+def run_census(
+    count: int = CENSUS_SIZE,
+    seed: int = CENSUS_SEED,
+    *,
+    baseline_sample: int = BASELINE_SAMPLE,
+    baseline_rtol: float = BASELINE_RTOL,
+    baseline_timeout: float | None = BASELINE_TIMEOUT,
+    tension_loss: str = "anywhere",
+    workers: int = 2,
+    out: str | Path | None = DEFAULT_PATH,
+    reuse_baseline: bool = True,
+    progress=None,
+) -> pd.DataFrame:
+    """Run the census (or load what can be reused) and write it to ``out`` (Parquet).
+
+    Baseline rows already in ``out`` for the same design, tension reading and ``baseline_rtol``
+    are reused (the baseline does not change when delens does), so re-running the census after
+    a change of delens costs only the new baseline runs.
+    """
+    if baseline_sample < 0:
+        raise ValueError(f"baseline_sample must be >= 0, got {baseline_sample}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    designs = draw_designs(count, seed)
+    solved = solve_delens(designs, tension_loss=tension_loss)
+    frame = designs.merge(solved, on="design")
+    rng = np.random.default_rng(seed + 1)
+    no_result = frame.delens_status != "converged"
+    others = frame.index[~no_result].to_numpy()
+    sample = rng.choice(others, size=min(baseline_sample, others.size), replace=False) if others.size else np.array([], int)
+    frame["baseline_reason"] = ""
+    frame.loc[no_result, "baseline_reason"] = "no_delens_result"
+    frame.loc[sample, "baseline_reason"] = "random_sample"
+    wanted = frame[frame.baseline_reason != ""]
+    cached = pd.DataFrame()
+    if reuse_baseline and out is not None and Path(out).exists():
+        old = pd.read_parquet(out)
+        keep = (old.baseline_status.notna()) & (old.baseline_rtol == baseline_rtol) & (old.tension_loss == tension_loss)
+        old = old[keep]
+        same = old.merge(
+            wanted[["design", "prestretch", "volume", "size", "jlim"]], on=["design", "prestretch", "volume", "size", "jlim"]
+        )
+        cached = same[[c for c in same.columns if c.startswith("baseline_") and c != "baseline_reason"] + ["design"]]
+    todo = wanted[~wanted.design.isin(cached.design if not cached.empty else [])]
+    rows = _baseline_rows(
+        todo, tension_loss=tension_loss, rtol=baseline_rtol, timeout=baseline_timeout, workers=workers, progress=progress
+    )
+    baseline = pd.concat([cached, pd.DataFrame(rows)], ignore_index=True) if rows or not cached.empty else pd.DataFrame()
+    if not baseline.empty:
+        frame = frame.merge(baseline, on="design", how="left")
+    else:
+        for column in ("status", "mode", "detail"):
+            frame[f"baseline_{column}"] = None
+        for column in ("voltage", "rho0_over_a", "rho_min_over_a", "seconds", "rtol"):
+            frame[f"baseline_{column}"] = math.nan
+    frame["tension_loss"] = tension_loss
+    frame["seed"] = seed
+    for q in COMPARED:
+        d, b = frame[f"delens_{q}"], frame[f"baseline_{q}"]
+        frame[f"difference_{q}"] = (d - b).abs() / b.abs()
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        frame.to_parquet(out, index=False)
+    return frame
+
+
+def load_census(path: str | Path = DEFAULT_PATH) -> pd.DataFrame:
+    """The census written by :func:`run_census`."""
+    return pd.read_parquet(path)
+
+
+def _reason(row) -> str:
+    """The physical or numerical reason for a design without a result in one solver."""
+    if row.delens_status != "converged":
+        text = f"delens: {row.delens_status}"
+        if row.delens_continuation_end not in ("converged", "not_started"):
+            text += f" (ramp ended: {row.delens_continuation_end})"
+    else:
+        text = f"delens: {row.delens_mode} at {row.delens_voltage:.6g}"
+    base = row.baseline_status if isinstance(row.baseline_status, str) else "not run"
+    text += f"; baseline: {base}"
+    if isinstance(row.baseline_detail, str) and row.baseline_detail:
+        text += f" ({row.baseline_detail})"
+    return text
+
+
+def census_tables(frame: pd.DataFrame) -> str:
+    """Markdown: statuses by region, the baseline comparison, the one-sided designs."""
+    lines = []
+    counts = pd.crosstab(frame.region, frame.delens_status)
+    lines.append("Statuses of delens by region (counts):\n")
+    lines.append("| region | " + " | ".join(counts.columns) + " | designs |")
+    lines.append("|---|" + "---|" * (len(counts.columns) + 1))
+    for region, row in counts.iterrows():
+        lines.append(f"| {region} | " + " | ".join(str(int(v)) for v in row) + f" | {int(row.sum())} |")
+    total = counts.sum()
+    lines.append("| all | " + " | ".join(str(int(v)) for v in total) + f" | {int(total.sum())} |")
+    checked = frame[frame.baseline_status.notna()]
+    both = checked[(checked.delens_status == "converged") & (checked.baseline_status == "converged")]
+    lines.append("")
+    lines.append(
+        f"Baseline runs: {len(checked)} ({int((checked.baseline_reason == 'no_delens_result').sum())} designs without a "
+        f"delens result, {int((checked.baseline_reason == 'random_sample').sum())} random others); "
+        f"baseline statuses: " + ", ".join(f"{k} {v}" for k, v in checked.baseline_status.value_counts().items())
+    )
+    if len(both):
+        same_mode = (both.delens_mode == both.baseline_mode).mean()
+        worst = {q: float(both[f"difference_{q}"].max()) for q in COMPARED}
+        lines.append(
+            f"Both converged: {len(both)}; same mode in {same_mode:.1%}; worst relative difference "
+            + ", ".join(f"{q} {v:.2g}" for q, v in worst.items())
+            + f" (asked: same mode within {AGREEMENT:g})"
+        )
+    one_sided = checked[(checked.delens_status == "converged") != (checked.baseline_status == "converged")]
+    mismatched = both[
+        (both.delens_mode != both.baseline_mode) | (both[[f"difference_{q}" for q in COMPARED]].max(axis=1) > AGREEMENT)
+    ]
+    lines.append("")
+    lines.append(f"Designs where one solver finds a result and the other does not: {len(one_sided)}")
+    if len(one_sided):
+        lines.append("")
+        lines.append("| design | b/B | v/a^3 | B/A | J_lim | reason |")
+        lines.append("|---|---|---|---|---|---|")
+        for row in one_sided.itertuples():
+            lines.append(
+                f"| {row.design} | {row.prestretch:.4g} | {row.volume:.4g} | {row.size:.4g} | {row.jlim:.4g} | {_reason(row)} |"
+            )
+    lines.append("")
+    lines.append(f"Designs where both converge but disagree (mode, or > {AGREEMENT:g} relative): {len(mismatched)}")
+    for row in mismatched.itertuples():
+        lines.append(
+            f"- design {row.design} (b/B {row.prestretch:.4g}, v/a^3 {row.volume:.4g}, B/A {row.size:.4g}, J_lim {row.jlim:.4g}): "
+            f"delens {row.delens_mode} {row.delens_voltage:.9g}, baseline {row.baseline_mode} {row.baseline_voltage:.9g}"
+        )
+    neither = checked[(checked.delens_status != "converged") & (checked.baseline_status != "converged")]
+    lines.append("")
+    lines.append(f"Designs where neither finds a failure point: {len(neither)}")
+    if len(neither):
+        reasons = neither.apply(lambda r: f"delens {r.delens_status} / baseline {r.baseline_status}", axis=1).value_counts()
+        for reason, n in reasons.items():
+            lines.append(f"- {n}: {reason}")
+    return "\n".join(lines)

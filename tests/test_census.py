@@ -1,0 +1,47 @@
+"""The census: reproducible draws over the wide domain, and one small run end to end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from delens.design import prestretch_invariant
+from delens.studies import census
+
+
+def test_draws_are_reproducible_valid_and_cover_the_domain():
+    a = census.draw_designs(500, seed=7)
+    b = census.draw_designs(500, seed=7)
+    assert a.equals(b)
+    assert not a.equals(census.draw_designs(500, seed=8))
+    assert a.prestretch.between(*census.PRESTRETCH_RANGE).all()
+    assert a.volume.between(*census.VOLUME_RANGE).all()
+    assert a["size"].between(*census.SIZE_RANGE).all()
+    finite = a.jlim[np.isfinite(a.jlim.to_numpy())]
+    assert (finite >= 30.0).all()
+    # Every drawn J_lim is a valid design: above the Gent invariant of its prestretch.
+    assert all(j > prestretch_invariant(p) for p, j in zip(a.prestretch, a.jlim))
+    neo = np.isinf(a.jlim.to_numpy()).mean()
+    assert 0.1 < neo < 0.3
+    for design in a.itertuples():
+        census._design(design)  # raises ValueError on an invalid design
+
+
+def test_small_census_runs_and_reuses_its_baseline(tmp_path):
+    out = tmp_path / "census.parquet"
+    frame = census.run_census(6, seed=3, baseline_sample=2, baseline_rtol=1e-8, baseline_timeout=None, workers=1, out=out)
+    assert len(frame) == 6 and out.exists()
+    checked = frame[frame.baseline_status.notna()]
+    assert len(checked) >= 2
+    both = checked[(checked.delens_status == "converged") & (checked.baseline_status == "converged")]
+    for row in both.itertuples():
+        assert row.delens_mode == row.baseline_mode
+        assert row.difference_voltage < 1e-5
+    table = census.census_tables(frame)
+    assert "Statuses of delens by region" in table
+    loaded = census.load_census(out)
+    assert len(loaded) == 6
+    again = census.run_census(6, seed=3, baseline_sample=2, baseline_rtol=1e-8, baseline_timeout=None, workers=1, out=out)
+    pairs = zip(again.baseline_seconds.fillna(-1.0), frame.baseline_seconds.fillna(-1.0))
+    assert all(math.isclose(x, y) for x, y in pairs)  # reused, not re-run
