@@ -44,6 +44,7 @@ from delens._core.continuation import (
     F_REST_EDGE,
     F_REST_RHO,
     F_RHO,
+    F_SEARCH,
     F_STATUS,
     F_STEPS,
     F_VOLTAGE,
@@ -55,6 +56,7 @@ from delens._core.continuation import (
     equilibrium_kernel,
     failure_kernel,
 )
+from delens._core.direct import PATH_DIRECT, PATH_RAMP, failure_search
 from delens._core.newton import (
     SCAN_FRAME_FIELD,
     SCAN_FRAME_HOOP,
@@ -73,6 +75,13 @@ from delens.design import Design, check_voltage
 TensionReading = Literal["anywhere", "outer_edge"]
 TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE}
 MODE_NAMES = {MODE_LT: "LT", MODE_EB: "EB", MODE_EMI: "EMI", -1: "none"}
+SEARCH_NAMES = {PATH_DIRECT: "direct", PATH_RAMP: "ramp"}
+Search = Literal["auto", "ramp"]
+
+
+def search_name(code: float) -> str:
+    """Name of the search path code of a failure kernel output (``none`` if it did not run)."""
+    return SEARCH_NAMES.get(int(code), "none") if math.isfinite(code) else "none"
 
 
 @dataclass(frozen=True)
@@ -169,6 +178,10 @@ class State:
 class FailureLimit:
     """The failure-limited state of a design as the voltage ramps from 0.
 
+    ``search`` names the path that solved it: "direct" (the bordered Newton solve of the failure
+    point, :mod:`delens._core.direct`) or "ramp" (voltage continuation and failure roots, the
+    fallback and the ``both_modes`` search).
+
     ``mode`` is "LT" (loss of tension), "EB" (electrical breakdown), "EMI" (the continuation
     met an electromechanical instability first) or "none"; ``voltage`` the failure voltage
     phi; ``radius`` the R/A where it happens. ``lt_voltage``/``eb_voltage`` are each
@@ -202,6 +215,7 @@ class FailureLimit:
     error_estimate: float
     continuation_end: str
     continuation_end_voltage: float
+    search: str = "none"
 
 
 def _settings(settings: Settings | None) -> Settings:
@@ -294,12 +308,27 @@ def rest_state(design: Design, *, profiles: bool = False, settings: Settings | N
 
 
 def failure_vector(
-    design: Design, tension_loss: str = "anywhere", both_modes: bool = False, settings: Settings | None = None
+    design: Design,
+    tension_loss: str = "anywhere",
+    both_modes: bool = False,
+    settings: Settings | None = None,
+    search: Search = "auto",
 ) -> np.ndarray:
-    """The raw failure kernel output (layout ``delens._core.continuation.F_*``) for one design."""
+    """The raw failure kernel output (layout ``delens._core.continuation.F_*``) for one design.
+
+    ``search="auto"`` is :func:`delens._core.direct.failure_search` (the bordered solve, the ramp
+    as its fallback); ``"ramp"`` forces the voltage ramp (the search before the bordered solve).
+    """
     settings = _settings(settings)
     out = np.empty(FAILURE_FIELDS)
-    failure_kernel(design_vector(design), tension_reading_code(tension_loss), bool(both_modes), *settings.kernel_arguments(), out)
+    arguments = (design_vector(design), tension_reading_code(tension_loss), bool(both_modes), *settings.kernel_arguments(), out)
+    if search == "auto":
+        failure_search(*arguments)
+    elif search == "ramp":
+        failure_kernel(*arguments)
+        out[F_SEARCH] = PATH_RAMP
+    else:
+        raise ValueError(f"search must be 'auto' or 'ramp', got {search!r}")
     return out
 
 
@@ -336,6 +365,7 @@ def failure_from_vector(design: Design, tension_loss: str, out: np.ndarray) -> F
         error_estimate=out[F_ERROR_ESTIMATE],
         continuation_end=status_codes.name(out[F_END_STATUS]) if math.isfinite(out[F_END_STATUS]) else "not_started",
         continuation_end_voltage=out[F_END_VOLTAGE],
+        search=search_name(out[F_SEARCH]),
     )
 
 
@@ -345,13 +375,15 @@ def failure_limit(
     tension_loss: TensionReading = "anywhere",
     both_modes: bool = False,
     settings: Settings | None = None,
+    search: Search = "auto",
 ) -> FailureLimit:
     """The failure-limited minimum apex radius of curvature as the voltage ramps up.
 
     ``tension_loss="anywhere"`` takes loss of tension where the hoop stress first vanishes in
     the actuator; ``"outer_edge"`` only at the frame (the paper's wording). ``both_modes=True``
-    also continues past the first failure to report the other condition's voltage.
+    also continues past the first failure to report the other condition's voltage (by the
+    voltage ramp). ``search="ramp"`` forces the voltage ramp also for the first failure.
     """
     design = _check_design(design)
     tension_reading_code(tension_loss)
-    return failure_from_vector(design, tension_loss, failure_vector(design, tension_loss, both_modes, settings))
+    return failure_from_vector(design, tension_loss, failure_vector(design, tension_loss, both_modes, settings, search))

@@ -19,7 +19,20 @@ from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
 #: The kernel modules, in import order (all of them are imported, and so cached, here).
-MODULES = ("status", "material", "tableau", "lens", "actuator", "rk45", "shots", "newton", "continuation", "profiles", "batch")
+MODULES = (
+    "status",
+    "material",
+    "tableau",
+    "lens",
+    "actuator",
+    "rk45",
+    "shots",
+    "newton",
+    "continuation",
+    "direct",
+    "profiles",
+    "batch",
+)
 
 
 def source_hash() -> str:

@@ -32,8 +32,8 @@ from delens._core.continuation import (
     FAILURE_FIELDS,
     MODE_NONE,
     curve_kernel,
-    failure_kernel,
 )
+from delens._core.direct import failure_search
 from delens._core.profiles import profile_kernel
 
 __all__ = ["EQUILIBRIUM_FIELDS", "FAILURE_FIELDS", "curve_batch", "failure_batch", "failure_batch_parallel", "profile_batch"]
@@ -46,11 +46,11 @@ def _bad_input(out: np.ndarray) -> None:
 
 
 def failure_batch(designs, valid, tension_reading, both_modes, steps, actuator_steps, grading, tolerance, max_iterations, out):
-    """:func:`delens._core.continuation.failure_kernel` on each row of ``designs`` into ``out[i]``
+    """:func:`delens._core.direct.failure_search` on each row of ``designs`` into ``out[i]``
     (rows with ``valid[i]`` false get the ``bad_input`` status)."""
     for i in range(designs.shape[0]):
         if valid[i]:
-            failure_kernel(
+            failure_search(
                 designs[i], tension_reading, both_modes, steps, actuator_steps, grading, tolerance, max_iterations, out[i]
             )
         else:
@@ -64,7 +64,7 @@ def failure_batch_parallel(
     """:func:`failure_batch` with the loop under ``prange`` (numba threads in one process)."""
     for i in numba.prange(designs.shape[0]):
         if valid[i]:
-            failure_kernel(
+            failure_search(
                 designs[i], tension_reading, both_modes, steps, actuator_steps, grading, tolerance, max_iterations, out[i]
             )
         else:

@@ -68,8 +68,9 @@ MAX_CONTINUATION_STEPS = 2000
     F_REST_STATUS,
     F_END_STATUS,
     F_END_VOLTAGE,
-) = range(26)
-FAILURE_FIELDS = 26
+    F_SEARCH,
+) = range(27)
+FAILURE_FIELDS = 27
 
 # Layout of the equilibrium kernel's output vector.
 (

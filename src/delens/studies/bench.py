@@ -20,7 +20,8 @@ import os
 import numpy as np
 
 import delens
-from delens._core.continuation import F_STATUS, FAILURE_FIELDS, failure_kernel
+from delens._core.continuation import F_STATUS, FAILURE_FIELDS
+from delens._core.direct import failure_search
 from delens.reference import scipy_baseline
 from delens.solver import Settings
 from delens.studies import workprecision as wp
@@ -61,7 +62,7 @@ def run_grid(vectors, settings: Settings) -> int:
     converged = 0
     arguments = settings.kernel_arguments()
     for vector in vectors:
-        failure_kernel(vector, 0, False, *arguments, out)
+        failure_search(vector, 0, False, *arguments, out)
         converged += int(out[F_STATUS]) == 0
     return converged
 

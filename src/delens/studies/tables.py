@@ -88,8 +88,8 @@ def tables_frame(
     """
     import tomllib
 
-    from delens.sweep.scene import find_scene, parse_scene
     from delens.sweep import read_output, run_scene
+    from delens.sweep.scene import find_scene, parse_scene
 
     path = find_scene(scene)
     text = path.read_text()

@@ -32,6 +32,7 @@ from delens._core.continuation import (
     F_REST_EDGE,
     F_REST_RHO,
     F_RHO,
+    F_SEARCH,
     F_STATUS,
     F_STEPS,
     F_VOLTAGE,
@@ -40,9 +41,18 @@ from delens._core.continuation import (
 from delens._core.newton import SCAN_FRAME_HOOP, SCAN_MAX_FIELD, SCAN_MIN_HOOP, TENSION_OUTER_EDGE
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
 from delens.design import Design
-from delens.solver import MODE_NAMES, design_vector, tension_reading_code
+from delens.solver import MODE_NAMES, design_vector, search_name, tension_reading_code
 from delens.sweep.scene import AXES, Scene
-from delens.sweep.schema import MODE_VALUES, STATUS_NAMES, _counter, _dictionary, _parameter_columns, _status_names, _table
+from delens.sweep.schema import (
+    MODE_VALUES,
+    SEARCH_VALUES,
+    STATUS_NAMES,
+    _counter,
+    _dictionary,
+    _parameter_columns,
+    _status_names,
+    _table,
+)
 
 _SOLVED_NAMES = ("converged", "loss_of_tension", "electrical_breakdown")
 
@@ -133,6 +143,7 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             lens_shots=_counter(failure[:, F_LENS_SHOTS]),
             actuator_shots=_counter(failure[:, F_ACTUATOR_SHOTS]),
             continuation_steps=_counter(failure[:, F_STEPS]),
+            search=_dictionary([search_name(v) for v in failure[:, F_SEARCH]], SEARCH_VALUES),
         )
         tables["table"] = _table("table", columns, chunk)
 

@@ -11,6 +11,7 @@ from delens.sweep.scene import AXES, Scene
 
 STATUS_NAMES = tuple(status_codes.ALL_NAMES)
 MODE_VALUES = ("LT", "EB", "EMI", "none")
+SEARCH_VALUES = ("direct", "ramp", "none")
 _DICTIONARY = pa.dictionary(pa.int32(), pa.string())
 
 # ---------------------------------------------------------------------------------------------
@@ -81,6 +82,11 @@ _TABLE = [
     ("lens_shots", pa.int32(), "lens shots over the whole search"),
     ("actuator_shots", pa.int32(), "actuator shots over the whole search"),
     ("continuation_steps", pa.int32(), "accepted continuation steps in voltage"),
+    (
+        "search",
+        _DICTIONARY,
+        "which path solved the design: direct (bordered Newton solve of the failure point), ramp (voltage continuation and failure roots, the fallback), none (bad input)",
+    ),
 ]
 _SOLVED = "NaN unless the point was solved (status converged, loss_of_tension or electrical_breakdown)"
 _CURVES = [
