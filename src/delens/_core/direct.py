@@ -86,6 +86,10 @@ from delens._core.shots import scan_actuator
 
 #: The Hermite model of a margin must stay above this fraction of its rest value.
 CHECK_GAP = 0.02
+#: Coarse path points the direct solve may add before it gives up (then the ramp runs), and
+#: where each is put: this fraction of the way to the predicted failure.
+MAX_PATH_POINTS = 3
+PATH_FRACTION = 0.7
 #: Relative forward-difference steps of the Jacobian.
 DELTA = 1e-7
 
@@ -410,7 +414,8 @@ def _interior_minimum(x1, m0, d0, m1, d1):
 
 @jit
 def first_failure_checked(condition, voltage, rest_margins, rest_slopes, margins, slopes):
-    """The checks (a)-(c) of the module docstring on a solved failure point of ``condition``."""
+    """The checks (a)-(c) of the module docstring on a solved failure point of ``condition``,
+    ``voltage`` past the last path point (whose margins and slopes are ``rest_*``)."""
     other = 1 - condition
     if not (margins[other] > 0.0):
         return False
@@ -421,6 +426,12 @@ def first_failure_checked(condition, voltage, rest_margins, rest_slopes, margins
         if low < CHECK_GAP * rest_margins[c]:
             return False
     return True
+
+
+@jit
+def _scaled_margins(tension_reading, design, outputs, prestress, breakdown, margins):
+    margins[0] = margin(0, tension_reading, design, outputs[7:]) / prestress
+    margins[1] = margin(1, tension_reading, design, outputs[7:]) / breakdown
 
 
 @jit
@@ -484,40 +495,36 @@ def direct_failure(design, tension_reading, steps, actuator_steps, grading, tole
     rest_slopes[0] = 0.0  # the margins are even in phi at rest, but the field's
     rest_slopes[1] = -field_factor / breakdown
     predicted = np.empty(2)
-    predicted[0] = math.sqrt(-rest_margins[0] / slope_t) if slope_t < 0.0 else math.inf
-    predicted[1] = breakdown / field_factor if field_factor > 0.0 else math.inf
-    condition = 0 if predicted[0] <= predicted[1] else 1
-    phi = predicted[condition]
-    if not math.isfinite(phi):
-        return False
-    for i in range(3):
-        z[i] = rest[i] + tangent[i] * phi * phi
-    z[3] = phi
-    code = bordered_newton(
-        z,
-        condition,
-        tension_reading,
-        design,
-        steps,
-        actuator_steps,
-        grading,
-        tolerance,
-        max_iterations,
-        work,
-        stats,
-        J,
-        G,
-        fail_out,
-    )
-    if code != status.CONVERGED or not (z[3] > 0.0):
-        return False
+    # The path: its last accepted point p (rest first) with margins, branch slopes dm/dphi and
+    # the linear predictor in t = phi^2 (tangent dx/dt, dm_LT/dt, max(l1 l2) and its t-slope).
+    point = rest.copy()
+    point_margins = rest_margins.copy()
+    point_slopes = rest_slopes.copy()
+    lt_slope = slope_t
+    field_slope = 0.0
     margins = np.empty(2)
-    margins[0] = margin(0, tension_reading, design, fail_out[7:]) / prestress
-    margins[1] = margin(1, tension_reading, design, fail_out[7:]) / breakdown
-    margins[condition] = 0.0  # solved to the tolerance
-    if not (margins[1 - condition] > 0.0):
-        # The other condition is met first: solve it from here.
-        condition = 1 - condition
+    slopes = np.empty(2)
+    z_base = np.empty(4)
+    point_out = np.empty(7 + SCAN_FIELDS)
+    solved = False
+    condition = 0
+    for _attempt in range(MAX_PATH_POINTS + 1):
+        t_point = point[3] * point[3]
+        predicted[0] = math.sqrt(t_point - point_margins[0] / lt_slope) if lt_slope < 0.0 else math.inf
+        phi = breakdown / field_factor
+        for _ in range(8):
+            f = field_factor + field_slope * (phi * phi - t_point)
+            phi = breakdown / f if f > 0.0 else math.inf
+            if not math.isfinite(phi):
+                break
+        predicted[1] = phi
+        condition = 0 if predicted[0] <= predicted[1] else 1
+        phi = predicted[condition]
+        if not (math.isfinite(phi) and phi > point[3]):
+            return False
+        for i in range(3):
+            z[i] = point[i] + tangent[i] * (phi * phi - t_point)
+        z[3] = phi
         code = bordered_newton(
             z,
             condition,
@@ -534,15 +541,102 @@ def direct_failure(design, tension_reading, steps, actuator_steps, grading, tole
             G,
             fail_out,
         )
-        if code != status.CONVERGED or not (z[3] > 0.0):
+        if code == status.CONVERGED and z[3] > point[3]:
+            _scaled_margins(tension_reading, design, fail_out, prestress, breakdown, margins)
+            margins[condition] = 0.0  # solved to the tolerance
+            if not (margins[1 - condition] > 0.0):
+                # The other condition is met first: solve it from here.
+                condition = 1 - condition
+                code = bordered_newton(
+                    z,
+                    condition,
+                    tension_reading,
+                    design,
+                    steps,
+                    actuator_steps,
+                    grading,
+                    tolerance,
+                    max_iterations,
+                    work,
+                    stats,
+                    J,
+                    G,
+                    fail_out,
+                )
+                if code == status.CONVERGED:
+                    _scaled_margins(tension_reading, design, fail_out, prestress, breakdown, margins)
+                    margins[condition] = 0.0
+            if code == status.CONVERGED and z[3] > point[3] and branch_slopes(J, G, slopes):
+                if first_failure_checked(condition, z[3] - point[3], point_margins, point_slopes, margins, slopes):
+                    solved = True
+                    break
+        if _attempt == MAX_PATH_POINTS:
+            break
+        # A coarse path point short of the predicted failure; the next prediction starts there.
+        target = predicted[condition]
+        accepted = False
+        for _halving in range(4):
+            phi_next = point[3] + PATH_FRACTION * (target - point[3])
+            for i in range(3):
+                z_base[i] = point[i] + tangent[i] * (phi_next * phi_next - t_point)
+            z_base[3] = phi_next
+            code = bordered_newton(
+                z_base,
+                -1,
+                tension_reading,
+                design,
+                steps,
+                actuator_steps,
+                grading,
+                tolerance,
+                max_iterations,
+                work,
+                stats,
+                J,
+                G,
+                point_out,
+            )
+            stats[2] += 1
+            if code == status.CONVERGED:
+                code = actuator_scan(z_base[2], phi_next, design, actuator_steps, work, point_out[4:7], point_out[7:])
+            if code == status.CONVERGED:
+                accepted = True
+                break
+            target = phi_next
+        if not accepted:
             return False
-        margins[0] = margin(0, tension_reading, design, fail_out[7:]) / prestress
-        margins[1] = margin(1, tension_reading, design, fail_out[7:]) / breakdown
-        margins[condition] = 0.0
-    slopes = np.empty(2)
-    if not branch_slopes(J, G, slopes):
-        return False
-    if not first_failure_checked(condition, z[3], rest_margins, rest_slopes, margins, slopes):
+        _scaled_margins(tension_reading, design, point_out, prestress, breakdown, margins)
+        if not (margins[0] > 0.0 and margins[1] > 0.0):
+            return False  # a crossing before this point: the ramp brackets it
+        code = jacobian(
+            z_base,
+            -1,
+            tension_reading,
+            design,
+            steps,
+            actuator_steps,
+            grading,
+            work,
+            stats,
+            point_out[0:4],
+            point_out[4:7],
+            point_out[7:],
+            J,
+            G,
+        )
+        if code != status.CONVERGED or not branch_slopes(J, G, slopes):
+            return False
+        t_next = phi_next * phi_next
+        for i in range(3):
+            tangent[i] = (z_base[i] - point[i]) / (t_next - t_point)
+        lt_slope = (margins[0] - point_margins[0]) / (t_next - t_point)
+        field_next = point_out[7 + SCAN_MAX_FIELD] / phi_next
+        field_slope = (field_next - field_factor) / (t_next - t_point)
+        field_factor = field_next
+        point[:] = z_base
+        point_margins[:] = margins
+        point_slopes[:] = slopes
+    if not solved:
         return False
     out[:] = math.nan
     out[F_STATUS] = status.CONVERGED

@@ -1,0 +1,138 @@
+"""The bordered failure solve against the voltage ramp it replaces, in one run (issue 11).
+
+    python benchmarks/failure_search.py [--designs 2000] [--seed 11] [--grid-workers 2]
+
+On the 15 table cells and ``--designs`` designs drawn from the grid scene's axes (fixed seed),
+both searches at the default settings:
+
+- counted work per design (lens shots, actuator shots, Newton iterations: these do not drift
+  with the machine's load), medians and means, old/new ratios;
+- agreement: same status, mode and location; worst relative difference of phi_fail, rho0/a,
+  rho_min/a (issue 11 asks <= 1e-9);
+- single-thread designs/s of each, measured back to back, with the load average beside them;
+- with ``--grid-workers N`` (N > 0) the whole grid scene (16 000 designs) through the sweep
+  driver on N threads, new search only (the issue's target: >= 3000 designs/s on 2 idle cores).
+
+Timings on a shared machine are noisy: compare the ratios and the counts, and rerun on an idle
+machine for the absolute rates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from delens._core.continuation import (
+    F_ACTUATOR_SHOTS,
+    F_ITERATIONS,
+    F_LENS_SHOTS,
+    F_MODE,
+    F_RADIUS,
+    F_REST_RHO,
+    F_RHO,
+    F_SEARCH,
+    F_STATUS,
+    F_VOLTAGE,
+    FAILURE_FIELDS,
+    failure_kernel,
+)
+from delens._core.direct import PATH_DIRECT, failure_search
+from delens.design import Design
+from delens.solver import DEFAULT_SETTINGS, design_vector
+from delens.studies.workprecision import table_designs
+from delens.sweep.provenance import machine_line
+
+COUNTS = (("lens shots", F_LENS_SHOTS), ("actuator shots", F_ACTUATOR_SHOTS), ("Newton iterations", F_ITERATIONS))
+QUANTITIES = (("phi_fail", F_VOLTAGE), ("rho0/a", F_REST_RHO), ("rho_min/a", F_RHO))
+
+
+def grid_sample(count: int, seed: int) -> list[Design]:
+    rng = np.random.default_rng(seed)
+    prestretch = np.linspace(1.5, 6.0, 40)
+    volume = np.geomspace(0.02, 0.5, 40)
+    size = np.linspace(1.5, 6.0, 10)
+    return [
+        Design(prestretch=prestretch[rng.integers(40)], volume=volume[rng.integers(40)], size=size[rng.integers(10)])
+        for _ in range(count)
+    ]
+
+
+def run(kernel, vectors: np.ndarray, tension_reading: int = 0) -> tuple[np.ndarray, float, float]:
+    """``(outputs, wall seconds, load average at the end)`` of ``kernel`` on every design."""
+    arguments = DEFAULT_SETTINGS.kernel_arguments()
+    out = np.empty((len(vectors), FAILURE_FIELDS))
+    start = time.perf_counter()
+    for i, vector in enumerate(vectors):
+        kernel(vector, tension_reading, False, *arguments, out[i])
+    return out, time.perf_counter() - start, os.getloadavg()[0]
+
+
+def compare(label: str, old: np.ndarray, new: np.ndarray) -> None:
+    print(f"\n== {label}: {len(old)} designs")
+    same_status = old[:, F_STATUS] == new[:, F_STATUS]
+    solved = same_status & (old[:, F_STATUS] == 0)
+    same_mode = old[solved, F_MODE] == new[solved, F_MODE]
+    location = np.abs(old[solved, F_RADIUS] - new[solved, F_RADIUS]) / np.abs(old[solved, F_RADIUS])
+    print(
+        f"same status {int(same_status.sum())}/{len(old)}; both converged {int(solved.sum())}; same mode "
+        f"{int(same_mode.sum())}/{int(solved.sum())}; worst relative location difference {np.max(location, initial=0.0):.2g}"
+    )
+    worst = []
+    for name, field in QUANTITIES:
+        diff = np.abs(old[solved, field] - new[solved, field]) / np.abs(old[solved, field])
+        worst.append(np.max(diff, initial=0.0))
+        print(f"  worst relative difference {name:10s} {worst[-1]:.2g}")
+    verdict = "MET" if (same_status.all() and same_mode.all() and max(worst) <= 1e-9) else "NOT MET"
+    print(f"  agreement within 1e-9 (same status, mode): {verdict}")
+    direct = int((new[:, F_SEARCH] == PATH_DIRECT).sum())
+    print(f"  new search: direct path {direct}, fallback to the ramp {len(new) - direct}")
+    for name, field in COUNTS:
+        o, n = old[:, field], new[:, field]
+        print(
+            f"  {name:18s} median old {np.median(o):6.1f} new {np.median(n):6.1f} (ratio {np.median(o) / np.median(n):.2f}); "
+            f"mean old {o.mean():6.1f} new {n.mean():6.1f} (ratio {o.mean() / n.mean():.2f})"
+        )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--designs", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument("--grid-workers", type=int, default=0, help="also run the whole grid scene on this many threads")
+    args = parser.parse_args()
+    print(machine_line())
+    tables = np.array([design_vector(d) for d in table_designs()])
+    sample = np.array([design_vector(d) for d in grid_sample(args.designs, args.seed)])
+    run(failure_kernel, tables[:1])
+    run(failure_search, tables[:1])  # compiled / loaded from the cache
+    for label, vectors in (("15 table cells", tables), (f"grid sample (seed {args.seed})", sample)):
+        for reading, name in ((0, "anywhere"), (1, "outer_edge")):
+            old, t_old, load_old = run(failure_kernel, vectors, reading)
+            new, t_new, load_new = run(failure_search, vectors, reading)
+            compare(f"{label}, tension loss {name}", old, new)
+            print(
+                f"  single thread: old {len(vectors) / t_old:7.0f} designs/s (load {load_old:.2f}), new "
+                f"{len(vectors) / t_new:7.0f} designs/s (load {load_new:.2f}); ratio new/old {t_old / t_new:.2f}"
+            )
+    if args.grid_workers > 0:
+        from delens.scenes import scene_path
+        from delens.sweep import execute_scene
+        from delens.sweep.scene import load_scene
+
+        scene = load_scene(scene_path("grid"))
+        with tempfile.TemporaryDirectory() as tmp:
+            report = execute_scene(scene, Path(tmp) / "grid.parquet", workers=args.grid_workers, progress=False)
+        print(
+            f"\n== grid scene, {report.designs} designs on {args.grid_workers} threads: {report.wall_time:.2f} s, "
+            f"{report.designs / report.wall_time:.0f} designs/s (load {os.getloadavg()[0]:.2f}); statuses {report.status_counts}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
