@@ -90,6 +90,9 @@ CHECK_GAP = 0.02
 #: where each is put: this fraction of the way to the predicted failure.
 MAX_PATH_POINTS = 3
 PATH_FRACTION = 0.7
+#: Below this residual norm Newton reuses its last Jacobian while each step gains CHORD_GAIN.
+CHORD_NORM = 1e-5
+CHORD_GAIN = 1e-2
 #: Relative forward-difference steps of the Jacobian.
 DELTA = 1e-7
 
@@ -241,6 +244,8 @@ def bordered_newton(
         return code
     norm = _residual(condition, tension_reading, design, lens_out, act_out, scan, prestress, scale, r)
     converged = False
+    have_jacobian = False
+    chord = False
     for iteration in range(max_iterations + 1):
         if norm <= tolerance:
             converged = True
@@ -248,14 +253,19 @@ def bordered_newton(
         if iteration == max_iterations:
             break
         stats[0] += 1
-        if condition >= 0:
-            code = jacobian(
-                z, condition, tension_reading, design, steps, actuator_steps, grading, work, stats, lens_out, act_out, scan, J, G
-            )
-        else:
-            code = _jacobian3(z, design, steps, actuator_steps, grading, work, stats, lens_out, act_out, J)
-        if code != status.CONVERGED:
-            return code
+        # Near the solution the last Jacobian is reused (a chord step) as long as each such
+        # step gains a factor CHORD_GAIN; otherwise the Jacobian is recomputed.
+        chord = have_jacobian and norm <= CHORD_NORM
+        if not chord:
+            if condition >= 0:
+                code = jacobian(
+                    z, condition, tension_reading, design, steps, actuator_steps, grading, work, stats, lens_out, act_out, scan, J, G
+                )
+            else:
+                code = _jacobian3(z, design, steps, actuator_steps, grading, work, stats, lens_out, act_out, J)
+            if code != status.CONVERGED:
+                return code
+            have_jacobian = True
         for i in range(n):
             rhs[i] = -r[i]
         if not _solve(n, J, rhs, step):
@@ -264,7 +274,7 @@ def bordered_newton(
         accepted = False
         last_code = status.NO_CONVERGENCE
         new_norm = math.inf
-        for _ in range(12):
+        for _ in range(1 if chord else 12):
             for i in range(n):
                 z_trial[i] = z[i] + t * step[i]
             if n == 3:
@@ -282,12 +292,15 @@ def bordered_newton(
                     new_norm = _residual(
                         condition, tension_reading, design, lens_trial, act_trial, scan_trial, prestress, scale, r_trial
                     )
-                    if new_norm < norm or new_norm <= tolerance:
+                    if new_norm <= tolerance or (new_norm < (CHORD_GAIN if chord else 1.0) * norm):
                         accepted = True
                         break
                 else:
                     last_code = code
             t *= 0.5
+        if chord and not accepted:
+            have_jacobian = False  # recompute at the same point on the next iteration
+            continue
         if not accepted:
             return last_code
         small_step = True
