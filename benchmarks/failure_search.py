@@ -27,28 +27,16 @@ from pathlib import Path
 
 import numpy as np
 
-from delens._core.continuation import (
-    F_ACTUATOR_SHOTS,
-    F_ITERATIONS,
-    F_LENS_SHOTS,
-    F_MODE,
-    F_RADIUS,
-    F_REST_RHO,
-    F_RHO,
-    F_SEARCH,
-    F_STATUS,
-    F_VOLTAGE,
-    FAILURE_FIELDS,
-    failure_kernel,
-)
-from delens._core.direct import PATH_DIRECT, failure_search
+from delens._core.direct import failure_search
+from delens._core.failure import SEARCH_DIRECT, failure_kernel
+from delens._core.records import FAILURE_DTYPE
 from delens.design import Design
-from delens.solver import DEFAULT_SETTINGS, design_vector
+from delens.solver import DEFAULT_SETTINGS, design_parameters
 from delens.studies.workprecision import table_designs
 from delens.sweep.provenance import machine_line
 
-COUNTS = (("lens shots", F_LENS_SHOTS), ("actuator shots", F_ACTUATOR_SHOTS), ("Newton iterations", F_ITERATIONS))
-QUANTITIES = (("phi_fail", F_VOLTAGE), ("rho0/a", F_REST_RHO), ("rho_min/a", F_RHO))
+COUNTS = (("lens shots", "lens_shots"), ("actuator shots", "actuator_shots"), ("Newton iterations", "newton_iterations"))
+QUANTITIES = (("phi_fail", "voltage"), ("rho0/a", "rest_rho"), ("rho_min/a", "rho"))
 
 
 def grid_sample(count: int, seed: int) -> list[Design]:
@@ -62,37 +50,37 @@ def grid_sample(count: int, seed: int) -> list[Design]:
     ]
 
 
-def run(kernel, vectors: np.ndarray, tension_reading: int = 0) -> tuple[np.ndarray, float, float]:
-    """``(outputs, wall seconds, load average at the end)`` of ``kernel`` on every design."""
-    arguments = DEFAULT_SETTINGS.kernel_arguments()
-    out = np.empty((len(vectors), FAILURE_FIELDS))
+def run(kernel, designs: list, tension_reading: int = 0) -> tuple[np.ndarray, float, float]:
+    """``(FAILURE_DTYPE records, wall seconds, load average at the end)`` of ``kernel`` on every design."""
+    settings = DEFAULT_SETTINGS.kernel_settings()
+    out = np.empty(len(designs), FAILURE_DTYPE)
     start = time.perf_counter()
-    for i, vector in enumerate(vectors):
-        kernel(vector, tension_reading, False, *arguments, out[i])
+    for i, design in enumerate(designs):
+        kernel(design, tension_reading, False, settings, out[i])
     return out, time.perf_counter() - start, os.getloadavg()[0]
 
 
 def compare(label: str, old: np.ndarray, new: np.ndarray) -> None:
     print(f"\n== {label}: {len(old)} designs")
-    same_status = old[:, F_STATUS] == new[:, F_STATUS]
-    solved = same_status & (old[:, F_STATUS] == 0)
-    same_mode = old[solved, F_MODE] == new[solved, F_MODE]
-    location = np.abs(old[solved, F_RADIUS] - new[solved, F_RADIUS]) / np.abs(old[solved, F_RADIUS])
+    same_status = old["status"] == new["status"]
+    solved = same_status & (old["status"] == 0)
+    same_mode = old["mode"][solved] == new["mode"][solved]
+    location = np.abs(old["radius"][solved] - new["radius"][solved]) / np.abs(old["radius"][solved])
     print(
         f"same status {int(same_status.sum())}/{len(old)}; both converged {int(solved.sum())}; same mode "
         f"{int(same_mode.sum())}/{int(solved.sum())}; worst relative location difference {np.max(location, initial=0.0):.2g}"
     )
     worst = []
     for name, field in QUANTITIES:
-        diff = np.abs(old[solved, field] - new[solved, field]) / np.abs(old[solved, field])
+        diff = np.abs(old[field][solved] - new[field][solved]) / np.abs(old[field][solved])
         worst.append(np.max(diff, initial=0.0))
         print(f"  worst relative difference {name:10s} {worst[-1]:.2g}")
     verdict = "MET" if (same_status.all() and same_mode.all() and max(worst) <= 1e-9) else "NOT MET"
     print(f"  agreement within 1e-9 (same status, mode): {verdict}")
-    direct = int((new[:, F_SEARCH] == PATH_DIRECT).sum())
+    direct = int((new["search"] == SEARCH_DIRECT).sum())
     print(f"  new search: direct path {direct}, fallback to the ramp {len(new) - direct}")
     for name, field in COUNTS:
-        o, n = old[:, field], new[:, field]
+        o, n = old[field].astype(float), new[field].astype(float)
         print(
             f"  {name:18s} median old {np.median(o):6.1f} new {np.median(n):6.1f} (ratio {np.median(o) / np.median(n):.2f}); "
             f"mean old {o.mean():6.1f} new {n.mean():6.1f} (ratio {o.mean() / n.mean():.2f})"
@@ -106,8 +94,8 @@ def main() -> int:
     parser.add_argument("--grid-workers", type=int, default=0, help="also run the whole grid scene on this many threads")
     args = parser.parse_args()
     print(machine_line())
-    tables = np.array([design_vector(d) for d in table_designs()])
-    sample = np.array([design_vector(d) for d in grid_sample(args.designs, args.seed)])
+    tables = [design_parameters(d) for d in table_designs()]
+    sample = [design_parameters(d) for d in grid_sample(args.designs, args.seed)]
     run(failure_kernel, tables[:1])
     run(failure_search, tables[:1])  # compiled / loaded from the cache
     for label, vectors in (("15 table cells", tables), (f"grid sample (seed {args.seed})", sample)):

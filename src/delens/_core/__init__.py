@@ -21,6 +21,7 @@ _HERE = Path(__file__).resolve().parent
 #: The kernel modules, in import order (all of them are imported, and so cached, here).
 MODULES = (
     "status",
+    "records",
     "material",
     "tableau",
     "lens",
@@ -29,6 +30,7 @@ MODULES = (
     "shots",
     "newton",
     "continuation",
+    "failure",
     "direct",
     "profiles",
     "batch",
