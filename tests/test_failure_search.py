@@ -120,3 +120,16 @@ def test_prestretch_scan_modes_switch_where_the_ramp_says():
 def test_search_argument_is_checked():
     with pytest.raises(ValueError, match="search"):
         delens.failure_limit(delens.Design(prestretch=4.0, volume=0.16, size=2.76), search="bisection")
+
+
+def test_stiff_and_extreme_cases_agree_with_the_ramp():
+    """The stability table's cases (Gent lock-up, b/B = 6, tiny and deep caps, short and long
+    actuators, neo-Hookean): the same failure as the ramp to 1e-9, so their errors against the
+    scipy baseline (results/stability.md) are those of the ramp."""
+    from delens.studies.stability import stability_cases
+
+    for case in stability_cases():
+        for tension_loss in ("anywhere", "outer_edge"):
+            new = delens.failure_limit(case.design, tension_loss=tension_loss)
+            old = delens.failure_limit(case.design, tension_loss=tension_loss, search="ramp")
+            assert_same(new, old)
