@@ -212,6 +212,7 @@ def run_census(
             frame[f"baseline_{column}"] = math.nan
     frame["tension_loss"] = tension_loss
     frame["seed"] = seed
+    frame["baseline_timeout"] = math.nan if baseline_timeout is None else float(baseline_timeout)
     for q in COMPARED:
         d, b = frame[f"delens_{q}"], frame[f"baseline_{q}"]
         frame[f"difference_{q}"] = (d - b).abs() / b.abs()
@@ -244,6 +245,15 @@ def _reason(row) -> str:
 def census_tables(frame: pd.DataFrame) -> str:
     """Markdown: statuses by region, the baseline comparison, the one-sided designs."""
     lines = []
+    rtols = sorted(set(frame.baseline_rtol.dropna()))
+    timeout = frame["baseline_timeout"].iloc[0] if "baseline_timeout" in frame else math.nan
+    lines.append(
+        f"Census: {len(frame)} designs (seed {int(frame.seed.iloc[0])}), tension loss {frame.tension_loss.iloc[0]}; "
+        f"delens at its default settings; scipy baseline at rtol {', '.join(f'{r:g}' for r in rtols) or '-'}, "
+        f"stopped after {timeout:g} s wall time per design. delens search paths: "
+        + ", ".join(f"{k} {v}" for k, v in frame.delens_search.value_counts().items())
+        + "\n"
+    )
     counts = pd.crosstab(frame.region, frame.delens_status)
     lines.append("Statuses of delens by region (counts):\n")
     lines.append("| region | " + " | ".join(counts.columns) + " | designs |")
