@@ -32,7 +32,7 @@ from delens._core.failure import SEARCH_DIRECT, failure_kernel
 from delens._core.records import FAILURE_DTYPE
 from delens.design import Design
 from delens.solver import DEFAULT_SETTINGS, design_parameters
-from delens.studies.workprecision import table_designs
+from delens.studies.tables import table_designs
 from delens.sweep.provenance import machine_line
 
 COUNTS = (("lens shots", "lens_shots"), ("actuator shots", "actuator_shots"), ("Newton iterations", "newton_iterations"))

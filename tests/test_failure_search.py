@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import delens
-from delens.studies.workprecision import table_designs
+from delens.studies.tables import table_designs
 
 AGREEMENT = 1e-9
 QUANTITIES = ("voltage", "rho0_over_a", "rho_min_over_a")

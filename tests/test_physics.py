@@ -1,4 +1,4 @@
-"""Physics identities a correct solver must satisfy (MODEL.md, "Checks a correct solver passes")."""
+"""Physics identities a correct solver must satisfy (docs/model.md, "Checks")."""
 
 import math
 
@@ -12,7 +12,7 @@ from delens._core.rk45 import NO_NODES, work_arrays
 from delens._core.shots import actuator_shot, lens_shot
 
 BASE = delens.Design(prestretch=4.0, volume=0.16, size=2.76)
-FINE = delens.Settings(steps=400, actuator_steps=400)
+FINE = delens.Settings(steps=400, actuator_steps=400, rtol=None)
 
 
 def test_no_liquid_no_voltage_is_the_homogeneous_prestretched_state():
@@ -73,7 +73,7 @@ def test_laplace_law_matches_the_shape_at_the_apex(voltage):
 
 
 def _free_energy(design, voltage):
-    """G over (mu H A^2): both lens layers plus the actuator at fixed voltage (MODEL.md)."""
+    """G over (mu H A^2): both lens layers plus the actuator at fixed voltage (docs/model.md, "Checks")."""
     state = delens.equilibrium(design, voltage, profiles=True, settings=FINE)
     assert state.solved
     lens, act = state.lens_profile, state.actuator_profile

@@ -12,6 +12,10 @@ NO_FAILURE = 6
 ELECTRICAL_BREAKDOWN = 7
 NON_FINITE = 8
 WORK_LIMIT = 9  # a kernel call spent its work budget (continuation steps or Newton iterations)
+#: Solved, but the accuracy target was not met at the finest mesh allowed (delens.refine).
+INACCURATE = 10
+#: Not a kernel code: the sweep's name for a design whose solve raised (delens.sweep.isolate).
+ERROR = 11
 
 NAMES = {
     CONVERGED: "converged",
@@ -24,6 +28,8 @@ NAMES = {
     ELECTRICAL_BREAKDOWN: "electrical_breakdown",
     NON_FINITE: "non_finite",
     WORK_LIMIT: "work_limit",
+    INACCURATE: "inaccurate",
+    ERROR: "error",
 }
 
 #: Every status name a result or a table row can carry.

@@ -17,6 +17,11 @@ COMMANDS = {
     "converge": ("delens.cli.converge", "work-precision study: error against run time"),
     "bench": ("delens.cli.bench", "benchmarks against the scipy baseline, with speed ratios"),
     "figure": ("delens.cli.figure", "regenerate a figure of the paper from its scene"),
+    "design": (
+        "delens.cli.design",
+        "search the best design within the failure limits (differential evolution; a [design] scene)",
+    ),
+    "sensitivity": ("delens.cli.sensitivity", "Sobol indices and Monte Carlo uncertainty of the failure-limited outputs"),
 }
 
 
@@ -36,6 +41,14 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # Ctrl-C while importing or parsing: no traceback
+        print("delens: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     selected = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(selected if selected in COMMANDS else None)

@@ -5,16 +5,38 @@ from __future__ import annotations
 
 import time
 
+from delens.explore import resolve_workers
 from delens.studies.figure_data import FIGURES, make_figure
+
+
+def workers_argument(text: str):
+    """``--workers``: ``auto`` (every core), ``-1`` (the same) or an integer in [1, 256]."""
+    import argparse
+
+    value = text.strip().lower()
+    try:
+        return resolve_workers("auto" if value == "auto" else int(value))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected auto or an integer in [1, 256], got {text!r}") from None
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("name", help=f"figure scene ({', '.join(FIGURES)}) or 'all'")
     parser.add_argument(
-        "--out-dir", default="results/figures", help="where NAME.png and NAME_*.parquet go (default results/figures)"
+        "--out",
+        "--out-dir",
+        dest="out",
+        default="delens-results/figures",
+        help="directory for NAME.png and NAME_*.parquet (default %(default)s, outside the tracked results/; "
+        "the committed figures: --out results/figures; --out-dir is an alias of --out)",
     )
     parser.add_argument("--scene-dir", default=None, help="directory of the scene files (default: the shipped scenes)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes for the sweep (default 1)")
+    parser.add_argument(
+        "--workers",
+        type=workers_argument,
+        default="auto",
+        help="threads for the sweep (over the GIL-free kernels): an integer, or auto (default) for every core",
+    )
     parser.add_argument(
         "--points",
         type=int,
@@ -28,7 +50,7 @@ def run(args) -> int:
     failed = 0
     for name in names:
         start = time.perf_counter()
-        result = make_figure(name, out_dir=args.out_dir, scene_dir=args.scene_dir, workers=args.workers, points=args.points)
+        result = make_figure(name, out_dir=args.out, scene_dir=args.scene_dir, workers=args.workers, points=args.points)
         bad = result["bad_rows"]
         print(f"{name}: {result['png']} ({time.perf_counter() - start:.1f} s)" + (f"; {bad} row(s) not converged" if bad else ""))
         for path in result["parquet"]:

@@ -22,10 +22,12 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from delens.design import PARAMETERS
+
 #: Figure scenes drawn by ``delens figure all`` (fig6a-c: scenes of the sweep driver).
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6a", "fig6b", "fig6c", "fig_cap_deviation")
 FRAMES = ("table", "curves", "lens_profiles", "actuator_profiles")
-PARAMETER_COLUMNS = ("prestretch", "volume", "size", "jlim", "breakdown_field")
+PARAMETER_COLUMNS = PARAMETERS
 
 
 def plot_kind(name: str, scene: dict) -> str:
@@ -41,11 +43,16 @@ def plot_kind(name: str, scene: dict) -> str:
 def load_scene(path: Path) -> dict:
     if not path.is_file():
         raise ValueError(f"scene file {path} does not exist")
-    with path.open("rb") as handle:
-        return tomllib.load(handle)
+    try:
+        with path.open("rb") as handle:
+            return tomllib.load(handle)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"scene file {path}: not a valid TOML text file: {error}") from None
 
 
-def make_figure(name: str, *, out_dir="results/figures", scene_dir=None, workers: int = 1, points: int | None = None) -> dict:
+def make_figure(
+    name: str, *, out_dir="delens-results/figures", scene_dir=None, workers: int = 1, points: int | None = None
+) -> dict:
     """Run the scene ``name`` (``scene_dir/name.toml``, default: the shipped scene), write its
     frames and PNG into ``out_dir``."""
     from delens.scenes import scene_path as shipped_scene
@@ -170,7 +177,7 @@ def add_profiles_at_failures(frames: dict, scene: dict) -> int:
                     if profile is not None
                     else pd.DataFrame({c: [math.nan] for c in columns})
                 )
-                added[key].append(block.assign(**keys, point=-1, voltage=state.voltage, status=state.status))
+                added[key].append(block.assign(**keys, point=-1, voltage=state.voltage, status=state.status, reason=None))
     for key, blocks in added.items():
         if blocks and key in frames:
             frame = frames[key]

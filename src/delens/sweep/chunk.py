@@ -9,10 +9,12 @@ from collections import Counter
 import numpy as np
 
 from delens._core import status as status_codes
-from delens._core.batch import curve_batch, failure_batch, failure_batch_parallel, profile_batch
+from delens._core.batch import curve_batch, profile_batch
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
-from delens._core.records import ACTUATOR_ROW_DTYPE, DESIGN_DTYPE, EQUILIBRIUM_DTYPE, FAILURE_DTYPE, LENS_ROW_DTYPE, nan_records
+from delens._core.records import ACTUATOR_ROW_DTYPE, DESIGN_DTYPE, EQUILIBRIUM_DTYPE, LENS_ROW_DTYPE, nan_records
 from delens.design import Design
+from delens.optics import columns as optics_columns
+from delens.refine import failure_batch_to_target
 from delens.solver import MODE_NAMES, SEARCH_NAMES, classify_states, design_parameters, tension_reading_code
 from delens.sweep.scene import AXES, Scene
 from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _status_names, _table
@@ -55,10 +57,14 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
 
     failure = None
     if scene.needs_failure:
-        failure = np.empty(n, FAILURE_DTYPE)
-        kernel = failure_batch_parallel if parallel else failure_batch
-        kernel(designs, valid, tension_reading, scene.both_modes, settings, failure)
+        # Refined per design to the scene's accuracy target (delens.refine; rtol = None: fixed).
+        failure, factor, estimated_error, accurate = failure_batch_to_target(
+            designs, valid, tension_reading, scene.both_modes, scene.settings, parallel
+        )
         failure_status = _status_names(failure["status"])
+        if scene.settings.rtol is not None:
+            failure_status = ["inaccurate" if s == "converged" and not ok else s for s, ok in zip(failure_status, accurate)]
+        solved = failure["status"] == status_codes.CONVERGED
         counts.update(failure_status)
         failure_mode = [MODE_NAMES[int(m)] for m in failure["mode"]]
         phi_fail = failure["voltage"]
@@ -84,12 +90,19 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             eb_voltage=np.array(failure["eb_voltage"]),
             eb_radius=np.array(failure["eb_radius"]),
             error_estimate=np.array(failure["error_estimate"]),
+            estimated_error=np.where(solved & np.isfinite(estimated_error), estimated_error, np.nan),
+            steps=np.where(valid, scene.settings.steps * factor, 0).astype(np.int32),
+            actuator_steps=np.where(valid, scene.settings.actuator_steps * factor, 0).astype(np.int32),
             newton_iterations=failure["newton_iterations"].astype(np.int32),
             lens_shots=failure["lens_shots"].astype(np.int32),
             actuator_shots=failure["actuator_shots"].astype(np.int32),
             continuation_steps=failure["continuation_steps"].astype(np.int32),
             search=_dictionary([SEARCH_NAMES[int(v)] for v in failure["search"]], SEARCH_VALUES),
         )
+        if scene.optics is not None:  # the lens at rest and at the failure limit (delens.optics.columns)
+            columns.update(
+                optics_columns.from_failure(scene.optics, designs, valid, failure, scene.settings.steps, scene.settings.grading)
+            )
         tables["table"] = _table("table", columns, chunk)
 
     def states(voltages):

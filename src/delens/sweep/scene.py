@@ -3,7 +3,7 @@
 Format (every section but ``[scene]`` and ``[grid]`` is optional)::
 
     [scene]
-    name = "fig6a"                 # required: letters, digits, _ . -; output results/<name>.parquet
+    name = "fig6a"                 # required: letters, digits, _ . -; output delens-results/<name>.parquet
     description = "..."            # optional free text
     [grid]                         # the designs: the Cartesian product of the axes
     prestretch = [2, 3, 4, 5, 6]   # b/B, each in (1, inf)             (required)
@@ -12,7 +12,8 @@ Format (every section but ``[scene]`` and ``[grid]`` is optional)::
     jlim = [120]                   # Gent limit J_lim (eq 16), > 0, inf allowed; default [120]
     breakdown_field = [7.042]      # over sqrt(mu/eps), in (0, inf); default [200e6/2.84e7]
     [solver]                       # any delens.Settings field: steps, actuator_steps, grading,
-    steps = 24                     #   tolerance, max_iterations (defaults: delens.Settings())
+    steps = 24                     #   tolerance, max_iterations, rtol, max_refinement
+    rtol = 1e-6                    #   accuracy target per design; "none": fixed steps (defaults: delens.Settings())
     [failure]
     tension_loss = "anywhere"      # or "outer_edge" (see delens.failure_limit); default "anywhere"
     both_modes = false             # also continue past the first failure to the other one
@@ -21,6 +22,8 @@ Format (every section but ``[scene]`` and ``[grid]`` is optional)::
     curves = { points = 40, beyond = 0.0 }   # rho/a etc. at `points` voltages from 0 to
                                    #   phi_fail (1 + beyond), one continuation per design
     profiles = { voltages = [0.0, 0.1, 0.2] }  # or { fractions = [0.0, 0.5, 1.0] } of phi_fail
+    optics = { lens_radius_mm = 3.8, refractive_index = 1.40 }  # optical columns in the table
+                                   #   (delens.optics.columns; needs table = true)
     [plot]                         # free-form, ignored by the sweep driver (``delens figure``)
     kind = "fig6"
 
@@ -47,13 +50,14 @@ from typing import Any
 
 import numpy as np
 
-from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM
+from delens.design import PARAMETER_DEFAULTS, PARAMETERS, Design
+from delens.optics.columns import OpticsSpec, parse_optics
 from delens.solver import TENSION_READINGS, Settings
 
-#: Grid axes in design-id order (the last varies fastest).
-AXES = ("prestretch", "volume", "size", "jlim", "breakdown_field")
-REQUIRED_AXES = ("prestretch", "volume", "size")
-AXIS_DEFAULTS = {"jlim": DEFAULT_JLIM, "breakdown_field": DEFAULT_BREAKDOWN_FIELD}
+#: Grid axes in design-id order (the last varies fastest): the fields of :class:`delens.Design`.
+AXES = PARAMETERS
+REQUIRED_AXES = tuple(a for a in AXES if a not in PARAMETER_DEFAULTS)
+AXIS_DEFAULTS = PARAMETER_DEFAULTS
 #: Open lower bound of each axis, and whether inf is allowed.
 AXIS_RANGES = {
     "prestretch": (1.0, False),
@@ -103,6 +107,7 @@ class Scene:
     plot: dict = field(default_factory=dict)
     text: str = ""
     path: Path | None = None
+    optics: OpticsSpec | None = None  # [outputs] optics: the table's optical columns
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -144,6 +149,7 @@ class Scene:
                 "table": self.table,
                 "curves": None if self.curves is None else asdict(self.curves),
                 "profiles": None if self.profiles is None else asdict(self.profiles),
+                **({} if self.optics is None else {"optics": self.optics.spec()}),
             },
         }
 
@@ -216,6 +222,22 @@ def _increasing(where: str, value: Any) -> tuple[float, ...]:
     return values
 
 
+def parse_grid(grid: Any) -> dict[str, np.ndarray]:
+    """The axes of a scene's ``[grid]`` table (as ``tomllib`` reads it), defaults filled in;
+    ``ValueError`` naming the axis that is wrong."""
+    _check_keys("[grid]", grid, AXES)
+    for axis in REQUIRED_AXES:
+        if axis not in grid:
+            _fail("[grid]", f"missing required axis {axis!r}")
+    return {a: _axis(a, grid.get(a, [AXIS_DEFAULTS.get(a)])) for a in AXES}
+
+
+def grid_designs(axes: dict[str, np.ndarray]) -> list[Design]:
+    """The designs of a grid, in design-id order (C order over :data:`AXES`)."""
+    shape = tuple(len(axes[a]) for a in AXES)
+    return [Design(**{a: float(axes[a][i]) for a, i in zip(AXES, index)}) for index in np.ndindex(*shape)]
+
+
 def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None) -> Scene:
     """Validate a scene given as the dict ``tomllib`` reads; ``ValueError`` naming what is wrong."""
     _check_keys("file", data, SECTIONS)
@@ -231,15 +253,12 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
     if not isinstance(description, str):
         _fail("[scene] description", f"must be a string, got {description!r}")
 
-    grid = data["grid"]
-    _check_keys("[grid]", grid, AXES)
-    for axis in REQUIRED_AXES:
-        if axis not in grid:
-            _fail("[grid]", f"missing required axis {axis!r}")
-    axes = {a: _axis(a, grid.get(a, [AXIS_DEFAULTS.get(a)])) for a in AXES}
+    axes = parse_grid(data["grid"])
 
     solver = data.get("solver", {})
     _check_keys("[solver]", solver, tuple(f.name for f in fields(Settings)))
+    if isinstance(solver.get("rtol"), str) and solver["rtol"].lower() == "none":
+        solver = {**solver, "rtol": None}  # TOML has no null: rtol = "none" means fixed steps
     try:
         settings = Settings(**solver)
     except ValueError as error:
@@ -255,7 +274,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         _fail("[failure] both_modes", f"must be true or false, got {both_modes!r}")
 
     outputs = data.get("outputs", {"table": True})
-    _check_keys("[outputs]", outputs, ("table", "curves", "profiles"))
+    _check_keys("[outputs]", outputs, ("table", "curves", "profiles", "optics"))
     table = outputs.get("table", False)
     if not isinstance(table, bool):
         _fail("[outputs] table", f"must be true or false, got {table!r}")
@@ -281,6 +300,9 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         profiles = Profiles(**{key: values})
     if not (table or curves or profiles):
         _fail("[outputs]", "asks for nothing: set table = true, curves or profiles")
+    optics = parse_optics("[outputs] optics", outputs["optics"]) if "optics" in outputs else None
+    if optics is not None and not table:
+        _fail("[outputs] optics", "adds columns to the table: set table = true")
 
     plot = data.get("plot", {})
     if not isinstance(plot, dict):
@@ -298,28 +320,39 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         plot=dict(plot),
         text=text if text is not None else to_toml(data),
         path=path,
+        optics=optics,
     )
 
 
 def load_scene(path) -> Scene:
     """Read and validate a scene file (``ValueError`` on a bad scene, ``FileNotFoundError`` if absent)."""
     path = Path(path)
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(
+            f"scene file {path}: not a text file (byte {error.start} is not UTF-8): a scene is a TOML text file"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"scene file {path}: not valid TOML: {error}") from None
-    return parse_scene(data, text=text, path=path)
+    try:
+        return parse_scene(data, text=text, path=path)
+    except ValueError as error:  # name the file: "scene file PATH: [grid] prestretch: ..."
+        message = str(error).removeprefix("scene ").removeprefix("file: ")
+        raise ValueError(f"scene file {path}: {message}") from None
 
 
 def as_scene(scene) -> Scene:
-    """A :class:`Scene` from a Scene, a scene dict or a path to a scene file."""
+    """A :class:`Scene` from a Scene, a scene dict, a path to a scene file or the name of a
+    shipped scene (``"grid"``, ``"tables"``: :mod:`delens.scenes`)."""
     if isinstance(scene, Scene):
         return scene
     if isinstance(scene, dict):
         return parse_scene(scene)
     if isinstance(scene, (str, Path)):
-        return load_scene(scene)
+        return load_scene(find_scene(scene))
     raise ValueError(f"scene must be a path, a dict or a Scene, got {type(scene).__name__}")
 
 

@@ -7,6 +7,7 @@ import pyarrow as pa
 
 from delens._core import status as status_codes
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
+from delens.optics import columns as optics_columns
 from delens.sweep.scene import AXES, Scene
 
 STATUS_NAMES = tuple(status_codes.ALL_NAMES)
@@ -31,12 +32,18 @@ _PARAMETERS = [
     ("breakdown_field", pa.float64(), "breakdown strength over sqrt(mu/eps)"),
 ]
 _NOT_CONVERGED = "NaN unless status is converged"
+_REASON = (
+    "reason",
+    pa.string(),
+    "why the design could not be computed, for rows whose status is bad_input (the ValueError of delens.Design) or error (the exception the solver raised); null otherwise",
+)
 _TABLE = [
     (
         "status",
         _DICTIONARY,
-        "converged (failure limit found) or the reason it was not (delens._core.status); bad_input: jlim not above the Gent invariant of the prestretch",
+        "converged (failure limit found) or the reason it was not (delens._core.status); bad_input: a design delens.Design refuses (see reason); error: the solver raised (see reason)",
     ),
+    _REASON,
     (
         "mode",
         _DICTIONARY,
@@ -77,10 +84,33 @@ _TABLE = [
         "voltage where electrical breakdown is met; NaN if not met before the search stopped (with both_modes = false: at the first failure)",
     ),
     ("eb_radius", pa.float64(), "R/A of eb_voltage; NaN as eb_voltage"),
-    ("error_estimate", pa.float64(), f"summed local RK error estimate of the final solve at the failure state; {_NOT_CONVERGED}"),
-    ("newton_iterations", pa.int32(), "Newton iterations over the whole search (0 where not reached)"),
-    ("lens_shots", pa.int32(), "lens shots over the whole search"),
-    ("actuator_shots", pa.int32(), "actuator shots over the whole search"),
+    (
+        "error_estimate",
+        pa.float64(),
+        f"summed local RK error estimate of the final solve at the failure state (raw, embedded); {_NOT_CONVERGED}",
+    ),
+    (
+        "estimated_error",
+        pa.float64(),
+        "estimated worst relative error of rho0_over_a, voltage and rho_min_over_a (delens.refine: calibrated embedded estimate, or the difference to the next coarser mesh); NaN unless status is converged or inaccurate",
+    ),
+    (
+        "steps",
+        pa.int32(),
+        "RK45 steps on the lens of the mesh the row was solved at (the starting mesh times the refinement factor; 0 for bad_input)",
+    ),
+    ("actuator_steps", pa.int32(), "RK45 steps on the actuator of the mesh the row was solved at (0 for bad_input)"),
+    (
+        "newton_iterations",
+        pa.int32(),
+        "Newton iterations over the whole search, summed over the meshes a refined design was solved at (0 where not reached)",
+    ),
+    (
+        "lens_shots",
+        pa.int32(),
+        "lens shots over the whole search, summed over the refinement levels (a shot at twice the mesh costs twice)",
+    ),
+    ("actuator_shots", pa.int32(), "actuator shots over the whole search, summed over the refinement levels"),
     ("continuation_steps", pa.int32(), "accepted continuation steps in voltage"),
     (
         "search",
@@ -107,6 +137,7 @@ _CURVES = [
         _DICTIONARY,
         "converged; loss_of_tension / electrical_breakdown: solved but beyond that failure (in the scene's tension_loss reading); else the reason it was not solved, or the design's failure-search status when it has no failure voltage",
     ),
+    _REASON,
     ("failure_mode", _DICTIONARY, "the design's first failure (see the table's mode)"),
     ("failure_voltage", pa.float64(), "the design's phi_fail (see the table's voltage)"),
     ("beyond_failure", pa.bool_(), "voltage > failure_voltage (false when there is none)"),
@@ -116,6 +147,7 @@ _PROFILE_STATUS = (
     _DICTIONARY,
     "status of the state at this voltage (as in the curves); its profile columns are NaN (one row) unless it was solved",
 )
+_PROFILE_FIELDS = [_PROFILE_STATUS, _REASON]
 _LENS = [
     ("point", pa.int32(), "index of the voltage in the scene's profile list"),
     (
@@ -124,7 +156,7 @@ _LENS = [
         "phi of the profile; NaN if given as a fraction of a phi_fail that was not found (status says why)",
     ),
     *[(c, pa.float64(), f"lens profile column {c} (delens._core.profiles.LENS_COLUMNS; z with z(A) = 0)") for c in LENS_COLUMNS],
-    _PROFILE_STATUS,
+    *_PROFILE_FIELDS,
 ]
 _ACTUATOR = [
     ("point", pa.int32(), "index of the voltage in the scene's profile list"),
@@ -133,20 +165,23 @@ _ACTUATOR = [
         (c, pa.float64(), f"actuator profile column {c} (delens._core.profiles.ACTUATOR_COLUMNS; e is the true field)")
         for c in ACTUATOR_COLUMNS
     ],
-    _PROFILE_STATUS,
+    *_PROFILE_FIELDS,
 ]
 _COLUMNS = {"table": _TABLE, "curves": _CURVES, "lens_profiles": _LENS, "actuator_profiles": _ACTUATOR}
 _CHUNK_FIELD = ("chunk", pa.int32(), "index of the chunk (partition) the row was computed in")
 
 
-def schema(output: str, *, chunk: bool = False) -> pa.Schema:
-    """The Arrow schema of an output (``chunk=True``: with the partition column, as in datasets)."""
-    columns = _PARAMETERS + _COLUMNS[output] + ([_CHUNK_FIELD] if chunk else [])
+def schema(output: str, *, chunk: bool = False, optics: bool = False) -> pa.Schema:
+    """The Arrow schema of an output (``chunk=True``: with the partition column, as in datasets;
+    ``optics=True``: the table with the optical columns of ``[outputs] optics``)."""
+    extra = optics_columns.FIELDS if optics and output == "table" else []
+    columns = _PARAMETERS + _COLUMNS[output] + extra + ([_CHUNK_FIELD] if chunk else [])
     return pa.schema([pa.field(n, t, metadata={"description": d}) for n, t, d in columns])
 
 
-def column_descriptions(output: str) -> dict[str, str]:
-    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output]}
+def column_descriptions(output: str, optics: bool = False) -> dict[str, str]:
+    extra = optics_columns.FIELDS if optics and output == "table" else []
+    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output] + extra}
 
 
 def _dictionary(names, values) -> pa.DictionaryArray:
@@ -178,4 +213,5 @@ def _parameter_columns(scene: Scene, design_ids: np.ndarray, repeat=None) -> dic
 def _table(output: str, columns: dict, chunk: int) -> pa.Table:
     columns = dict(columns)
     columns["chunk"] = np.full(len(columns["design_id"]), chunk, dtype=np.int32)
-    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True))
+    columns.setdefault("reason", pa.nulls(len(columns["design_id"]), pa.string()))
+    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True, optics="rest_optics_status" in columns))

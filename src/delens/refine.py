@@ -1,0 +1,205 @@
+"""Per-design mesh refinement to an accuracy target (the accuracy contract, issue 10).
+
+The fixed-step solver stays fixed-step within a solve; the mesh is chosen per design. A design
+is first solved at the starting mesh (``Settings.steps``, ``Settings.actuator_steps``: the cheap
+defaults). It is accepted when its error estimate is at most the target ``rtol``; otherwise the
+mesh is doubled (lens and actuator steps together) and the design solved again, up to
+``max_refinement`` times the starting mesh. What cannot be brought below the target there is
+reported as ``status = "inaccurate"`` with its estimate (numbers kept, at the finest mesh).
+
+The estimate of a level, for the reported quantities rho0/a, phi_fail and rho_min/a
+(worst relative error of the three):
+
+- ``SAFETY`` times the embedded Dormand-Prince estimate of the final solve (the screen: free);
+- where the level below was solved too, converged, with the same failure mode, and the
+  screen is within ``DIFFERENCE_GATE`` of the target: the smaller of
+  the screen and ``DIFFERENCE_FACTOR`` times the difference between the two levels. The
+  difference bounds the finer level's error where the error at least halves when the mesh
+  doubles (observed order 4-5: then it over-estimates ~20x), but the census has designs where
+  it does not (see ``DIFFERENCE_FACTOR``). Only the finer level's numbers are reported.
+
+A level that fails (no convergence, a shot that hit the Gent limit, ...) is retried at twice
+the mesh; a design that fails at two successive levels and never converged stops there with
+the finer level's status. One that converged at a coarser level is refined up to the cap. The calibration of
+``SAFETY`` and the validation of both estimates against references (the scipy baseline at
+rtol 1e-12, and 16x finer delens solves) are in :mod:`delens.studies.accuracy` and
+``docs/accuracy_contract.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Factor on the embedded estimate (summed local errors of the final solve) that makes it an
+#: upper bound of the reported quantities' relative error where it is used as the screen
+#: (calibrated on the census of :mod:`delens.studies.accuracy`, see ``docs/accuracy_contract.md``:
+#: the embedded estimate over-estimates the error 40x in the median, but by as little as 0.6x
+#: (EB-limited designs, J_lim 30-60) where it is below 1e-8).
+SAFETY = 1.0
+#: Factor on the difference between two levels as the finer level's estimate. The error at
+#: least halves per doubling on most designs (then the difference bounds the finer level's
+#: error), but not on all: where loss of tension moves between an interior minimum and an end
+#: of the actuator, the finer level's error was up to 3.3x the difference on the census.
+DIFFERENCE_FACTOR = 4.0
+#: The difference counts only where the finer level's embedded estimate is at most this many
+#: times the target: on long actuators (B/A 10-19, LT) two coarse levels can agree while both
+#: are off (census: the 2x error 69x the 1x-2x difference, both with embedded estimates > 1e-6).
+DIFFERENCE_GATE = 10.0
+
+
+@dataclass(frozen=True)
+class LevelResult:
+    """What the refinement needs from the solves of one mesh level (arrays over designs):
+    ``converged`` (bool), ``mode`` (int), ``quantities`` ((n, 3): rho0, phi_fail, rho_min in any
+    fixed scale) and ``embedded`` (the embedded error estimate; NaN where not converged)."""
+
+    converged: np.ndarray
+    mode: np.ndarray
+    quantities: np.ndarray
+    embedded: np.ndarray
+
+
+def relative_difference(coarse: np.ndarray, fine: np.ndarray) -> np.ndarray:
+    """Worst relative difference over the columns, row by row (0 where both are 0)."""
+    scale = np.abs(fine)
+    diff = np.abs(coarse - fine)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(diff == 0.0, 0.0, diff / scale)
+    return np.max(rel, axis=1)
+
+
+def estimate(
+    level: LevelResult,
+    previous: LevelResult | None,
+    safety: float = SAFETY,
+    difference_factor: float = DIFFERENCE_FACTOR,
+    rtol: float = math.inf,
+    difference_gate: float = DIFFERENCE_GATE,
+) -> np.ndarray:
+    """The error estimate of each design at ``level`` (inf where it did not converge); the
+    level difference is used only where ``level.embedded <= difference_gate * rtol``."""
+    screen = np.where(level.converged, safety * level.embedded, math.inf)
+    screen = np.where(np.isfinite(screen), screen, math.inf)
+    if previous is None:
+        return screen
+    pair = level.converged & previous.converged & (level.mode == previous.mode) & (level.embedded <= difference_gate * rtol)
+    difference = np.where(pair, difference_factor * relative_difference(previous.quantities, level.quantities), math.inf)
+    difference = np.where(np.isfinite(difference), difference, math.inf)
+    return np.minimum(screen, difference)
+
+
+@dataclass
+class Plan:
+    """The outcome of :func:`refine` per design: the mesh factor it stopped at, its estimate,
+    whether it met the target, and the factors that were solved (for the cost)."""
+
+    factor: np.ndarray
+    estimate: np.ndarray
+    accurate: np.ndarray
+    solved_levels: np.ndarray  # number of levels solved per design
+
+
+def refine(
+    solve, n: int, rtol: float, max_refinement: int, safety: float = SAFETY, difference_factor: float = DIFFERENCE_FACTOR
+) -> Plan:
+    """Drive the refinement: ``solve(factor, rows)`` solves the designs ``rows`` (an index
+    array) at ``factor`` times the starting mesh, keeps the full outputs itself and returns a
+    :class:`LevelResult` for those rows. Returns the :class:`Plan`; the caller then takes each
+    design's output at ``plan.factor``."""
+    factor = np.ones(n, dtype=np.int64)
+    best = np.full(n, math.inf)
+    accurate = np.zeros(n, dtype=np.bool_)
+    solved = np.zeros(n, dtype=np.int64)
+    rows = np.arange(n)
+    level = solve(1, rows)
+    solved[rows] += 1
+    est = estimate(level, None, safety, difference_factor, rtol)
+    best[rows] = est
+    accurate[rows] = est <= rtol
+    failed_before = ~level.converged
+    ever_converged = level.converged.copy()
+    previous = level
+    current = 1
+    pending = ~accurate
+    while current * 2 <= max_refinement and np.any(pending[rows]):
+        keep = pending[rows]
+        rows, previous = rows[keep], _take(previous, keep)
+        failed_before, ever_converged = failed_before[keep], ever_converged[keep]
+        current *= 2
+        level = solve(current, rows)
+        solved[rows] += 1
+        est = estimate(level, previous, safety, difference_factor, rtol)
+        factor[rows] = current
+        best[rows] = est
+        accurate[rows] = est <= rtol
+        # A design that failed at two successive levels and never converged stops (the failure
+        # is not the mesh's); one that converged at a coarser level goes on to the cap (census:
+        # converged LT at 1x, gent_limit at 2x, electromechanical_instability at 4x, LT at 8x).
+        stop = (~level.converged) & failed_before & ~ever_converged
+        pending[rows] = ~accurate[rows] & ~stop
+        failed_before = ~level.converged
+        ever_converged = ever_converged | level.converged
+        previous = level
+    return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved)
+
+
+def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
+    return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep])
+
+
+#: The work counters of a failure result, summed over the levels a refined design was solved at.
+WORK_COUNTERS = ("newton_iterations", "lens_shots", "actuator_shots", "continuation_steps")
+
+
+def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bool, settings, parallel: bool = False):
+    """The failure kernel over a batch of designs (``DESIGN_DTYPE`` records), refined per design
+    to ``settings.rtol``.
+
+    Returns ``(out, factor, estimate, accurate)``: the ``FAILURE_DTYPE`` records (each at the
+    mesh its design stopped at), the mesh factor over the starting mesh, the estimated relative
+    error and whether it met the target. ``settings.rtol = None`` solves once at the starting
+    mesh (``estimate`` is then the calibrated screen). Rows with ``valid`` false get ``bad_input``.
+    """
+    from delens._core.batch import failure_batch, failure_batch_parallel
+    from delens._core.records import FAILURE_DTYPE
+
+    kernel = failure_batch_parallel if parallel else failure_batch
+    n = designs.shape[0]
+    out = np.empty(n, FAILURE_DTYPE)
+
+    def level_of(part):
+        return LevelResult(
+            converged=np.asarray(part["status"]) == 0,
+            mode=np.array(part["mode"]),
+            quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
+            embedded=np.array(part["error_estimate"]),
+        )
+
+    if settings.rtol is None:
+        kernel(designs, valid, tension_reading, both_modes, settings.kernel_settings(), out)
+        return out, np.ones(n, dtype=np.int64), estimate(level_of(out), None), np.zeros(n, dtype=np.bool_)
+
+    spent = {name: np.zeros(n, dtype=np.int64) for name in WORK_COUNTERS}
+
+    def solve(factor, rows):
+        part = np.empty(len(rows), FAILURE_DTYPE)
+        kernel(
+            designs[rows],
+            np.ascontiguousarray(valid[rows]),
+            tension_reading,
+            both_modes,
+            settings.refined(factor).kernel_settings(),
+            part,
+        )
+        out[rows] = part
+        for name in WORK_COUNTERS:
+            spent[name][rows] += part[name]
+        return level_of(part)
+
+    plan = refine(solve, n, float(settings.rtol), int(settings.max_refinement))
+    for name in WORK_COUNTERS:  # the work of every level solved, not only of the last one
+        out[name] = spent[name]
+    return out, plan.factor, plan.estimate, plan.accurate
