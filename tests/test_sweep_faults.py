@@ -324,12 +324,14 @@ def test_design_refuses_non_numbers_and_overflowing_values():
 # ---------------------------------------------------------------------------------------------
 # Ctrl-C, huge grids.
 
-#: 1200 designs, 48 chunks of 25: several seconds on 2 threads.
+#: 4800 designs, 192 chunks of 25: several seconds on 2 threads (with the bordered failure
+#: solve ~1000 designs/s: 1200 designs finished before the 1 s interrupt).
 INTERRUPTED = {
     "scene": {"name": "ctrlc"},
-    "grid": {"prestretch": {"linspace": [2.0, 6.0, 12]}, "volume": [0.05, 0.1, 0.2, 0.3], "size": {"linspace": [1.6, 4.0, 25]}},
+    "grid": {"prestretch": {"linspace": [2.0, 6.0, 12]}, "volume": [0.05, 0.1, 0.2, 0.3], "size": {"linspace": [1.6, 4.0, 100]}},
     "outputs": {"table": True},
 }
+INTERRUPTED_CHUNKS = 192
 
 
 @pytest.mark.parametrize("when, layout", [("1 s", "dataset"), ("30 %", "file")])
@@ -344,7 +346,7 @@ def test_ctrl_c_keeps_the_finished_chunks(tmp_path, when, layout):
         wait_for(lambda: (tmp_path / "ctrlc.lock").exists(), process)
         time.sleep(1.0)
     else:
-        wait_for(lambda: committed(chunks_dir) >= 0.3 * 48, process)
+        wait_for(lambda: committed(chunks_dir) >= 0.3 * INTERRUPTED_CHUNKS, process)
     sent = time.monotonic()
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=60)
@@ -354,17 +356,22 @@ def test_ctrl_c_keeps_the_finished_chunks(tmp_path, when, layout):
     assert "Traceback" not in stderr and "chunks kept" in stderr and "rerun with --resume" in stderr
     assert took < 30  # a hang guard (the measured time is printed), not a benchmark
     kept = committed(chunks_dir)
-    assert 0 <= kept < 48 and f"interrupted: {kept} chunks kept" in stderr  # at 1 s on a busy machine: maybe none yet
+    assert (
+        0 <= kept < INTERRUPTED_CHUNKS and f"interrupted: {kept} chunks kept" in stderr
+    )  # at 1 s on a busy machine: maybe none yet
     assert not (tmp_path / "ctrlc.lock").exists()
     with pytest.raises(ValueError, match="unfinished"):
         read_output(out)
     # resume, asking for the other layout: the run's own layout is kept (and said)
     other = "file" if layout == "dataset" else "dataset"
     report = execute_scene(scene_file, out, workers=2, resume=True, progress=False, layout=other)
-    assert report.resumed == 25 * kept and report.computed == 1200 - report.resumed
+    assert report.resumed == 25 * kept and report.computed == 25 * INTERRUPTED_CHUNKS - report.resumed
     assert any(f"layout {layout}" in note for note in report.notes)
     rows = read_output(out)
-    assert rows.design_id.tolist() == list(range(1200)) and sum(report.status_counts.values()) == 1200
+    assert (
+        rows.design_id.tolist() == list(range(25 * INTERRUPTED_CHUNKS))
+        and sum(report.status_counts.values()) == 25 * INTERRUPTED_CHUNKS
+    )
 
 
 def rss_mb(pid: int) -> float:
