@@ -29,7 +29,7 @@ def test_status_and_counters_are_integer_fields():
     for dtype in (FAILURE_DTYPE, EQUILIBRIUM_DTYPE):
         for name in dtype.names:
             kind = dtype[name].kind
-            assert kind == ("i" if name in INTEGER_FIELDS | {"rest_status", "end_status"} else "f"), (dtype, name)
+            assert kind == ("i" if name in INTEGER_FIELDS | {"rest_status", "end_status", "search"} else "f"), (dtype, name)
     assert set(SCAN_FIELDS) <= set(EQUILIBRIUM_DTYPE.names)
     assert "work_limit" in ALL_NAMES
 

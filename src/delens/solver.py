@@ -16,7 +16,18 @@ import numpy as np
 from delens import refine
 from delens._core import status as status_codes
 from delens._core.continuation import curve_kernel, equilibrium_kernel
-from delens._core.failure import MODE_EB, MODE_EMI, MODE_LT, MODE_NONE, NOT_STARTED, failure_kernel
+from delens._core.direct import failure_search
+from delens._core.failure import (
+    MODE_EB,
+    MODE_EMI,
+    MODE_LT,
+    MODE_NONE,
+    NOT_STARTED,
+    SEARCH_DIRECT,
+    SEARCH_NONE,
+    SEARCH_RAMP,
+    failure_kernel,
+)
 from delens._core.newton import TENSION_ANYWHERE, TENSION_OUTER_EDGE
 from delens._core.profiles import profile_kernel
 from delens._core.records import (
@@ -34,6 +45,8 @@ from delens.results import Curve, ResultMixin
 TensionReading = Literal["anywhere", "outer_edge"]
 TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE}
 MODE_NAMES = {MODE_LT: "LT", MODE_EB: "EB", MODE_EMI: "EMI", MODE_NONE: "none"}
+SEARCH_NAMES = {SEARCH_DIRECT: "direct", SEARCH_RAMP: "ramp", SEARCH_NONE: "none"}
+Search = Literal["auto", "ramp"]
 
 
 @dataclass(frozen=True)
@@ -197,6 +210,9 @@ class FailureLimit(ResultMixin):
     the result was solved at; ``estimated_error`` the estimated worst relative error of
     rho0/a, phi_fail and rho_min/a (:mod:`delens.refine`); ``error_estimate`` the raw embedded
     Dormand-Prince estimate of the final solve.
+    ``search`` names the path that solved it: "direct" (the bordered Newton solve of the failure
+    point, :mod:`delens._core.direct`), "ramp" (voltage continuation and failure roots: the
+    fallback, and the ``both_modes`` search) or "none" (bad input).
     """
 
     design: Design
@@ -227,6 +243,7 @@ class FailureLimit(ResultMixin):
     steps: int = 0
     actuator_steps: int = 0
     estimated_error: float = math.nan
+    search: str = "none"
     _SUMMARY = ("status", "mode", "voltage", "rho_min_over_a", "rho_min_over_rho0")
 
 
@@ -335,12 +352,24 @@ def rest_state(
 
 
 def failure_record(
-    design: Design, tension_loss: str = "anywhere", both_modes: bool = False, settings: Settings | None = None
+    design: Design,
+    tension_loss: str = "anywhere",
+    both_modes: bool = False,
+    settings: Settings | None = None,
+    search: Search = "auto",
 ) -> np.ndarray:
-    """The raw failure kernel output for one design: a FAILURE_DTYPE record (0-d array)."""
+    """The raw failure kernel output for one design: a FAILURE_DTYPE record (0-d array).
+
+    ``search="auto"`` is :func:`delens._core.direct.failure_search` (the bordered solve of the
+    failure point, the voltage ramp as its fallback); ``"ramp"`` forces the voltage ramp
+    (:func:`delens._core.failure.failure_kernel`, the search before the bordered solve).
+    """
     settings = _settings(settings)
+    kernels = {"auto": failure_search, "ramp": failure_kernel}
+    if search not in kernels:
+        raise ValueError(f"search must be 'auto' or 'ramp', got {search!r}")
     out = np.empty(1, FAILURE_DTYPE)
-    failure_kernel(
+    kernels[search](
         design_parameters(design), tension_reading_code(tension_loss), bool(both_modes), settings.kernel_settings(), out[0]
     )
     return out[0]
@@ -381,6 +410,7 @@ def failure_from_record(design: Design, tension_loss: str, out) -> FailureLimit:
         error_estimate=float(out["error_estimate"]),
         continuation_end=_end_name(int(out["end_status"])),
         continuation_end_voltage=float(out["end_voltage"]),
+        search=SEARCH_NAMES[int(out["search"])],
     )
 
 
@@ -390,25 +420,28 @@ def failure_limit(
     tension_loss: TensionReading = "anywhere",
     both_modes: bool = False,
     settings: Settings | None = None,
+    search: Search = "auto",
 ) -> FailureLimit:
     """The failure-limited minimum apex radius of curvature as the voltage ramps up.
 
     ``tension_loss="anywhere"`` takes loss of tension where the hoop stress first vanishes in
     the actuator; ``"outer_edge"`` only at the frame (the paper's wording). ``both_modes=True``
-    also continues past the first failure to report the other condition's voltage.
+    also continues past the first failure to report the other condition's voltage (by the
+    voltage ramp). ``search="ramp"`` forces the voltage ramp for the first failure too (the
+    search before the bordered solve; for comparisons); ``result.search`` names the path.
     """
     design = _check_design(design)
     tension_reading_code(tension_loss)
     settings = _settings(settings)
     if settings.rtol is None:
-        result = failure_from_record(design, tension_loss, failure_record(design, tension_loss, both_modes, settings))
+        result = failure_from_record(design, tension_loss, failure_record(design, tension_loss, both_modes, settings, search))
         estimate = refine.SAFETY * result.error_estimate if result.status == "converged" else math.nan
         return replace(result, steps=settings.steps, actuator_steps=settings.actuator_steps, estimated_error=estimate)
     results = {}
 
     def solve(factor, rows):
         result = failure_from_record(
-            design, tension_loss, failure_record(design, tension_loss, both_modes, settings.refined(factor))
+            design, tension_loss, failure_record(design, tension_loss, both_modes, settings.refined(factor), search)
         )
         results[factor] = result
         return refine.LevelResult(

@@ -31,6 +31,7 @@ MODULES = (
     "newton",
     "continuation",
     "failure",
+    "direct",
     "profiles",
     "batch",
 )

@@ -20,7 +20,8 @@ import numpy as np
 
 from delens._core import status
 from delens._core.continuation import clear_equilibrium, curve_kernel
-from delens._core.failure import clear_failure, failure_kernel
+from delens._core.direct import failure_search
+from delens._core.failure import clear_failure
 from delens._core.material import jit
 from delens._core.profiles import profile_kernel
 from delens._core.records import DesignParameters
@@ -36,10 +37,10 @@ def design_parameters(record):
 
 @jit
 def failure_batch(designs, valid, tension_reading, both_modes, settings, out):
-    """:func:`delens._core.failure.failure_kernel` on each design into the record ``out[i]``."""
+    """:func:`delens._core.direct.failure_search` on each design into the record ``out[i]``."""
     for i in range(designs.shape[0]):
         if valid[i]:
-            failure_kernel(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
+            failure_search(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
         else:
             clear_failure(out[i])
 
@@ -49,7 +50,7 @@ def failure_batch_parallel(designs, valid, tension_reading, both_modes, settings
     """:func:`failure_batch` with the loop under ``prange`` (numba threads in one process)."""
     for i in numba.prange(designs.shape[0]):
         if valid[i]:
-            failure_kernel(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
+            failure_search(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
         else:
             clear_failure(out[i])
 

@@ -32,6 +32,9 @@ MODE_NONE, MODE_LT, MODE_EB, MODE_EMI = -1, 0, 1, 2
 LOSS_OF_TENSION, ELECTRICAL_BREAKDOWN = 0, 1
 #: ``rest_status``/``end_status`` of a stage that did not run.
 NOT_STARTED = -1
+#: The path that solved a design (``search`` of a FAILURE_DTYPE record): none (bad input),
+#: the bordered solve of :mod:`delens._core.direct`, the voltage ramp of :func:`failure_kernel`.
+SEARCH_NONE, SEARCH_DIRECT, SEARCH_RAMP = 0, 1, 2
 
 
 @jit
@@ -145,6 +148,7 @@ def clear_failure(out):
     out.rest_status = NOT_STARTED
     out.end_status = NOT_STARTED
     out.end_voltage = math.nan
+    out.search = SEARCH_NONE
 
 
 @jit
@@ -171,6 +175,7 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
     condition is met too (both voltages are then reported; the failure is still the first).
     """
     clear_failure(out)
+    out.search = SEARCH_RAMP
     work = make_workspace(settings.actuator_steps)
     counters = make_counters()
     problem = (design, settings, work, counters)

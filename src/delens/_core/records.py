@@ -77,7 +77,8 @@ EQUILIBRIUM_DTYPE = np.dtype(
 #: :mod:`delens._core.failure`; ``rest_*`` is the rest state, the unprefixed state fields the
 #: failure state (rho, lens radius over A); ``lt_*``/``eb_*`` each condition's root where found;
 #: ``end_status``/``end_voltage`` how and where the voltage ramp stopped (``NOT_STARTED`` = -1
-#: in ``rest_status``/``end_status`` when the stage did not run).
+#: in ``rest_status``/``end_status`` when the stage did not run); ``search`` the path that solved
+#: it (``SEARCH_*`` of :mod:`delens._core.failure`: the bordered solve or the voltage ramp).
 FAILURE_DTYPE = np.dtype(
     [
         ("status", np.int64),
@@ -106,6 +107,7 @@ FAILURE_DTYPE = np.dtype(
         ("rest_status", np.int64),
         ("end_status", np.int64),
         ("end_voltage", np.float64),
+        ("search", np.int64),
     ]
 )
 

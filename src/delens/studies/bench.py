@@ -20,7 +20,7 @@ import os
 import numpy as np
 
 import delens
-from delens._core.failure import failure_kernel
+from delens._core.direct import failure_search
 from delens._core.records import FAILURE_DTYPE
 from delens.reference import scipy_baseline
 from delens.solver import Settings
@@ -63,7 +63,7 @@ def run_grid(designs, settings: Settings) -> int:
     converged = 0
     kernel_settings = settings.kernel_settings()
     for design in designs:
-        failure_kernel(design, 0, False, kernel_settings, out[0])
+        failure_search(design, 0, False, kernel_settings, out[0])
         converged += int(out[0]["status"]) == 0
     return converged
 

@@ -15,9 +15,9 @@ from delens._core.records import ACTUATOR_ROW_DTYPE, DESIGN_DTYPE, EQUILIBRIUM_D
 from delens.design import Design
 from delens.optics import columns as optics_columns
 from delens.refine import failure_batch_to_target
-from delens.solver import MODE_NAMES, classify_states, design_parameters, tension_reading_code
+from delens.solver import MODE_NAMES, SEARCH_NAMES, classify_states, design_parameters, tension_reading_code
 from delens.sweep.scene import AXES, Scene
-from delens.sweep.schema import MODE_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _status_names, _table
+from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _status_names, _table
 
 _SOLVED_NAMES = ("converged", "loss_of_tension", "electrical_breakdown")
 
@@ -97,6 +97,7 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             lens_shots=failure["lens_shots"].astype(np.int32),
             actuator_shots=failure["actuator_shots"].astype(np.int32),
             continuation_steps=failure["continuation_steps"].astype(np.int32),
+            search=_dictionary([SEARCH_NAMES[int(v)] for v in failure["search"]], SEARCH_VALUES),
         )
         if scene.optics is not None:  # the lens at rest and at the failure limit (delens.optics.columns)
             columns.update(

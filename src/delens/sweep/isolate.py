@@ -19,7 +19,7 @@ import pyarrow.compute as pc
 from delens.design import Design
 from delens.sweep.chunk import compute_chunk
 from delens.sweep.scene import AXES, Scene
-from delens.sweep.schema import MODE_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, schema
+from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, schema
 
 
 def _rows_per_design(scene: Scene, output: str) -> int:
@@ -49,6 +49,8 @@ def error_tables(scene: Scene, chunk: int, design_id: int, reason: str) -> dict[
                 columns["status"] = _dictionary(["error"] * rows, STATUS_NAMES)
             elif field.name in ("mode", "failure_mode"):
                 columns[field.name] = _dictionary(["none"] * rows, MODE_VALUES)
+            elif field.name == "search":
+                columns["search"] = _dictionary(["none"] * rows, SEARCH_VALUES)
             elif field.name == "reason":
                 columns["reason"] = pa.array([reason] * rows, pa.string())
             elif field.name == "chunk":
