@@ -302,8 +302,9 @@ def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRI
                 _future, chunk, start, stop = futures[future.key]
                 if future.status != "finished":  # error (after the retries) or cancelled
                     try:
-                        future.result()  # raises the task's exception
-                        raise RuntimeError(f"task {future.key} ended {future.status}")
+                        # raises the task's exception; a task rerun after its worker was lost can
+                        # finish between the yield and this check: then its result is the result
+                        result = future.result()
                     except BaseException as error:
                         error.add_note(
                             f"delens: the Dask task of chunk {chunk} (designs {start}..{stop - 1}) failed; "
