@@ -65,7 +65,6 @@ import os
 import re
 import shutil
 import time
-import tomllib
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, fields
@@ -604,14 +603,9 @@ def parse_design_scene(data: dict, text: str = "") -> DesignProblem:
 
 def load_design_scene(path) -> DesignProblem:
     """Read a design scene file (a path, or the name of a shipped scene)."""
-    from delens.sweep.scene import find_scene
+    from delens.sweep.scene import read_scene_file
 
-    path = find_scene(path)
-    text = Path(path).read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"design scene {path}: not valid TOML: {error}") from None
+    path, text, data = read_scene_file(path, "design scene")
     try:
         return parse_design_scene(data, text)
     except ValueError as error:

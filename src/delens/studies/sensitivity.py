@@ -48,7 +48,6 @@ import math
 import os
 import re
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -381,14 +380,9 @@ def parse_sensitivity_scene(data: dict, text: str = "") -> SensitivityProblem:
 
 
 def load_sensitivity_scene(path) -> SensitivityProblem:
-    from delens.sweep.scene import find_scene
+    from delens.sweep.scene import read_scene_file
 
-    path = find_scene(path)
-    text = Path(path).read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"sensitivity scene {path}: not valid TOML: {error}") from None
+    path, text, data = read_scene_file(path, "sensitivity scene")
     try:
         return parse_sensitivity_scene(data, text)
     except ValueError as error:

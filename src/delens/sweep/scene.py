@@ -324,19 +324,27 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
     )
 
 
-def load_scene(path) -> Scene:
-    """Read and validate a scene file (``ValueError`` on a bad scene, ``FileNotFoundError`` if absent)."""
-    path = Path(path)
+def read_scene_file(path, kind: str = "scene") -> tuple[Path, str, dict]:
+    """Find a scene file (a path, or the name of a shipped scene), read it as UTF-8 text and
+    parse its TOML: ``(path, text, data)``. ``ValueError`` naming the file (``"<kind> file
+    PATH: ..."``) if it is not text or not TOML; ``FileNotFoundError`` if there is none."""
+    path = find_scene(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = Path(path).read_bytes().decode("utf-8")
     except UnicodeDecodeError as error:
         raise ValueError(
-            f"scene file {path}: not a text file (byte {error.start} is not UTF-8): a scene is a TOML text file"
+            f"{kind} file {path}: not a text file (byte {error.start} is not UTF-8): a scene is a TOML text file"
         ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"scene file {path}: not valid TOML: {error}") from None
+        raise ValueError(f"{kind} file {path}: not valid TOML: {error}") from None
+    return Path(path), text, data
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene file (``ValueError`` on a bad scene, ``FileNotFoundError`` if absent)."""
+    path, text, data = read_scene_file(path)
     try:
         return parse_scene(data, text=text, path=path)
     except ValueError as error:  # name the file: "scene file PATH: [grid] prestretch: ..."
