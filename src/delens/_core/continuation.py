@@ -115,11 +115,9 @@ def make_scan():
 
 
 @jit
-def evaluate(x, voltage, design, settings, work, scan):
-    """Record the actuator at the solution ``x`` and scan it for the failure conditions."""
-    code, _radius, _force, _error = actuator_part(x[2], voltage, design, settings, work, work.nodes)
-    if code != status.CONVERGED:
-        return code
+def scan_recorded(voltage, design, settings, work, scan):
+    """Scan the actuator nodes the last recorded actuator shot left in ``work.nodes`` for the
+    failure conditions, into ``scan[0]``."""
     scan_actuator(
         work.nodes,
         settings.actuator_steps,
@@ -132,6 +130,15 @@ def evaluate(x, voltage, design, settings, work, scan):
         work.dy,
         scan[0],
     )
+
+
+@jit
+def evaluate(x, voltage, design, settings, work, scan):
+    """Record the actuator at the solution ``x`` and scan it for the failure conditions."""
+    code, _radius, _force, _error = actuator_part(x[2], voltage, design, settings, work, work.nodes)
+    if code != status.CONVERGED:
+        return code
+    scan_recorded(voltage, design, settings, work, scan)
     return status.CONVERGED
 
 

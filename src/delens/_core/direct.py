@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from delens._core import status
-from delens._core.continuation import make_scan, spherical_cap_guess, voltage_scale
+from delens._core.continuation import make_scan, scan_recorded, spherical_cap_guess, voltage_scale
 from delens._core.failure import (
     MODE_EB,
     MODE_LT,
@@ -54,7 +54,6 @@ from delens._core.failure import (
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import gent_stresses, jit
 from delens._core.newton import NEWTON_BUDGET, actuator_part, lens_part, make_counters, make_workspace
-from delens._core.shots import scan_actuator
 
 #: The Hermite model of a margin must stay above this fraction of its value at the path point.
 CHECK_GAP = 0.02
@@ -102,18 +101,7 @@ def shoot_actuator(frame_stretch, voltage, design, settings, work, act_out, scan
     act_out[1] = force
     act_out[2] = error
     if scanned:
-        scan_actuator(
-            work.nodes,
-            settings.actuator_steps,
-            voltage,
-            design.inverse_jlim,
-            work.k,
-            work.y_stage,
-            work.y_start,
-            work.y_try,
-            work.dy,
-            scan[0],
-        )
+        scan_recorded(voltage, design, settings, work, scan)
     return status.CONVERGED
 
 

@@ -82,6 +82,7 @@ from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM, Design
 from delens.refine import failure_batch_to_target
 from delens.solver import MODE_NAMES, TENSION_READINGS, Settings, design_parameters, tension_reading_code
 from delens.sweep.provenance import code_fingerprint, machine
+from delens.sweep.scene import check_keys
 
 #: Design parameters in the kernels' order.
 PARAMETERS = ("prestretch", "volume", "size", "jlim", "breakdown_field")
@@ -397,11 +398,7 @@ def _fail(where: str, message: str):
 
 
 def _keys(where: str, table, allowed) -> dict:
-    if not isinstance(table, dict):
-        _fail(where, f"must be a table, got {table!r}")
-    for key in table:
-        if key not in allowed:
-            _fail(where, f"unknown key {key!r} (valid keys: {', '.join(allowed)})")
+    check_keys(where, table, tuple(allowed), kind="design scene")
     return table
 
 

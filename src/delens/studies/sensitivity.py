@@ -62,6 +62,7 @@ from delens._core import status as status_codes
 from delens.solver import MODE_NAMES, TENSION_READINGS, Settings
 from delens.studies.design_search import _R, DEFAULT_FIXED, PARAMETERS, evaluate_designs
 from delens.sweep.provenance import code_fingerprint, machine
+from delens.sweep.scene import check_keys
 
 #: Outputs the indices and the Monte Carlo can be asked for (columns of the evaluation rows).
 OUTPUTS = {
@@ -246,11 +247,7 @@ def _fail(where: str, message: str):
 
 
 def _keys(where: str, table, allowed) -> dict:
-    if not isinstance(table, dict):
-        _fail(where, f"must be a table, got {table!r}")
-    for key in table:
-        if key not in allowed:
-            _fail(where, f"unknown key {key!r} (valid keys: {', '.join(allowed)})")
+    check_keys(where, table, tuple(allowed), kind="sensitivity scene")
     return table
 
 

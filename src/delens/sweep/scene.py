@@ -159,16 +159,20 @@ class Scene:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _fail(where: str, message: str) -> None:
-    raise ValueError(f"scene {where}: {message}")
+def _fail(where: str, message: str, kind: str = "scene") -> None:
+    raise ValueError(f"{kind} {where}: {message}")
 
 
-def _check_keys(where: str, table: Any, allowed: tuple[str, ...]) -> None:
+def _check_keys(where: str, table: Any, allowed: tuple[str, ...], kind: str = "scene") -> None:
+    """``ValueError`` (``"<kind> <where>: ..."``) unless ``table`` is a TOML table with only ``allowed`` keys."""
     if not isinstance(table, dict):
-        _fail(where, f"must be a table, got {table!r}")
+        _fail(where, f"must be a table, got {table!r}", kind)
     for key in table:
         if key not in allowed:
-            _fail(where, f"unknown key {key!r} (valid keys: {', '.join(allowed)})")
+            _fail(where, f"unknown key {key!r} (valid keys: {', '.join(allowed)})", kind)
+
+
+check_keys = _check_keys
 
 
 def _number(where: str, value: Any) -> float:
