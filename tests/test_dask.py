@@ -4,6 +4,7 @@ backends (local <-> dask), and the error without dask installed."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -202,6 +203,88 @@ def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, referenc
     rows = sorted_rows(out)
     assert rows.design_id.is_unique and len(rows) == DESIGNS
     pd.testing.assert_frame_equal(rows, reference, check_exact=True)
+
+
+def chunk_tasks_on_scheduler(client) -> int:
+    """Chunk tasks the scheduler holds (waiting, queued, running or with a result in memory)."""
+
+    def count(dask_scheduler) -> int:
+        live = ("waiting", "queued", "no-worker", "processing", "memory")
+        return sum(1 for key, task in dask_scheduler.tasks.items() if str(key).startswith("delens-chunk-") and task.state in live)
+
+    return client.run_on_scheduler(count)
+
+
+@pytest.fixture
+def in_flight(monkeypatch, client):
+    """Spy on the backend (``run_chunks`` as the driver calls it): at every chunk write, how many
+    chunks it has taken from the driver's pending chunks and not yet written, and how many chunk
+    tasks the scheduler holds. ``stop_after``: raise KeyboardInterrupt (Ctrl-C) once that many
+    chunks are written."""
+    seen = {"taken": 0, "written": 0, "alive": [], "on_scheduler": [], "stop_after": None}
+    real = dask_backend.run_chunks
+
+    def spy(scene, pending, write, update, scheduler, **options):
+        def taken():
+            for spec in pending:
+                seen["taken"] += 1
+                yield spec
+
+        def counted_write(chunk, result):
+            seen["alive"].append(seen["taken"] - seen["written"])
+            seen["on_scheduler"].append(chunk_tasks_on_scheduler(client))
+            write(chunk, result)
+            seen["written"] += 1
+            if seen["written"] == seen["stop_after"]:
+                raise KeyboardInterrupt
+
+        return real(scene, taken(), counted_write, update, scheduler, **options)
+
+    monkeypatch.setattr(dask_backend, "run_chunks", spy)
+    return seen
+
+
+def test_at_most_the_in_flight_limit_of_chunks_is_submitted(tmp_path, cluster, client, scene_file, reference, in_flight):
+    """72 chunks on 2 single-threaded workers: never more than 3 per thread (6) taken from the
+    driver or alive on the scheduler, whatever the order the chunks finish in."""
+    limit = dask_backend.in_flight_limit(sum(client.nthreads().values()))
+    assert limit == 2 * dask_backend.IN_FLIGHT_PER_THREAD == 6
+    out = tmp_path / "window.parquet"
+    report = execute_scene(scene_file, out, progress=False, scheduler=cluster.scheduler_address, chunk_size=4, layout="dataset")
+    assert report.computed == DESIGNS and in_flight["written"] == in_flight["taken"] == 72
+    assert max(in_flight["alive"]) == limit  # the window is used (both workers kept busy), never exceeded
+    assert max(in_flight["on_scheduler"]) <= limit and min(in_flight["on_scheduler"]) >= 1
+    pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
+
+
+def test_a_ten_million_design_grid_starts_at_once_and_stops_on_ctrl_c(tmp_path, cluster, client, in_flight):
+    """1e7 designs in 312500 chunks of 32: the first chunk is committed after reading 6 chunks of
+    the grid (every chunk at once took minutes before); Ctrl-C then cancels the cluster's tasks and
+    keeps the committed chunk for --resume."""
+    from delens.sweep import SweepInterrupted
+
+    huge = {
+        "scene": {"name": "tenmillion"},
+        "grid": {
+            "prestretch": {"linspace": [2.0, 6.0, 100]},
+            "volume": {"geomspace": [0.02, 0.3, 100]},
+            "size": {"linspace": [1.6, 4.0, 1000]},
+        },
+        "outputs": {"table": True},
+    }
+    out = tmp_path / "huge.parquet"
+    in_flight["stop_after"] = 1
+    with pytest.raises(SweepInterrupted, match="interrupted: 1 chunks kept") as caught:
+        execute_scene(huge, out, progress=False, scheduler=cluster.scheduler_address, chunk_size=32)
+    limit = dask_backend.in_flight_limit(2)
+    assert in_flight["written"] == 1 and in_flight["taken"] <= limit and in_flight["alive"] == [in_flight["taken"]]
+    assert caught.value.kept == 1 and caught.value.abandoned == in_flight["taken"] - 1
+    assert json.loads((out / "_sweep.json").read_text())["chunks"] == 312500
+    assert len(list(out.glob("_manifest/chunk-*.json"))) == 1 and len(list(out.glob("chunk-*.parquet"))) == 1
+    deadline = time.monotonic() + 30
+    while chunk_tasks_on_scheduler(client) and time.monotonic() < deadline:  # cancelled, not left running
+        time.sleep(0.05)
+    assert chunk_tasks_on_scheduler(client) == 0
 
 
 def test_without_dask_the_flag_says_what_to_install(tmp_path, monkeypatch, capsys):

@@ -24,6 +24,13 @@ A worker that dies takes its running task with it; the scheduler reruns that tas
 (``distributed.scheduler.allowed-failures`` deaths per task, default 3). A task that raises is
 retried :data:`RETRIES` times. Each chunk is written once, when its result first arrives.
 
+Submission is lazy, like the local driver's: at most :func:`in_flight_limit` chunk tasks exist
+at a time (:data:`IN_FLIGHT_PER_THREAD` per worker thread of the cluster, looked up again every
+:data:`WINDOW_REFRESH` s as workers join or leave), and the next is submitted as a result is
+written. So a grid of any size starts at once, the client and the scheduler hold a bounded
+number of tasks and results, and Ctrl-C cancels only those (the local driver's ``--resume``
+message follows).
+
 Chunks: :func:`chunk_size` is the local default (:func:`delens.sweep.default_chunk_size`) but at
 least :data:`MIN_CHUNK` designs, so that a task is worth >= ~100 ms of kernel time (2-5 ms a
 failure-limited design) against Dask's ~1 ms per task. On W workers pick ``chunk_size`` between
@@ -36,8 +43,11 @@ Dask is optional: ``pip install "delens[dask]"``; without it only this backend i
 from __future__ import annotations
 
 import asyncio
+import itertools
 import logging
+import math
 import re
+import time
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
@@ -53,6 +63,11 @@ except ImportError:  # pragma: no cover - exercised by simulating the ImportErro
 MIN_CHUNK = 64
 #: Retries of a task that raised (a dead worker's tasks are rerun by the scheduler anyway).
 RETRIES = 2
+#: Chunk tasks in flight per worker thread (lazy submission: one running, two queued, so a worker
+#: never waits for the client between tasks; the client and the scheduler hold at most this many).
+IN_FLIGHT_PER_THREAD = 3
+#: Seconds between two looks at the cluster's worker threads (the in-flight limit follows them).
+WINDOW_REFRESH = 1.0
 #: Seconds to wait for a remote scheduler to answer.
 CONNECT_TIMEOUT = 30
 INSTALL = 'pip install "delens[dask]"'
@@ -266,40 +281,76 @@ def connect(address):
         yield client
 
 
+def in_flight_limit(threads: int) -> int:
+    """Chunk tasks kept in flight on a cluster of ``threads`` worker threads:
+    :data:`IN_FLIGHT_PER_THREAD` per thread (at least that many while no worker has joined)."""
+    return IN_FLIGHT_PER_THREAD * max(1, int(threads))
+
+
+class _Window:
+    """The in-flight limit of a run, from the cluster's worker threads, refreshed at most every
+    :data:`WINDOW_REFRESH` s (workers join and leave: an adaptive or batch-queue cluster)."""
+
+    def __init__(self, client):
+        self.client = client
+        self.checked = -math.inf
+        self.value = in_flight_limit(0)
+
+    def limit(self) -> int:
+        now = time.monotonic()
+        if now - self.checked >= WINDOW_REFRESH:
+            self.checked = now
+            self.value = in_flight_limit(sum(self.client.nthreads().values()))
+        return self.value
+
+
 def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRIES) -> int:
-    """Compute ``pending`` chunks ``(chunk, start, stop)`` on the cluster at ``scheduler``, calling
-    ``write(chunk, result)`` and ``update(designs)`` on this process as results arrive (each chunk
-    once). Returns the number of distinct worker processes that computed chunks."""
-    if not pending:
+    """Compute the chunks ``(chunk, start, stop)`` of the iterable ``pending`` on the cluster at
+    ``scheduler``, calling ``write(chunk, result)`` and ``update(designs)`` on this process as
+    results arrive (each chunk once). Submission is lazy: at most :func:`in_flight_limit` tasks
+    exist at a time, the next one is submitted as one is written, and ``pending`` is read only as
+    far as that (a grid of any size starts at once, in bounded memory). Returns the number of
+    distinct worker processes that computed chunks."""
+    pending = iter(pending)
+    first = next(pending, None)
+    if first is None:
         return 0
+    pending = itertools.chain([first], pending)
     distributed = require_distributed()
     work = job(scene)
     token = uuid.uuid4().hex[:8]
     plugin = f"delens-warmup-{token}"
     workers: set[str] = set()
     with connect(scheduler) as client:
-        futures = {}
+        inflight: dict = {}  # key: (future, chunk, start, stop)
         try:
             client.register_plugin(WarmUp(work), name=plugin)  # waits for the warm-up of every worker
-            submitted = client.map(
-                compute_task,
-                [work] * len(pending),
-                *zip(*pending),
-                key=[f"delens-chunk-{chunk:05d}-{token}" for chunk, _start, _stop in pending],
-                pure=False,
-                retries=retries,
-            )
-            futures = {future.key: (future, *spec) for future, spec in zip(submitted, pending)}
-            del submitted
-            written: set[int] = set()
+            window = _Window(client)
             # with_results: the results are gathered in the client's event loop as tasks finish
-            for future, result in distributed.as_completed(
-                [f[0] for f in futures.values()],
-                loop=client.loop,
-                with_results=True,
-                raise_errors=False,
-            ):
-                _future, chunk, start, stop = futures[future.key]
+            completed = distributed.as_completed(loop=client.loop, with_results=True, raise_errors=False)
+
+            def top_up() -> None:
+                specs = list(itertools.islice(pending, max(0, window.limit() - len(inflight))))
+                if not specs:
+                    return
+                futures = client.map(
+                    compute_task,
+                    [work] * len(specs),
+                    *zip(*specs),
+                    key=[f"delens-chunk-{chunk:05d}-{token}" for chunk, _start, _stop in specs],
+                    pure=False,
+                    retries=retries,
+                )
+                for future, spec in zip(futures, specs):
+                    inflight[future.key] = (future, *spec)
+                completed.update(futures)
+
+            top_up()
+            for future, result in completed:
+                entry = inflight.get(future.key)
+                if entry is None:  # pragma: no cover - a key completes once; never write a chunk twice
+                    continue
+                _future, chunk, start, stop = entry
                 if future.status != "finished":  # error (after the retries) or cancelled
                     try:
                         # raises the task's exception; a task rerun after its worker was lost can
@@ -311,18 +362,19 @@ def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRI
                             "the finished chunks are on disk: rerun with --resume"
                         )
                         raise
-                del futures[future.key]
+                del inflight[future.key]
                 future.release()
                 _chunk, chunk_result, address = result
-                if chunk in written:  # pragma: no cover - a key completes once; guard the counts anyway
-                    continue
                 write(chunk, chunk_result)
-                written.add(chunk)
                 workers.add(address)
                 update(stop - start)
+                top_up()
+        except KeyboardInterrupt as interrupt:  # Ctrl-C: the driver says how many chunks were kept
+            interrupt.abandoned = len(inflight)
+            raise
         finally:
-            if futures:  # interrupted or failed: drop what is left (finished chunks are on disk)
-                client.cancel([f[0] for f in futures.values()])
+            if inflight:  # interrupted or failed: drop what is left (finished chunks are on disk)
+                client.cancel([entry[0] for entry in inflight.values()])
             try:
                 client.unregister_worker_plugin(plugin)
             except Exception:  # noqa: BLE001 - the cluster may be going away, or the plugin never got there
@@ -332,6 +384,7 @@ def run_chunks(scene, pending, write, update, scheduler, *, retries: int = RETRI
 
 __all__ = [
     "INSTALL",
+    "IN_FLIGHT_PER_THREAD",
     "MIN_CHUNK",
     "RETRIES",
     "DaskUnavailable",
@@ -340,6 +393,7 @@ __all__ = [
     "chunk_size",
     "compute_task",
     "connect",
+    "in_flight_limit",
     "job",
     "local_cluster_options",
     "parse_scheduler",

@@ -499,7 +499,7 @@ def _run(scene, report, paths, work, directories, manifest, layout, resume, over
         if scheduler is not None:
             from delens.sweep import dask as dask_backend
 
-            used = dask_backend.run_chunks(scene, list(pending), write, bar.update, scheduler)
+            used = dask_backend.run_chunks(scene, pending, write, bar.update, scheduler)  # lazily read
             kind, value = dask_backend.parse_scheduler(scheduler)
             report.workers = max(used, value) if kind == "local" else used
         elif report.workers == 1 or report.mechanism == "prange":
