@@ -221,6 +221,7 @@ def in_flight(monkeypatch, client):
     chunks it has taken from the driver's pending chunks and not yet written, and how many chunk
     tasks the scheduler holds. ``stop_after``: raise KeyboardInterrupt (Ctrl-C) once that many
     chunks are written."""
+    client.wait_for_workers(2, timeout=120)  # a worker killed by an earlier test is back (its nanny restarts it)
     seen = {"taken": 0, "written": 0, "alive": [], "on_scheduler": [], "stop_after": None}
     real = dask_backend.run_chunks
 
