@@ -105,12 +105,15 @@ def test_warm_up_once_per_worker_also_for_late_joiners(cluster, client):
     assert len(client.scheduler_info()["workers"]) == 2
 
 
-def test_tables_scene_on_local_2_equals_the_local_driver(tmp_path, capsys):
+def test_tables_scene_on_local_1_equals_the_local_driver(tmp_path, capsys):
+    """``--scheduler local:N`` end to end: a LocalCluster started for the run and closed after it
+    (one worker process: its 15 designs are one chunk; two workers are tested on the module's
+    cluster, started with the same options)."""
     local = sorted_rows(run_scene(SWEEPS / "tables.toml", tmp_path / "local.parquet", progress=False)["table"])
     out = tmp_path / "dask.parquet"
-    assert cli.main(["sweep", str(SWEEPS / "tables.toml"), "--out", str(out), "--scheduler", "local:2", "--no-progress"]) == 0
+    assert cli.main(["sweep", str(SWEEPS / "tables.toml"), "--out", str(out), "--scheduler", "local:1", "--no-progress"]) == 0
     summary = capsys.readouterr().out
-    assert "tables: 15 designs (15 computed)" in summary and "2 worker(s), dask" in summary
+    assert "tables: 15 designs (15 computed)" in summary and "1 worker(s), dask" in summary
     pd.testing.assert_frame_equal(sorted_rows(out), local, check_exact=True)
 
 
@@ -171,37 +174,6 @@ def test_cluster_run_killed_then_resumed_locally(tmp_path, cluster, scene_file, 
     assert sum(report.status_counts.values()) == DESIGNS
     rows = sorted_rows(out)
     assert rows.design_id.is_unique
-    pd.testing.assert_frame_equal(rows, reference, check_exact=True)
-
-
-def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, reference):
-    """SIGKILL one worker process (it is running a chunk) once the first chunk is on disk: the
-    scheduler reruns its chunk elsewhere, the nanny restarts it; no row lost, none twice."""
-    out = tmp_path / "fault.parquet"
-    pids = client.run(os.getpid)
-    victim, pid = min(pids.items())
-    seen: dict = {}
-
-    def kill_after_first_chunk():
-        deadline = time.monotonic() + 120
-        while not list(out.glob("chunk-*.parquet")) and time.monotonic() < deadline:
-            time.sleep(0.001)
-        seen["processing"] = list(client.processing(workers=[victim]).get(victim, ()))
-        os.kill(pid, signal.SIGKILL)
-        seen["chunks_at_kill"] = len(list(out.glob("chunk-*.parquet")))
-
-    killer = threading.Thread(target=kill_after_first_chunk, daemon=True)
-    killer.start()
-    report = execute_scene(scene_file, out, progress=False, scheduler=cluster.scheduler_address, chunk_size=8, layout="dataset")
-    killer.join(timeout=120)
-    assert "chunks_at_kill" in seen, "the worker was not killed"
-    assert seen["chunks_at_kill"] < 36, "the kill must land mid-sweep"
-    assert seen["processing"], "the killed worker was running a chunk"
-    assert victim not in client.scheduler_info()["workers"]  # its process is gone (the nanny starts a new one)
-    assert report.computed == DESIGNS and sum(report.status_counts.values()) == DESIGNS
-    assert len(list(out.glob("chunk-*.parquet"))) == 36
-    rows = sorted_rows(out)
-    assert rows.design_id.is_unique and len(rows) == DESIGNS
     pd.testing.assert_frame_equal(rows, reference, check_exact=True)
 
 
@@ -286,6 +258,37 @@ def test_a_ten_million_design_grid_starts_at_once_and_stops_on_ctrl_c(tmp_path, 
     while chunk_tasks_on_scheduler(client) and time.monotonic() < deadline:  # cancelled, not left running
         time.sleep(0.05)
     assert chunk_tasks_on_scheduler(client) == 0
+
+
+def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, reference):
+    """SIGKILL one worker process (it is running a chunk) once the first chunk is on disk: the
+    scheduler reruns its chunk elsewhere, the nanny restarts it; no row lost, none twice."""
+    out = tmp_path / "fault.parquet"
+    pids = client.run(os.getpid)
+    victim, pid = min(pids.items())
+    seen: dict = {}
+
+    def kill_after_first_chunk():
+        deadline = time.monotonic() + 120
+        while not list(out.glob("chunk-*.parquet")) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        seen["processing"] = list(client.processing(workers=[victim]).get(victim, ()))
+        os.kill(pid, signal.SIGKILL)
+        seen["chunks_at_kill"] = len(list(out.glob("chunk-*.parquet")))
+
+    killer = threading.Thread(target=kill_after_first_chunk, daemon=True)
+    killer.start()
+    report = execute_scene(scene_file, out, progress=False, scheduler=cluster.scheduler_address, chunk_size=8, layout="dataset")
+    killer.join(timeout=120)
+    assert "chunks_at_kill" in seen, "the worker was not killed"
+    assert seen["chunks_at_kill"] < 36, "the kill must land mid-sweep"
+    assert seen["processing"], "the killed worker was running a chunk"
+    assert victim not in client.scheduler_info()["workers"]  # its process is gone (the nanny starts a new one)
+    assert report.computed == DESIGNS and sum(report.status_counts.values()) == DESIGNS
+    assert len(list(out.glob("chunk-*.parquet"))) == 36
+    rows = sorted_rows(out)
+    assert rows.design_id.is_unique and len(rows) == DESIGNS
+    pd.testing.assert_frame_equal(rows, reference, check_exact=True)
 
 
 def test_without_dask_the_flag_says_what_to_install(tmp_path, monkeypatch, capsys):

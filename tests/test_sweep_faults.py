@@ -66,6 +66,13 @@ def reference(tmp_path_factory):
     return read_output(run_scene(MIXED, out, progress=False)["table"])
 
 
+@pytest.fixture(scope="module")
+def slow_reference(tmp_path_factory):
+    """The rows of SLOW by the local driver (serial, in this process), for the runs that act on it."""
+    out = tmp_path_factory.mktemp("slow") / "slow.parquet"
+    return read_output(run_scene(SLOW, out, progress=False)["table"])
+
+
 @pytest.fixture
 def scene_files(tmp_path):
     files = {}
@@ -79,7 +86,7 @@ def scene_files(tmp_path):
 # One writer per output.
 
 
-def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scene_files, capsys):
+def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scene_files, slow_reference, capsys):
     long_file = scene_files["slow"]
     out = tmp_path / "shared.parquet"
     first = subprocess.Popen(
@@ -101,9 +108,7 @@ def test_a_second_writer_is_refused_and_the_first_finishes_intact(tmp_path, scen
     finally:
         _stdout, stderr = first.communicate(timeout=300)
     assert first.returncode == 0, stderr.decode()
-    rows = read_output(out)
-    clean = read_output(run_scene(SLOW, tmp_path / "clean.parquet", workers=2, progress=False)["table"])
-    pd.testing.assert_frame_equal(rows, clean, check_exact=True)
+    pd.testing.assert_frame_equal(read_output(out), slow_reference, check_exact=True)
     assert not (tmp_path / "shared.lock").exists()
 
 
@@ -208,24 +213,26 @@ def test_corrupt_chunks_are_found_named_and_recomputed(tmp_path, reference):
 
 
 def test_corrupt_chunk_of_a_killed_file_layout_run_with_two_outputs(tmp_path, kill_after):
-    scene = dict(SLOW, outputs={"table": True, "curves": {"points": 3}})
+    """100 designs with curves in 10 chunks of 10, killed after 3 are committed."""
+    grid = dict(SLOW["grid"], size={"linspace": [2.0, 4.0, 5]})
+    scene = dict(SLOW, grid=grid, outputs={"table": True, "curves": {"points": 3}})
     scene_file = tmp_path / "two.toml"
     scene_file.write_text(to_toml(scene))
     out = tmp_path / "two.parquet"
     work = tmp_path / "two.partial"
-    kill_after(sweep_command(scene_file, out, "--workers", "1", "--chunk-size", "20"), work / "table", 3)
+    kill_after(sweep_command(scene_file, out, "--workers", "1", "--chunk-size", "10"), work / "table", 3)
     assert not out.exists()
     with pytest.raises(ValueError, match="unfinished.*allow_partial=True"):
         read_output(out)
     with pytest.warns(PartialOutputWarning):
         partial = read_output(out, allow_partial=True)
-    assert len(partial) >= 60 and partial.design_id.is_unique
+    assert len(partial) >= 30 and partial.design_id.is_unique
     flip_bytes(work / "curves" / chunk_name(1))  # a later output's chunk: found before anything is written
     (work / "table" / f".{chunk_name(7)}.99999.tmp").write_bytes(b"left by a kill")
     (tmp_path / f".{out.name}.99999.tmp").write_bytes(b"left by a kill")
     with pytest.warns(ChunkWarning, match=r"curves/chunk-00001.parquet: its bytes differ"):
         report = execute_scene(scene_file, out, progress=False, resume=True)
-    assert report.chunk_size == 20 and report.resumed >= 40
+    assert report.chunk_size == 10 and report.resumed >= 20  # chunks 0 and 2 at least kept, 1 recomputed
     assert not list(tmp_path.glob(".*.tmp")) and not work.exists()
     clean = run_scene(scene, tmp_path / "clean.parquet", progress=False)
     for key in ("table", "curves"):
@@ -324,14 +331,16 @@ def test_design_refuses_non_numbers_and_overflowing_values():
 # ---------------------------------------------------------------------------------------------
 # Ctrl-C, huge grids.
 
-#: 4800 designs, 192 chunks of 25: several seconds on 2 threads (with the bordered failure
-#: solve ~1000 designs/s: 1200 designs finished before the 1 s interrupt).
+#: 1920 designs, 96 chunks of 20: at the fastest measured rate (~1000 designs/s on 2 threads, idle)
+#: about 2 s of a run, so the 1 s interrupt (counted from the lock, before the kernels load) always
+#: lands mid-sweep; the resume computes the rest in the test.
 INTERRUPTED = {
     "scene": {"name": "ctrlc"},
-    "grid": {"prestretch": {"linspace": [2.0, 6.0, 12]}, "volume": [0.05, 0.1, 0.2, 0.3], "size": {"linspace": [1.6, 4.0, 100]}},
+    "grid": {"prestretch": {"linspace": [2.0, 6.0, 12]}, "volume": [0.05, 0.1, 0.2, 0.3], "size": {"linspace": [1.6, 4.0, 40]}},
     "outputs": {"table": True},
 }
-INTERRUPTED_CHUNKS = 192
+INTERRUPTED_CHUNK = 20
+INTERRUPTED_CHUNKS = 96
 
 
 @pytest.mark.parametrize("when, layout", [("1 s", "dataset"), ("30 %", "file")])
@@ -340,7 +349,7 @@ def test_ctrl_c_keeps_the_finished_chunks(tmp_path, when, layout):
     scene_file.write_text(to_toml(INTERRUPTED))
     out = tmp_path / "ctrlc.parquet"
     chunks_dir = out if layout == "dataset" else tmp_path / "ctrlc.partial" / "table"
-    command = sweep_command(scene_file, out, "--workers", "2", "--chunk-size", "25", "--layout", layout)
+    command = sweep_command(scene_file, out, "--workers", "2", "--chunk-size", str(INTERRUPTED_CHUNK), "--layout", layout)
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if when == "1 s":
         wait_for(lambda: (tmp_path / "ctrlc.lock").exists(), process)
@@ -365,26 +374,20 @@ def test_ctrl_c_keeps_the_finished_chunks(tmp_path, when, layout):
     # resume, asking for the other layout: the run's own layout is kept (and said)
     other = "file" if layout == "dataset" else "dataset"
     report = execute_scene(scene_file, out, workers=2, resume=True, progress=False, layout=other)
-    assert report.resumed == 25 * kept and report.computed == 25 * INTERRUPTED_CHUNKS - report.resumed
+    designs = INTERRUPTED_CHUNK * INTERRUPTED_CHUNKS
+    assert parse_scene(INTERRUPTED).size == designs
+    assert report.resumed == INTERRUPTED_CHUNK * kept and report.computed == designs - report.resumed
     assert any(f"layout {layout}" in note for note in report.notes)
     rows = read_output(out)
-    assert (
-        rows.design_id.tolist() == list(range(25 * INTERRUPTED_CHUNKS))
-        and sum(report.status_counts.values()) == 25 * INTERRUPTED_CHUNKS
-    )
+    assert rows.design_id.tolist() == list(range(designs)) and sum(report.status_counts.values()) == designs
 
 
 def rss_mb(pid: int) -> float:
     """Resident memory of a process and its children, MB (from /proc)."""
     total = 0.0
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
+    for process in (pid, *children(pid)):
         try:
-            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            if int(entry.name) != pid and int(stat[1]) != pid:
-                continue
-            for line in (entry / "status").read_text().splitlines():
+            for line in (Path("/proc") / str(process) / "status").read_text().splitlines():
                 if line.startswith("VmRSS:"):
                     total += int(line.split()[1]) / 1024
         except (OSError, IndexError, ValueError):
@@ -409,7 +412,9 @@ def test_a_billion_design_grid_asks_then_starts_with_bounded_memory(tmp_path):
     scene_file.write_text(to_toml(huge))
     out = tmp_path / "huge.parquet"
     began = time.monotonic()
-    process = subprocess.Popen(sweep_command(scene_file, out, "--yes", "--workers", "2"), stderr=subprocess.PIPE, text=True)
+    # chunks of 16 designs: the first is committed at once, and 62.5 million chunks are pending
+    command = sweep_command(scene_file, out, "--yes", "--workers", "2", "--chunk-size", "16")
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     wait_for(lambda: committed(out) >= 1, process)
     started = time.monotonic() - began
     peak = rss_mb(process.pid)
@@ -421,7 +426,7 @@ def test_a_billion_design_grid_asks_then_starts_with_bounded_memory(tmp_path):
     print(f"1e9 designs: first chunk after {started:.1f} s, peak RSS {peak:.0f} MB (load {os.getloadavg()[0]:.2f})")
     assert process.returncode == 130 and "chunks kept" in stderr and "estimated time" in stderr
     assert peak < 1000, f"{peak:.0f} MB"
-    assert json.loads((out / "_sweep.json").read_text())["chunks"] == 1953125
+    assert json.loads((out / "_sweep.json").read_text())["chunks"] == 62_500_000
 
 
 # ---------------------------------------------------------------------------------------------
@@ -442,7 +447,7 @@ def small_disk(tmp_path):
         subprocess.run(["umount", "-l", str(mount)], check=False)
 
 
-def test_disk_full_is_one_line_and_resumable(small_disk, tmp_path, capsys):
+def test_disk_full_is_one_line_and_resumable(small_disk, tmp_path, slow_reference, capsys):
     scene_file = tmp_path / "slow.toml"
     scene_file.write_text(to_toml(SLOW))
     out = small_disk / "slow.parquet"
@@ -458,8 +463,7 @@ def test_disk_full_is_one_line_and_resumable(small_disk, tmp_path, capsys):
     subprocess.run(["mount", "-o", "remount,size=64m", str(small_disk)], check=True)
     report = execute_scene(scene_file, out, resume=True, progress=False)
     assert report.resumed == kept
-    clean = read_output(run_scene(SLOW, tmp_path / "clean.parquet", progress=False)["table"])
-    pd.testing.assert_frame_equal(read_output(out), clean, check_exact=True)
+    pd.testing.assert_frame_equal(read_output(out), slow_reference, check_exact=True)
 
 
 def test_path_errors_are_one_line(tmp_path, capsys, scene_files):
