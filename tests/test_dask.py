@@ -226,7 +226,8 @@ def test_at_most_the_in_flight_limit_of_chunks_is_submitted(tmp_path, cluster, c
     report = execute_scene(scene_file, out, progress=False, scheduler=cluster.scheduler_address, chunk_size=4, layout="dataset")
     assert report.computed == DESIGNS and in_flight["written"] == in_flight["taken"] == 72
     assert max(in_flight["alive"]) == limit  # the window is used (both workers kept busy), never exceeded
-    assert max(in_flight["on_scheduler"]) <= limit and min(in_flight["on_scheduler"]) >= 1
+    # at the first write the other 5 tasks are running or hold results (released only once written)
+    assert max(in_flight["on_scheduler"]) <= limit and in_flight["on_scheduler"][0] >= limit - 1
     pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
 
 
