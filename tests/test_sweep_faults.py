@@ -395,7 +395,7 @@ def rss_mb(pid: int) -> float:
     return total
 
 
-def test_a_billion_design_grid_asks_then_starts_with_bounded_memory(tmp_path):
+def test_a_billion_design_grid_asks_then_starts_with_bounded_memory(tmp_path, monkeypatch):
     huge = {
         "scene": {"name": "huge"},
         "grid": {
@@ -405,6 +405,11 @@ def test_a_billion_design_grid_asks_then_starts_with_bounded_memory(tmp_path):
         },
         "outputs": {"table": True},
     }
+    from delens.sweep import driver
+
+    real_estimate = driver.estimate_seconds
+    # the refusal here from a 0.1 s sample (the run below prints the 1 s one)
+    monkeypatch.setattr(driver, "estimate_seconds", lambda scene, workers: real_estimate(scene, workers, budget=0.1))
     with pytest.raises(GridTooLarge, match=r"1e\+09 designs .*estimated time .* pass --yes"):
         execute_scene(huge, tmp_path / "no.parquet", progress=False)
     assert not list(tmp_path.iterdir())
