@@ -199,9 +199,12 @@ class State(ResultMixin):
 class FailureLimit(ResultMixin):
     """The failure-limited state of a design as the voltage ramps from 0.
 
-    ``mode`` is "LT" (loss of tension), "EB" (electrical breakdown), "EMI" (the continuation
-    met an electromechanical instability first) or "none"; ``voltage`` the failure voltage
-    phi; ``radius`` the R/A where it happens. ``lt_voltage``/``eb_voltage`` are each
+    ``mode`` is "LT" (loss of tension), "EB" (electrical breakdown), "EMI" (the equilibrium
+    branch ends in an electromechanical instability first: a fold in phi, or the neo-Hookean
+    frame's runaway towards phi = B/b, :mod:`delens._core.branch`) or "none"; ``voltage`` the
+    failure voltage phi; ``radius`` the R/A where it happens (for EMI where ds1/dl1 is least).
+    ``emi_voltage``/``emi_radius`` are the instability's where the search followed the branch
+    to its end (``both_modes``, or when no LT/EB came first; NaN otherwise). ``lt_voltage``/``eb_voltage`` are each
     condition's voltage where computed (NaN if not reached: then ``continuation_end`` names why
     the voltage ramp stopped, at ``continuation_end_voltage``; "converged" there means it stopped
     because the failure was found). ``status`` is "converged" or the named reason; "inaccurate"
@@ -233,6 +236,8 @@ class FailureLimit(ResultMixin):
     lt_radius: float
     eb_voltage: float
     eb_radius: float
+    emi_voltage: float
+    emi_radius: float
     newton_iterations: int
     lens_shots: int
     actuator_shots: int
@@ -403,6 +408,8 @@ def failure_from_record(design: Design, tension_loss: str, out) -> FailureLimit:
         lt_radius=float(out["lt_radius"]),
         eb_voltage=float(out["eb_voltage"]),
         eb_radius=float(out["eb_radius"]),
+        emi_voltage=float(out["emi_voltage"]),
+        emi_radius=float(out["emi_radius"]),
         newton_iterations=int(out["newton_iterations"]),
         lens_shots=int(out["lens_shots"]),
         actuator_shots=int(out["actuator_shots"]),

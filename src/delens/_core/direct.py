@@ -1,17 +1,7 @@
 """The failure point as one bordered Newton solve (numba kernels).
 
-Unknowns ``z = (l0, P, l1(B), phi)``; residuals the three shooting conditions of
-:mod:`delens._core.newton` plus the failure condition of one mode at its location::
-
-    F3 = margin / scale     LT: min hoop stress s2 (or s2 at the frame), scale = prestress
-                            EB: breakdown - max true field phi l1 l2, scale = breakdown
-
-The margin depends on the actuator only, i.e. on ``(l1(B), phi)``; the lens residuals do not
-depend on ``phi``. The 4x4 Jacobian is by forward differences: two lens shots (l0, P) and two
-actuator shots (l1(B), phi), each actuator shot scanned for both margins. The minimum over R
-enters its derivative at its fixed location (envelope theorem), so a refined minimum
-(:func:`delens._core.shots.scan_actuator`) differentiates like a smooth function. Near the
-solution Newton reuses its last Jacobian (chord steps) while each step gains ``CHORD_GAIN``.
+Unknowns ``z = (l0, P, l1(B), phi)``; residuals the three shooting conditions plus the failure
+condition of one mode at its location: the bordered system of :mod:`delens._core.bordered`.
 
 The start is predicted from the rest state: the tangent ``dx/dt = -J^-1 dF/dt`` in
 ``t = phi^2`` (the equations contain phi only squared, so dF/dphi = 0 at rest), the LT margin
@@ -27,7 +17,9 @@ at every coarse path point, and (d) on ``[phi_p, phi_fail]`` from the last path 
 (the rest state first) each margin's cubic Hermite model, from its values and branch
 derivatives at both ends (at rest ``dm/dphi = 0`` for LT, ``-max(l1 l2)`` for EB: the
 equations are even in phi, the field is not), has no interior minimum below ``CHECK_GAP`` of
-its value at ``p``. This is a model check, not a proof: a margin that dips to zero and recovers
+its value at ``p``, and (e) no electromechanical instability lies between rest and the failure
+point: the determinant of the shooting Jacobian at fixed phi keeps its sign at rest (a fold of
+the branch changes it) and ``ds1/dl1 > 0`` over the actuator there. This is a model check, not a proof: a margin that dips to zero and recovers
 between two points where its values and slopes fit a positive cubic would pass it. Any failure
 of these checks or of the solve sends the design to the voltage ramp
 (:func:`delens._core.failure.failure_kernel`), which brackets the first crossing on its
@@ -41,19 +33,26 @@ import math
 import numpy as np
 
 from delens._core import status
-from delens._core.continuation import make_scan, scan_recorded, spherical_cap_guess, voltage_scale
+from delens._core.bordered import (
+    bordered_newton,
+    jacobian,
+    margin,
+    margin_radius,
+    margin_scale,
+    shoot_actuator,
+    solve_small,
+)
+from delens._core.continuation import make_scan, spherical_cap_guess, voltage_scale
 from delens._core.failure import (
     MODE_EB,
     MODE_LT,
     SEARCH_DIRECT,
     clear_failure,
     failure_kernel,
-    margin,
-    margin_radius,
 )
 from delens._core.lens import apex_radius_of_curvature
-from delens._core.material import gent_stresses, jit
-from delens._core.newton import NEWTON_BUDGET, actuator_part, lens_part, make_counters, make_workspace
+from delens._core.material import jit
+from delens._core.newton import det3, make_counters, make_workspace
 
 #: The Hermite model of a margin must stay above this fraction of its value at the path point.
 CHECK_GAP = 0.02
@@ -61,260 +60,6 @@ CHECK_GAP = 0.02
 #: where each is put: this fraction of the way to the predicted failure.
 MAX_PATH_POINTS = 3
 PATH_FRACTION = 0.7
-#: Below this residual norm Newton reuses its last Jacobian while each step gains CHORD_GAIN.
-CHORD_NORM = 1e-5
-CHORD_GAIN = 1e-2
-#: Relative forward-difference steps of the Jacobian.
-DELTA = 1e-7
-
-
-@jit
-def margin_scale(condition, design):
-    """The scale of a margin: the prestress (LT) or the breakdown field (EB)."""
-    if condition == 0:
-        prestretch = design.prestretch
-        return gent_stresses(prestretch, prestretch, design.inverse_jlim)[0]
-    return design.breakdown_field
-
-
-@jit
-def copy_scan(source, target):
-    target[0].min_hoop_stress = source[0].min_hoop_stress
-    target[0].min_hoop_stress_radius = source[0].min_hoop_stress_radius
-    target[0].frame_hoop_stress = source[0].frame_hoop_stress
-    target[0].max_field = source[0].max_field
-    target[0].max_field_radius = source[0].max_field_radius
-    target[0].frame_field = source[0].frame_field
-    target[0].min_stiffness = source[0].min_stiffness
-    target[0].max_gent_ratio = source[0].max_gent_ratio
-
-
-@jit
-def shoot_actuator(frame_stretch, voltage, design, settings, work, act_out, scan, scanned):
-    """Shoot the actuator into ``act_out = (l2(1), s1(1), error)``; with ``scanned`` record its
-    nodes and scan them for both margins into ``scan``. Returns a status code."""
-    nodes = work.nodes if scanned else work.no_nodes
-    code, radius, force, error = actuator_part(frame_stretch, voltage, design, settings, work, nodes)
-    if code != status.CONVERGED:
-        return code
-    act_out[0] = radius
-    act_out[1] = force
-    act_out[2] = error
-    if scanned:
-        scan_recorded(voltage, design, settings, work, scan)
-    return status.CONVERGED
-
-
-@jit
-def shoot_lens(apex_stretch, pressure, design, settings, work, lens_out):
-    """Shoot the lens into ``lens_out = (r(1), s1 cos(theta)(1), V, error)``."""
-    code, radius, force, volume, error = lens_part(apex_stretch, pressure, design, settings, work)
-    if code != status.CONVERGED:
-        return code
-    lens_out[0] = radius
-    lens_out[1] = force
-    lens_out[2] = volume
-    lens_out[3] = error
-    return status.CONVERGED
-
-
-@jit
-def _residual(condition, tension_reading, design, lens_out, act_out, scan, prestress, scale, r):
-    r[0] = (lens_out[0] - act_out[0]) / design.prestretch
-    r[1] = (lens_out[1] - act_out[1]) / prestress
-    r[2] = (lens_out[2] - design.cap_volume) / design.cap_volume
-    norm = max(abs(r[0]), abs(r[1]), abs(r[2]))
-    if condition >= 0:
-        r[3] = margin(condition, tension_reading, design, scan) / scale
-        norm = max(norm, abs(r[3]))
-    return norm
-
-
-@jit
-def _solve(n, J, b, x):
-    """Solve ``J[:n, :n] x = b`` by Gaussian elimination with partial pivoting."""
-    M = np.empty((4, 5))
-    for i in range(n):
-        for j in range(n):
-            M[i, j] = J[i, j]
-        M[i, n] = b[i]
-    for col in range(n):
-        pivot = col
-        for row in range(col + 1, n):
-            if abs(M[row, col]) > abs(M[pivot, col]):
-                pivot = row
-        if M[pivot, col] == 0.0 or not math.isfinite(M[pivot, col]):
-            return False
-        if pivot != col:
-            for j in range(n + 1):
-                M[col, j], M[pivot, j] = M[pivot, j], M[col, j]
-        for row in range(col + 1, n):
-            f = M[row, col] / M[col, col]
-            for j in range(col, n + 1):
-                M[row, j] -= f * M[col, j]
-    for i in range(n - 1, -1, -1):
-        acc = M[i, n]
-        for j in range(i + 1, n):
-            acc -= M[i, j] * x[j]
-        x[i] = acc / M[i, i]
-    return True
-
-
-@jit
-def jacobian(z, condition, tension_reading, design, settings, work, counters, lens_out, act_out, scan, J, G, bordered):
-    """Forward-difference Jacobian at ``z`` (base outputs given) into ``J``.
-
-    The lens columns (l0, P) always; with ``bordered`` also the actuator columns (l1(B), phi)
-    from scanned shots, the margin row of ``condition`` (if >= 0) and the partials of both
-    scaled margins over ``(l1(B), phi)`` into ``G`` (2x2); else only the l1(B) column
-    (unscanned), as the 3x3 shooting Jacobian at fixed voltage. Returns a status code.
-    """
-    prestretch = design.prestretch
-    prestress = margin_scale(0, design)
-    breakdown = design.breakdown_field
-    lens_trial = np.empty(4)
-    act_trial = np.empty(3)
-    scan_trial = make_scan()
-    for column in range(2):
-        delta = DELTA * abs(z[column]) + 1e-12
-        l0 = z[0] + (delta if column == 0 else 0.0)
-        pressure = z[1] + (delta if column == 1 else 0.0)
-        code = shoot_lens(l0, pressure, design, settings, work, lens_trial)
-        counters[0].lens_shots += 1
-        if code != status.CONVERGED:
-            return code
-        J[0, column] = (lens_trial[0] - lens_out[0]) / (prestretch * delta)
-        J[1, column] = (lens_trial[1] - lens_out[1]) / (prestress * delta)
-        J[2, column] = (lens_trial[2] - lens_out[2]) / (design.cap_volume * delta)
-        J[3, column] = 0.0
-    base0 = margin(0, tension_reading, design, scan) / prestress
-    base1 = margin(1, tension_reading, design, scan) / breakdown
-    for column in range(2, 4 if bordered else 3):
-        delta = DELTA * abs(z[column]) + 1e-12
-        frame = z[2] + (delta if column == 2 else 0.0)
-        voltage = z[3] + (delta if column == 3 else 0.0)
-        code = shoot_actuator(frame, voltage, design, settings, work, act_trial, scan_trial, bordered)
-        counters[0].actuator_shots += 1
-        if code != status.CONVERGED:
-            return code
-        J[0, column] = -(act_trial[0] - act_out[0]) / (prestretch * delta)
-        J[1, column] = -(act_trial[1] - act_out[1]) / (prestress * delta)
-        J[2, column] = 0.0
-        if bordered:
-            G[0, column - 2] = (margin(0, tension_reading, design, scan_trial) / prestress - base0) / delta
-            G[1, column - 2] = (margin(1, tension_reading, design, scan_trial) / breakdown - base1) / delta
-            if condition >= 0:
-                J[3, column] = G[condition, column - 2]
-    return status.CONVERGED
-
-
-@jit
-def bordered_newton(z, condition, tension_reading, design, settings, work, counters, J, G, lens_out, act_out, scan):
-    """Damped Newton on the shooting residuals (``condition = -1``: at the fixed voltage
-    ``z[3]``) or on them bordered by the failure condition of ``condition`` (0 LT, 1 EB; then
-    ``z[3]`` is an unknown too).
-
-    ``J``, ``G`` end as the Jacobian and margin partials of the last computed Jacobian (the phi
-    column and ``G`` only when ``condition >= 0``); ``lens_out``, ``act_out`` and (bordered)
-    ``scan`` receive the shots at the solution. ``counters`` accumulates the work and gets the
-    error estimate at convergence. Returns a status code.
-    """
-    bordered = condition >= 0
-    n = 4 if bordered else 3
-    tolerance = settings.tolerance
-    prestress = margin_scale(0, design)
-    scale = margin_scale(condition, design) if bordered else 1.0
-    lens_trial = np.empty(4)
-    act_trial = np.empty(3)
-    scan_trial = make_scan()
-    r = np.empty(4)
-    r_trial = np.empty(4)
-    rhs = np.empty(4)
-    step = np.empty(4)
-    z_trial = np.empty(4)
-    if counters[0].newton_iterations >= NEWTON_BUDGET:
-        return status.WORK_LIMIT
-    code = shoot_lens(z[0], z[1], design, settings, work, lens_out)
-    counters[0].lens_shots += 1
-    if code != status.CONVERGED:
-        return code
-    code = shoot_actuator(z[2], z[3], design, settings, work, act_out, scan, bordered)
-    counters[0].actuator_shots += 1
-    if code != status.CONVERGED:
-        return code
-    norm = _residual(condition, tension_reading, design, lens_out, act_out, scan, prestress, scale, r)
-    converged = False
-    have_jacobian = False
-    for iteration in range(settings.max_iterations + 1):
-        if norm <= tolerance:
-            converged = True
-            break
-        if iteration == settings.max_iterations:
-            break
-        if counters[0].newton_iterations >= NEWTON_BUDGET:
-            return status.WORK_LIMIT
-        counters[0].newton_iterations += 1
-        chord = have_jacobian and norm <= CHORD_NORM
-        if not chord:
-            code = jacobian(
-                z, condition, tension_reading, design, settings, work, counters, lens_out, act_out, scan, J, G, bordered
-            )
-            if code != status.CONVERGED:
-                return code
-            have_jacobian = True
-        for i in range(n):
-            rhs[i] = -r[i]
-        if not _solve(n, J, rhs, step):
-            return status.NO_CONVERGENCE
-        # Backtracking line search on the max-norm of the residual (one trial for a chord step).
-        t = 1.0
-        accepted = False
-        last_code = status.NO_CONVERGENCE
-        new_norm = math.inf
-        for _ in range(1 if chord else 12):
-            for i in range(n):
-                z_trial[i] = z[i] + t * step[i]
-            if not bordered:
-                z_trial[3] = z[3]
-            if z_trial[0] > 0.0 and z_trial[1] > 0.0 and z_trial[2] > 0.0 and z_trial[3] >= 0.0:
-                code = shoot_lens(z_trial[0], z_trial[1], design, settings, work, lens_trial)
-                counters[0].lens_shots += 1
-                if code == status.CONVERGED:
-                    code = shoot_actuator(z_trial[2], z_trial[3], design, settings, work, act_trial, scan_trial, bordered)
-                    counters[0].actuator_shots += 1
-                if code == status.CONVERGED:
-                    new_norm = _residual(
-                        condition, tension_reading, design, lens_trial, act_trial, scan_trial, prestress, scale, r_trial
-                    )
-                    if new_norm <= tolerance or new_norm < (CHORD_GAIN if chord else 1.0) * norm:
-                        accepted = True
-                        break
-                else:
-                    last_code = code
-            t *= 0.5
-        if chord and not accepted:
-            have_jacobian = False  # recompute the Jacobian at the same point
-            continue
-        if not accepted:
-            return last_code
-        small_step = True
-        for i in range(n):
-            if abs(t * step[i]) > 1e-14 * abs(z[i]):
-                small_step = False
-            z[i] = z_trial[i]
-            r[i] = r_trial[i]
-        lens_out[:] = lens_trial
-        act_out[:] = act_trial
-        if bordered:
-            copy_scan(scan_trial, scan)
-        norm = new_norm
-        if small_step and norm <= 1e3 * tolerance:
-            converged = True
-            break
-    if not converged:
-        return status.NO_CONVERGENCE
-    counters[0].error_estimate = lens_out[3] + act_out[2]
-    return status.CONVERGED
 
 
 @jit
@@ -325,7 +70,7 @@ def branch_slopes(J, G, slopes):
     tangent = np.empty(4)
     for i in range(3):
         rhs[i] = -J[i, 3]
-    if not _solve(3, J, rhs, tangent):
+    if not solve_small(3, J, rhs, tangent):
         return False
     for c in range(2):
         slopes[c] = G[c, 1] + G[c, 0] * tangent[2]
@@ -370,6 +115,15 @@ def first_failure_checked(condition, length, point_margins, point_slopes, margin
 
 
 @jit
+def no_instability_passed(J, rest_determinant, scan):
+    """Check (e) of the module docstring: the shooting Jacobian at fixed phi (``J[:3, :3]`` of
+    the last Jacobian) has the sign of its determinant at rest (no fold of the branch, i.e. no
+    electromechanical instability, between them, counted mod 2) and ``ds1/dl1 > 0`` over the
+    actuator at the failure point."""
+    return det3(J) * rest_determinant > 0.0 and scan[0].min_stiffness > 0.0
+
+
+@jit
 def _scaled_margins(tension_reading, design, scan, prestress, margins):
     margins[0] = margin(0, tension_reading, design, scan) / prestress
     margins[1] = margin(1, tension_reading, design, scan) / design.breakdown_field
@@ -403,6 +157,7 @@ def direct_failure(design, tension_reading, settings, out, counters):
             return False
     rest = z.copy()
     rest_edge = lens_out[0]
+    rest_determinant = det3(J)
     prestretch = design.prestretch
     prestress = margin_scale(0, design)
     breakdown = design.breakdown_field
@@ -426,7 +181,7 @@ def direct_failure(design, tension_reading, settings, out, counters):
     tangent = np.zeros(4)
     rhs[0] = (act_t[0] - act0[0]) / (prestretch * dt)
     rhs[1] = (act_t[1] - act0[1]) / (prestress * dt)
-    if not _solve(3, J, rhs, tangent):
+    if not solve_small(3, J, rhs, tangent):
         return False
     counters[0].actuator_shots += 1
     if shoot_actuator(z[2] + tangent[2] * dt, phi_small, design, settings, work, act_t, scan, True) != status.CONVERGED:
@@ -482,7 +237,9 @@ def direct_failure(design, tension_reading, settings, out, counters):
                     _scaled_margins(tension_reading, design, scan, prestress, margins)
                     margins[condition] = 0.0
             if code == status.CONVERGED and z[3] > point[3] and branch_slopes(J, G, slopes):
-                if first_failure_checked(condition, z[3] - point[3], point_margins, point_slopes, margins, slopes):
+                if first_failure_checked(
+                    condition, z[3] - point[3], point_margins, point_slopes, margins, slopes
+                ) and no_instability_passed(J, rest_determinant, scan):
                     solved = True
                     break
         if code == status.WORK_LIMIT or attempt == MAX_PATH_POINTS:

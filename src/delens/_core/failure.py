@@ -14,6 +14,8 @@ import math
 import numpy as np
 
 from delens._core import status
+from delens._core.bordered import margin, margin_radius
+from delens._core.branch import END_FOLD, END_NONE, follow_branch
 from delens._core.continuation import (
     MAX_CONTINUATION_STEPS,
     evaluate,
@@ -24,37 +26,18 @@ from delens._core.continuation import (
 )
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import gent_stresses, jit
-from delens._core.newton import TENSION_OUTER_EDGE, make_counters, make_workspace, newton
+from delens._core.newton import make_counters, make_workspace, newton
 
 #: The failure mode of a failure-limited state (``mode`` of a FAILURE_DTYPE record).
 MODE_NONE, MODE_LT, MODE_EB, MODE_EMI = -1, 0, 1, 2
-#: The two failure conditions.
-LOSS_OF_TENSION, ELECTRICAL_BREAKDOWN = 0, 1
+#: The ramp hands the branch to :func:`delens._core.branch.follow_branch` once its voltage step
+#: has been halved below this fraction of the voltage scale without a converged solve.
+BRANCH_SWITCH = 1e-4
 #: ``rest_status``/``end_status`` of a stage that did not run.
 NOT_STARTED = -1
 #: The path that solved a design (``search`` of a FAILURE_DTYPE record): none (bad input),
 #: the bordered solve of :mod:`delens._core.direct`, the voltage ramp of :func:`failure_kernel`.
 SEARCH_NONE, SEARCH_DIRECT, SEARCH_RAMP = 0, 1, 2
-
-
-@jit
-def margin(condition, tension_reading, design, scan):
-    """Safety margin of a condition, positive while safe: LT (0) hoop stress, EB (1) field gap."""
-    if condition == LOSS_OF_TENSION:
-        if tension_reading == TENSION_OUTER_EDGE:
-            return scan[0].frame_hoop_stress
-        return scan[0].min_hoop_stress
-    return design.breakdown_field - scan[0].max_field
-
-
-@jit
-def margin_radius(condition, tension_reading, design, scan):
-    """Where the margin of the condition is smallest (R/A)."""
-    if condition == LOSS_OF_TENSION:
-        if tension_reading == TENSION_OUTER_EDGE:
-            return design.size
-        return scan[0].min_hoop_stress_radius
-    return scan[0].max_field_radius
 
 
 @jit
@@ -148,6 +131,8 @@ def clear_failure(out):
     out.rest_status = NOT_STARTED
     out.end_status = NOT_STARTED
     out.end_voltage = math.nan
+    out.emi_voltage = math.nan
+    out.emi_radius = math.nan
     out.search = SEARCH_NONE
 
 
@@ -195,8 +180,6 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
     out.rest_rho = apex_radius_of_curvature(x[0], x[1], design.inverse_jlim)
     out.rest_lens_radius = lens_edge(x, design, settings, work)
     margins = np.array([margin(0, tension_reading, design, scan), margin(1, tension_reading, design, scan)])
-    rest_stiffness = scan[0].min_stiffness
-    last_stiffness = rest_stiffness
     found = np.zeros(2, dtype=np.bool_)
     found_voltage = np.full(2, math.inf)
     found_radius = np.full(2, math.nan)
@@ -222,6 +205,7 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
     continuation_steps = 0
     final_code = status.CONVERGED
     root_failed = False
+    stalled = False
     while True:
         trial_voltage = voltage + step
         for i in range(3):
@@ -239,12 +223,12 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
             break
         if code != status.CONVERGED:
             step *= 0.5
-            if step < 1e-9 * scale:
+            if step < BRANCH_SWITCH * scale:
                 final_code = code
+                stalled = previous_voltage >= 0.0
                 break
             continue
         continuation_steps += 1
-        trial_stiffness = scan[0].min_stiffness
         for condition in range(2):
             trial_margins[condition] = margin(condition, tension_reading, design, scan)
         for condition in range(2):
@@ -288,7 +272,6 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
         x[:] = x_trial
         voltage = trial_voltage
         margins[:] = trial_margins
-        last_stiffness = trial_stiffness
         if counters[0].newton_iterations - iterations_before <= 3:
             step = min(1.5 * step, 0.5 * scale)
         # Aim the next step just past the predicted crossing, so the bracket is tight.
@@ -298,11 +281,38 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
                 distance = -margins[condition] / slope
                 if distance < step:
                     step = max(1.02 * distance + 1e-6 * scale, 1e-3 * scale)
+    emi = np.full(6, math.nan)
+    emi[0] = END_NONE
+    if stalled:
+        # The voltage stopped being a good parameter: follow the branch on (delens._core.branch).
+        z_previous = np.empty(4)
+        z_current = np.empty(4)
+        z_previous[:3] = x_previous
+        z_previous[3] = previous_voltage
+        z_current[:3] = x
+        z_current[3] = voltage
+        final_code, branch_steps, voltage = follow_branch(
+            z_previous,
+            z_current,
+            tension_reading,
+            both_modes,
+            design,
+            settings,
+            work,
+            counters,
+            found,
+            found_voltage,
+            found_radius,
+            found_x,
+            emi,
+        )
+        continuation_steps += branch_steps
     _store_counters(counters, out)
     out.continuation_steps = continuation_steps
-    if (final_code == status.NO_CONVERGENCE or final_code == status.NON_FINITE) and last_stiffness < 0.05 * rest_stiffness:
-        # The ramp stalled where ds1/dl1 of eq 19 had nearly vanished: a limit point in phi.
+    if emi[0] != END_NONE:
         final_code = status.ELECTROMECHANICAL_INSTABILITY
+        out.emi_voltage = emi[1]
+        out.emi_radius = emi[2]
     out.end_status = final_code
     out.end_voltage = voltage
     if found[0]:
@@ -316,15 +326,26 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
         out.status = final_code
         out.mode = MODE_NONE
         return
-    if not (found[0] or found[1]):
-        if final_code == status.ELECTROMECHANICAL_INSTABILITY:
-            out.status = status.ELECTROMECHANICAL_INSTABILITY
-            out.mode = MODE_EMI
-            out.voltage = voltage
-            _store_failure_state(x, design, out)
-            out.lens_radius = lens_edge(x, design, settings, work)
+    if emi[0] != END_NONE and emi[1] < min(found_voltage[0], found_voltage[1]):
+        # The branch ends in the instability before LT or EB: the EMI is the first failure.
+        out.status = status.CONVERGED
+        out.mode = MODE_EMI
+        out.voltage = emi[1]
+        out.radius = emi[2]
+        x[0] = emi[3]
+        x[1] = emi[4]
+        x[2] = emi[5]
+        _store_failure_state(x, design, out)
+        out.lens_radius = lens_edge(x, design, settings, work)
+        if emi[0] == END_FOLD:
+            newton(x, emi[1], design, settings, work, counters)
         else:
-            out.status = final_code
+            # The limit voltage is exact; the state is the last one followed (below the limit).
+            newton(x, voltage, design, settings, work, counters)
+        out.error_estimate = counters[0].error_estimate
+        return
+    if not (found[0] or found[1]):
+        out.status = final_code
         return
     first = 0 if found_voltage[0] <= found_voltage[1] else 1
     out.status = status.CONVERGED

@@ -139,7 +139,7 @@ def _solve3(J, b, x):
 
 
 @jit
-def _det3(J):
+def det3(J):
     return (
         J[0, 0] * (J[1, 1] * J[2, 2] - J[1, 2] * J[2, 1])
         - J[0, 1] * (J[1, 0] * J[2, 2] - J[1, 2] * J[2, 0])
@@ -209,7 +209,7 @@ def newton(x, voltage, design, settings, work, counters):
                 jacobian[0, 2] = -(radius_trial - actuator_radius) / (prestretch * delta)
                 jacobian[1, 2] = -(force_trial - actuator_force) / (prestress * delta)
                 jacobian[2, 2] = 0.0
-        counters[0].determinant = _det3(jacobian)
+        counters[0].determinant = det3(jacobian)
         for i in range(3):
             trial[i] = -residual[i]
         if not _solve3(jacobian, trial, step):

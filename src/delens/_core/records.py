@@ -77,7 +77,9 @@ EQUILIBRIUM_DTYPE = np.dtype(
 #: :mod:`delens._core.failure`; ``rest_*`` is the rest state, the unprefixed state fields the
 #: failure state (rho, lens radius over A); ``lt_*``/``eb_*`` each condition's root where found;
 #: ``end_status``/``end_voltage`` how and where the voltage ramp stopped (``NOT_STARTED`` = -1
-#: in ``rest_status``/``end_status`` when the stage did not run); ``search`` the path that solved
+#: in ``rest_status``/``end_status`` when the stage did not run); ``emi_voltage``/``emi_radius``
+#: the electromechanical instability where the branch was followed to it (:mod:`delens._core.branch`;
+#: NaN elsewhere); ``search`` the path that solved
 #: it (``SEARCH_*`` of :mod:`delens._core.failure`: the bordered solve or the voltage ramp).
 FAILURE_DTYPE = np.dtype(
     [
@@ -107,6 +109,8 @@ FAILURE_DTYPE = np.dtype(
         ("rest_status", np.int64),
         ("end_status", np.int64),
         ("end_voltage", np.float64),
+        ("emi_voltage", np.float64),
+        ("emi_radius", np.float64),
         ("search", np.int64),
     ]
 )

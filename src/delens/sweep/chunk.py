@@ -89,6 +89,8 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             lt_radius=np.array(failure["lt_radius"]),
             eb_voltage=np.array(failure["eb_voltage"]),
             eb_radius=np.array(failure["eb_radius"]),
+            emi_voltage=np.array(failure["emi_voltage"]),
+            emi_radius=np.array(failure["emi_radius"]),
             error_estimate=np.array(failure["error_estimate"]),
             estimated_error=np.where(solved & np.isfinite(estimated_error), estimated_error, np.nan),
             steps=np.where(valid, scene.settings.steps * factor, 0).astype(np.int32),

@@ -85,6 +85,12 @@ _TABLE = [
     ),
     ("eb_radius", pa.float64(), "R/A of eb_voltage; NaN as eb_voltage"),
     (
+        "emi_voltage",
+        pa.float64(),
+        "voltage of the electromechanical instability where the search followed the equilibrium branch to its end (a fold in phi, or the neo-Hookean frame runaway's limit B/b); NaN if the search stopped before",
+    ),
+    ("emi_radius", pa.float64(), "R/A where ds1/dl1 is least at emi_voltage; NaN as emi_voltage"),
+    (
         "error_estimate",
         pa.float64(),
         f"summed local RK error estimate of the final solve at the failure state (raw, embedded); {_NOT_CONVERGED}",

@@ -1,0 +1,387 @@
+"""The equilibrium branch past the point where the voltage stops being a good parameter, and
+the electromechanical instability (EMI) at its end.
+
+Where the voltage ramp of :mod:`delens._core.failure` stalls (its Newton solves at fixed phi
+fail however short the step), the branch is followed by pseudo-arclength continuation
+(Keller's bordered system): unknowns ``z = (l0, P, l1(B), phi)`` in scaled coordinates
+``u = z / s``, the three shooting residuals of :mod:`delens._core.newton` bordered by
+``tau . (u - u_k) = ds`` with ``tau`` the unit secant of the last two points. Folds of the
+branch do not stop it. Along it the margins of LT and EB are watched as in the ramp; the
+branch ends in one of two ways (Sec. V of the paper, eq 19):
+
+* a fold, ``dphi/ds = 0``: phi decreases along the branch after a maximum. The fold is the
+  maximum of phi over the branch, located by successive parabolic interpolation of phi along
+  the chord through the bracketing points (each trial a bordered solve with the chord
+  coordinate fixed); at it the 3x3 shooting Jacobian at fixed phi is singular. Mode EMI, at
+  its voltage, with R/A where ``ds1/dl1`` is least.
+* a singular end: the actuator's ``ds1/dl1`` reaches 0 and eq 19 has no solution past it (the
+  shots report ``electromechanical_instability``). For the neo-Hookean membrane the frame's
+  stretch runs away: ``ds1/dl1 = 1 + 3 l1^-4 l2^-2 - phi^2 l2^2`` at the frame, where
+  ``l2 = b/B``, tends to ``1 - (phi b/B)^2`` as ``l1 -> inf``; the branch tends to
+  ``phi = B/b``. That limit is reported (mode EMI, at the frame) when the followed branch
+  approaches it from below with the least ``ds1/dl1`` at the frame. Other singular ends are
+  not located: they keep the status ``electromechanical_instability`` with the last voltage.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from delens._core import status
+from delens._core.bordered import (
+    bordered_newton,
+    linear_newton,
+    margin,
+    margin_radius,
+    margin_scale,
+    shoot_actuator,
+    shoot_lens,
+)
+from delens._core.continuation import make_scan, voltage_scale
+from delens._core.material import actuator_stresses, jit
+from delens._core.rk45 import MAX_STATE
+
+#: Accepted pseudo-arclength steps one branch may take.
+MAX_BRANCH_STEPS = 400
+#: Parabolic iterations of the fold location, and its stopping rule on the chord coordinate.
+FOLD_ITERATIONS = 40
+FOLD_TOLERANCE = 1e-6
+#: The runaway of a neo-Hookean frame is claimed only once ds1/dl1 at the frame has fallen
+#: below this fraction of its value in the prestretched state and still falls.
+ASYMPTOTE_STIFFNESS = 0.1
+#: Largest pseudo-arclength step (scaled coordinates).
+MAX_ARC_STEP = 0.1
+#: The kinds of branch end (``kind`` of :func:`follow_branch`'s ``emi`` result).
+END_NONE, END_FOLD, END_ASYMPTOTE = 0, 1, 2
+
+
+@jit
+def least_stiffness(work, settings, voltage, inverse_jlim):
+    """``(min ds1/dl1, its R/A)`` over the actuator nodes of the last recorded shot."""
+    nodes = work.nodes
+    best = math.inf
+    where = math.nan
+    for j in range(settings.actuator_steps + 1):
+        s11 = actuator_stresses(nodes[j, 0], nodes[j, 1], voltage, inverse_jlim)[2]
+        if s11 < best:
+            best = s11
+            where = nodes[j, MAX_STATE]
+    return best, where
+
+
+@jit
+def frame_stiffness(frame_stretch, voltage, design):
+    """``ds1/dl1`` at the frame, where ``l2 = b/B``."""
+    return actuator_stresses(frame_stretch, design.prestretch, voltage, design.inverse_jlim)[2]
+
+
+@jit
+def _runaway(z_a, z_b, stiffness_falls, design, settings, work, counters, act_out, scan):
+    """True if the branch at ``z_b`` shows the neo-Hookean frame's runaway (module docstring):
+    phi rising below B/b, ds1/dl1 least at the frame, fallen below ASYMPTOTE_STIFFNESS of its
+    value in the prestretched state and falling over the last step."""
+    if not (design.inverse_jlim == 0.0 and z_a[3] < z_b[3] < 1.0 / design.prestretch and stiffness_falls >= 1):
+        return False
+    prestretched = frame_stiffness(design.prestretch, 0.0, design)
+    if not (frame_stiffness(z_b[2], z_b[3], design) < ASYMPTOTE_STIFFNESS * prestretched):
+        return False
+    counters[0].actuator_shots += 1
+    if shoot_actuator(z_b[2], z_b[3], design, settings, work, act_out, scan, True) != status.CONVERGED:
+        return False
+    _stiffness, where = least_stiffness(work, settings, z_b[3], design.inverse_jlim)
+    return where == design.size
+
+
+@jit
+def _set_end(emi, kind, voltage, radius, z):
+    emi[0] = kind
+    emi[1] = voltage
+    emi[2] = radius
+    emi[3] = z[0]
+    emi[4] = z[1]
+    emi[5] = z[2]
+
+
+@jit
+def _unit(v):
+    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3])
+    if not (norm > 0.0 and math.isfinite(norm)):
+        return 0.0
+    for i in range(4):
+        v[i] /= norm
+    return norm
+
+
+@jit
+def _chord_solve(z, z_a, z_b, p, scale, tension_reading, design, settings, work, counters, J, G, lens_out, act_out, scan):
+    """The branch point whose coordinate along the chord ``z_a -> z_b`` (scaled) is ``p``
+    (0 at ``z_a``, 1 at ``z_b``), predicted by linear interpolation; into ``z``."""
+    w = np.empty(4)
+    c = 0.0
+    length2 = 0.0
+    for i in range(4):
+        d = (z_b[i] - z_a[i]) / scale[i]
+        w[i] = d / scale[i]
+        length2 += d * d
+        c += w[i] * z_a[i]
+    for i in range(4):
+        w[i] /= length2
+    c = c / length2 + p
+    for i in range(4):
+        z[i] = z_a[i] + p * (z_b[i] - z_a[i])
+    return linear_newton(z, w, c, tension_reading, design, settings, work, counters, J, G, lens_out, act_out, scan)
+
+
+@jit
+def locate_fold(z_a, z_m, z_b, scale, tension_reading, design, settings, work, counters, z_fold, lens_out, act_out, scan):
+    """The maximum of phi on the branch through ``z_a``, ``z_m``, ``z_b`` (phi largest at
+    ``z_m``), by successive parabolic interpolation in the chord coordinate ``p`` of
+    ``z_a -> z_b``. Returns a status code; ``z_fold`` receives the fold."""
+    J = np.zeros((4, 4))
+    G = np.zeros((2, 2))
+    z = np.empty(4)
+    # Chord coordinates of the three points.
+    length2 = 0.0
+    pm = 0.0
+    for i in range(4):
+        d = (z_b[i] - z_a[i]) / scale[i]
+        length2 += d * d
+        pm += d * (z_m[i] - z_a[i]) / scale[i]
+    pm /= length2
+    p = np.array([0.0, pm, 1.0])
+    f = np.array([z_a[3], z_m[3], z_b[3]])
+    z_fold[:] = z_m
+    for _ in range(FOLD_ITERATIONS):
+        # Vertex of the parabola through the three points.
+        d01 = (f[1] - f[0]) / (p[1] - p[0])
+        d12 = (f[2] - f[1]) / (p[2] - p[1])
+        curvature = (d12 - d01) / (p[2] - p[0])
+        if not (curvature < 0.0):
+            return status.NO_CONVERGENCE
+        vertex = 0.5 * (p[0] + p[1]) - d01 / (2.0 * curvature)
+        if not (p[0] < vertex < p[2]):
+            return status.NO_CONVERGENCE
+        if abs(vertex - p[1]) <= FOLD_TOLERANCE:
+            return status.CONVERGED
+        code = _chord_solve(
+            z, z_a, z_b, vertex, scale, tension_reading, design, settings, work, counters, J, G, lens_out, act_out, scan
+        )
+        if code != status.CONVERGED:
+            return code
+        if abs(z[3] - f[1]) <= 1e-14 * f[1]:
+            if z[3] > f[1]:
+                z_fold[:] = z
+            return status.CONVERGED
+        # Keep the best point in the middle and its neighbours around it.
+        if z[3] >= f[1]:
+            if vertex < p[1]:
+                p[2], f[2] = p[1], f[1]
+            else:
+                p[0], f[0] = p[1], f[1]
+            p[1], f[1] = vertex, z[3]
+            z_fold[:] = z
+        elif vertex < p[1]:
+            p[0], f[0] = vertex, z[3]
+        else:
+            p[2], f[2] = vertex, z[3]
+    return status.NO_CONVERGENCE
+
+
+@jit
+def _scaled_margins(tension_reading, design, scan, margins):
+    margins[0] = margin(0, tension_reading, design, scan) / margin_scale(0, design)
+    margins[1] = margin(1, tension_reading, design, scan) / design.breakdown_field
+
+
+@jit
+def _root(condition, z_a, m_a, z_b, m_b, tension_reading, design, settings, work, counters, z, lens_out, act_out, scan):
+    """The crossing of ``condition`` between two branch points (margins ``m_a > 0 >= m_b``):
+    the bordered solve of :mod:`delens._core.direct` from the linear interpolation. Accepted
+    only with phi inside the bracket."""
+    J = np.zeros((4, 4))
+    G = np.zeros((2, 2))
+    weight = m_a / (m_a - m_b)
+    for i in range(4):
+        z[i] = z_a[i] + weight * (z_b[i] - z_a[i])
+    code = bordered_newton(z, condition, tension_reading, design, settings, work, counters, J, G, lens_out, act_out, scan)
+    if code != status.CONVERGED:
+        return code
+    if not (min(z_a[3], z_b[3]) <= z[3] <= max(z_a[3], z_b[3])):
+        return status.NO_CONVERGENCE
+    return status.CONVERGED
+
+
+@jit
+def follow_branch(
+    z_previous,
+    z_current,
+    tension_reading,
+    both_modes,
+    design,
+    settings,
+    work,
+    counters,
+    found,
+    found_voltage,
+    found_radius,
+    found_x,
+    emi,
+):
+    """Follow the branch on from its last two points (pseudo-arclength, module docstring).
+
+    LT/EB crossings met on the way fill ``found*`` like the ramp's (the first one ends the
+    branch unless ``both_modes``). ``emi`` (6 numbers) receives the branch end: kind
+    (:data:`END_FOLD`, :data:`END_ASYMPTOTE` or :data:`END_NONE`), voltage, R/A, and the
+    state ``(l0, P, l1(B))`` there. Returns ``(status, accepted steps, last voltage)``: CONVERGED
+    when a crossing or the EMI was located, else the reason the branch stopped.
+    """
+    for i in range(6):
+        emi[i] = math.nan
+    emi[0] = END_NONE
+    scale = np.empty(4)
+    for i in range(3):
+        scale[i] = abs(z_current[i])
+    scale[3] = voltage_scale(design)
+    J = np.zeros((4, 4))
+    G = np.zeros((2, 2))
+    lens_out = np.empty(4)
+    act_out = np.empty(3)
+    scan = make_scan()
+    z = np.empty(4)
+    z_root = np.empty(4)
+    w = np.empty(4)
+    tau = np.empty(4)
+    for i in range(4):
+        tau[i] = (z_current[i] - z_previous[i]) / scale[i]
+    ds = min(_unit(tau), MAX_ARC_STEP)
+    if not (ds > 0.0):
+        return status.NO_CONVERGENCE, 0, z_current[3]
+    z_a = z_previous.copy()
+    z_b = z_current.copy()
+    margins_b = np.empty(2)
+    margins = np.empty(2)
+    # The margins at the start point (its scanned shots).
+    counters[0].actuator_shots += 1
+    code = shoot_actuator(z_b[2], z_b[3], design, settings, work, act_out, scan, True)
+    if code != status.CONVERGED:
+        return code, 0, z_b[3]
+    _scaled_margins(tension_reading, design, scan, margins_b)
+    stiffness_b = frame_stiffness(z_b[2], z_b[3], design)
+    stiffness_falls = 0
+    steps = 0
+    last_code = status.NO_CONVERGENCE
+    minimum_ds = 1e-7 * ds
+    while steps < MAX_BRANCH_STEPS:
+        c = 0.0
+        for i in range(4):
+            w[i] = tau[i] / scale[i]
+            c += w[i] * z_b[i]
+            z[i] = z_b[i] + ds * tau[i] * scale[i]
+        c += ds
+        iterations = counters[0].newton_iterations
+        code = linear_newton(z, w, c, tension_reading, design, settings, work, counters, J, G, lens_out, act_out, scan)
+        if code == status.WORK_LIMIT:
+            return code, steps, z_b[3]
+        if code != status.CONVERGED:
+            last_code = code
+            ds *= 0.5
+            if ds < minimum_ds:
+                break
+            continue
+        steps += 1
+        _scaled_margins(tension_reading, design, scan, margins)
+        if z[3] < z_b[3] and _runaway(z_a, z_b, stiffness_falls, design, settings, work, counters, act_out, scan):
+            # An unresolved runaway shows as a spurious fold on the mesh: the limit is B/b.
+            _set_end(emi, END_ASYMPTOTE, 1.0 / design.prestretch, design.size, z_b)
+            return status.CONVERGED, steps, z_b[3]
+        if z[3] < z_b[3]:
+            # phi fell: a fold between z_a and z, with the largest phi so far at z_b.
+            code = locate_fold(
+                z_a, z_b, z, scale, tension_reading, design, settings, work, counters, z_root, lens_out, act_out, scan
+            )
+            if code != status.CONVERGED:
+                return code, steps, z_b[3]
+            counters[0].lens_shots += 1
+            code = shoot_lens(z_root[0], z_root[1], design, settings, work, lens_out)
+            if code == status.CONVERGED:
+                counters[0].actuator_shots += 1
+                code = shoot_actuator(z_root[2], z_root[3], design, settings, work, act_out, scan, True)
+            if code != status.CONVERGED:
+                return code, steps, z_b[3]
+            _scaled_margins(tension_reading, design, scan, margins)
+            for condition in range(2):
+                if not found[condition] and margins[condition] <= 0.0:
+                    # The crossing comes before the fold: solve it between z_b and the fold.
+                    code = _root(
+                        condition,
+                        z_b,
+                        margins_b[condition],
+                        z_root,
+                        margins[condition],
+                        tension_reading,
+                        design,
+                        settings,
+                        work,
+                        counters,
+                        z,
+                        lens_out,
+                        act_out,
+                        scan,
+                    )
+                    if code != status.CONVERGED:
+                        return code, steps, z_b[3]
+                    found[condition] = True
+                    found_voltage[condition] = z[3]
+                    found_radius[condition] = margin_radius(condition, tension_reading, design, scan)
+                    found_x[condition, :] = z[:3]
+            counters[0].actuator_shots += 1
+            shoot_actuator(z_root[2], z_root[3], design, settings, work, act_out, scan, True)
+            _stiffness, where = least_stiffness(work, settings, z_root[3], design.inverse_jlim)
+            _set_end(emi, END_FOLD, z_root[3], where, z_root)
+            return status.CONVERGED, steps, z_root[3]
+        for condition in range(2):
+            if not found[condition] and margins[condition] <= 0.0:
+                code = _root(
+                    condition,
+                    z_b,
+                    margins_b[condition],
+                    z,
+                    margins[condition],
+                    tension_reading,
+                    design,
+                    settings,
+                    work,
+                    counters,
+                    z_root,
+                    lens_out,
+                    act_out,
+                    scan,
+                )
+                if code != status.CONVERGED:
+                    return code, steps, z_b[3]
+                found[condition] = True
+                found_voltage[condition] = z_root[3]
+                found_radius[condition] = margin_radius(condition, tension_reading, design, scan)
+                found_x[condition, :] = z_root[:3]
+        if (found[0] or found[1]) and not both_modes:
+            return status.CONVERGED, steps, z[3]
+        stiffness = frame_stiffness(z[2], z[3], design)
+        stiffness_falls = stiffness_falls + 1 if stiffness < stiffness_b else 0
+        stiffness_b = stiffness
+        for i in range(4):
+            tau[i] = (z[i] - z_b[i]) / scale[i]
+        _unit(tau)
+        z_a[:] = z_b
+        z_b[:] = z
+        margins_b[:] = margins
+        if counters[0].newton_iterations - iterations <= 4:
+            ds = min(1.5 * ds, MAX_ARC_STEP)
+    if steps >= MAX_BRANCH_STEPS:
+        return status.WORK_LIMIT, steps, z_b[3]
+    # A singular end. The neo-Hookean frame's runaway tends to phi = B/b (module docstring).
+    if _runaway(z_a, z_b, stiffness_falls, design, settings, work, counters, act_out, scan):
+        _set_end(emi, END_ASYMPTOTE, 1.0 / design.prestretch, design.size, z_b)
+        return status.CONVERGED, steps, z_b[3]
+    return last_code, steps, z_b[3]

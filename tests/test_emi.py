@@ -1,0 +1,93 @@
+"""The electromechanical instability (EMI) at the end of the equilibrium branch
+(delens._core.branch): the neo-Hookean frame's runaway towards phi = B/b, and folds of the
+branch located as the maximum of phi (issue 11, item 3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import delens
+from delens import Settings
+from delens._core.continuation import equilibrium_kernel, make_scan
+from delens._core.direct import no_instability_passed
+from delens._core.records import EQUILIBRIUM_DTYPE
+from delens.solver import design_parameters
+
+FIXED = Settings(rtol=None)  # the default mesh, no refinement: the kernels' own answer
+
+
+def test_neo_hookean_base_case_tends_to_one_over_prestretch():
+    """b/B = 4, v/a^3 = 0.16, B/A = 2.76, J_lim = inf. ds1/dl1 at the frame tends to
+    1 - (phi b/B)^2 as l1(B) -> inf: the branch runs away towards phi = B/b = 0.25. Loss of
+    tension comes first (phi = 0.2043), so the first failure stays LT; the search that goes on
+    past it (both_modes) follows the branch to the runaway and reports its limit."""
+    design = delens.Design(4.0, 0.16, 2.76, jlim=math.inf)
+    first = delens.failure_limit(design, settings=FIXED)
+    both = delens.failure_limit(design, settings=FIXED, both_modes=True)
+    assert first.status == "converged" and first.mode == "LT"
+    assert both.status == "converged" and both.mode == "LT"
+    assert both.voltage == pytest.approx(first.voltage, rel=1e-9)
+    assert both.emi_voltage == 0.25
+    assert both.emi_radius == 2.76  # at the frame
+    assert both.continuation_end == "electromechanical_instability"
+    # The branch was followed close to the limit, from below.
+    assert 0.245 < both.continuation_end_voltage < 0.25
+
+
+def test_first_failure_search_stops_before_the_instability():
+    """Without both_modes the search ends at the first failure: no EMI is looked for."""
+    design = delens.Design(4.0, 0.16, 2.76, jlim=math.inf)
+    first = delens.failure_limit(design, settings=FIXED)
+    assert math.isnan(first.emi_voltage)
+
+
+@pytest.mark.parametrize(
+    "prestretch, volume, size, jlim",
+    [(1.948, 3.739, 1.201, math.inf), (2.144, 3.387, 1.203, 134.6)],
+)
+def test_fold_is_the_first_failure_and_is_a_fold(prestretch, volume, size, jlim):
+    """Two census designs whose branch folds before LT or EB: mode EMI at the fold, where the
+    shooting Jacobian at fixed phi becomes singular (its determinant falls like the square
+    root of the distance to the fold) and past which no equilibrium exists."""
+    design = delens.Design(prestretch, volume, size, jlim=jlim)
+    fold = delens.failure_limit(design, settings=FIXED)
+    assert fold.status == "converged" and fold.mode == "EMI"
+    assert fold.voltage == fold.emi_voltage
+    assert math.isnan(fold.lt_voltage) and math.isnan(fold.eb_voltage)
+    assert fold.continuation_end == "electromechanical_instability"
+    params = design_parameters(design)
+    kernel_settings = FIXED.kernel_settings()
+
+    def solve(voltage):
+        out = np.zeros(1, EQUILIBRIUM_DTYPE)
+        x = np.empty(3)
+        equilibrium_kernel(params, voltage, kernel_settings, out[0], x)
+        return out[0]
+
+    # Located to 1e-10: an equilibrium 1e-10 below the fold, none 1e-10 above it.
+    assert solve(fold.voltage * (1.0 + 1e-10))["status"] != 0
+    near = []
+    for gap in (1e-6, 1e-8, 1e-10):
+        state = solve(fold.voltage * (1.0 - gap))
+        assert state["status"] == 0, gap
+        near.append(abs(state["determinant"]))
+    rest = abs(solve(0.0)["determinant"])
+    assert near[0] < 0.05 * rest
+    # det ~ sqrt(phi_fold - phi): a hundredfold closer gives a tenfold smaller determinant.
+    assert near[1] / near[0] == pytest.approx(0.1, rel=0.2)
+    assert near[2] / near[1] == pytest.approx(0.1, rel=0.2)
+
+
+def test_direct_check_rejects_a_passed_fold():
+    """Check (e) of the bordered solve: a sign change of the shooting determinant between rest
+    and the failure point (an odd number of folds passed), or ds1/dl1 <= 0, rejects it."""
+    scan = make_scan()
+    scan["min_stiffness"][0] = 0.5
+    J = np.eye(4)
+    assert no_instability_passed(J, 2.0, scan)
+    assert not no_instability_passed(J, -2.0, scan)
+    scan["min_stiffness"][0] = -1e-3
+    assert not no_instability_passed(J, 2.0, scan)
