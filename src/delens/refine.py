@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from delens._core import status as status_codes
+
 #: Factor on the embedded estimate (summed local errors of the final solve) that makes it an
 #: upper bound of the reported quantities' relative error where it is used as the screen
 #: (calibrated on the census of :mod:`delens.studies.accuracy`, see ``docs/accuracy_contract.md``:
@@ -50,16 +52,37 @@ DIFFERENCE_FACTOR = 4.0
 DIFFERENCE_GATE = 10.0
 
 
+#: Statuses that end a solve for want of resolution as often as for a physical reason: a design
+#: that never converged is refined on to ``max_refinement`` while it ends with one of these
+#: (census: b/B 3.692, v/a^3 2.556, B/A 1.529, neo-Hookean ends non_finite, no_convergence,
+#: no_convergence at 1x, 2x, 4x and converges at 8x: LT at the frame's runaway), and stops after
+#: two failed levels otherwise (gent_limit, no_failure_found, ...: not the mesh's).
+NUMERICAL_FAILURES = (
+    status_codes.NO_CONVERGENCE,
+    status_codes.NON_FINITE,
+    status_codes.WORK_LIMIT,
+    status_codes.ELECTROMECHANICAL_INSTABILITY,
+)
+
+
+def numerical_failure(codes) -> np.ndarray:
+    """Which status codes are :data:`NUMERICAL_FAILURES`."""
+    return np.isin(np.asarray(codes), NUMERICAL_FAILURES)
+
+
 @dataclass(frozen=True)
 class LevelResult:
     """What the refinement needs from the solves of one mesh level (arrays over designs):
     ``converged`` (bool), ``mode`` (int), ``quantities`` ((n, 3): rho0, phi_fail, rho_min in any
-    fixed scale) and ``embedded`` (the embedded error estimate; NaN where not converged)."""
+    fixed scale), ``embedded`` (the embedded error estimate; NaN where not converged) and
+    ``numerical`` (bool: a failure that a finer mesh may cure, :data:`NUMERICAL_FAILURES`;
+    ``None`` counts none as such)."""
 
     converged: np.ndarray
     mode: np.ndarray
     quantities: np.ndarray
     embedded: np.ndarray
+    numerical: np.ndarray | None = None
 
 
 def relative_difference(coarse: np.ndarray, fine: np.ndarray) -> np.ndarray:
@@ -135,10 +158,12 @@ def refine(
         factor[rows] = current
         best[rows] = est
         accurate[rows] = est <= rtol
-        # A design that failed at two successive levels and never converged stops (the failure
-        # is not the mesh's); one that converged at a coarser level goes on to the cap (census:
-        # converged LT at 1x, gent_limit at 2x, electromechanical_instability at 4x, LT at 8x).
-        stop = (~level.converged) & failed_before & ~ever_converged
+        # A design that failed at two successive levels and never converged stops unless its
+        # failure is a numerical one (NUMERICAL_FAILURES); one that converged at a coarser level
+        # goes on to the cap (census: converged LT at 1x, gent_limit at 2x,
+        # electromechanical_instability at 4x, LT at 8x).
+        numerical = np.zeros(len(rows), dtype=np.bool_) if level.numerical is None else level.numerical
+        stop = (~level.converged) & failed_before & ~ever_converged & ~numerical
         pending[rows] = ~accurate[rows] & ~stop
         failed_before = ~level.converged
         ever_converged = ever_converged | level.converged
@@ -147,7 +172,8 @@ def refine(
 
 
 def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
-    return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep])
+    numerical = None if level.numerical is None else level.numerical[keep]
+    return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep], numerical)
 
 
 #: The work counters of a failure result, summed over the levels a refined design was solved at.
@@ -176,6 +202,7 @@ def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bo
             mode=np.array(part["mode"]),
             quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
             embedded=np.array(part["error_estimate"]),
+            numerical=numerical_failure(part["status"]),
         )
 
     if settings.rtol is None:

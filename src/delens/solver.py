@@ -447,15 +447,15 @@ def failure_limit(
     results = {}
 
     def solve(factor, rows):
-        result = failure_from_record(
-            design, tension_loss, failure_record(design, tension_loss, both_modes, settings.refined(factor), search)
-        )
+        record = failure_record(design, tension_loss, both_modes, settings.refined(factor), search)
+        result = failure_from_record(design, tension_loss, record)
         results[factor] = result
         return refine.LevelResult(
             converged=np.array([result.status == "converged"]),
             mode=np.array([result.mode]),
             quantities=np.array([[result.rho0_over_a, result.voltage, result.rho_min_over_a]]),
             embedded=np.array([result.error_estimate]),
+            numerical=refine.numerical_failure([int(record["status"])]),
         )
 
     plan = refine.refine(solve, 1, float(settings.rtol), int(settings.max_refinement))
