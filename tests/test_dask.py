@@ -262,8 +262,10 @@ def test_a_ten_million_design_grid_starts_at_once_and_stops_on_ctrl_c(tmp_path, 
 
 
 def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, reference):
-    """SIGKILL one worker process (it is running a chunk) once the first chunk is on disk: the
-    scheduler reruns its chunk elsewhere, the nanny restarts it; no row lost, none twice."""
+    """SIGKILL one worker process once the first chunk is on disk, when it is running a chunk: the
+    scheduler reruns its chunk elsewhere, the nanny restarts it; no row lost, none twice. (With
+    lazy submission a worker can be idle for a moment, its few tasks done before the client has
+    written their results: the kill waits for it to hold a chunk again.)"""
     out = tmp_path / "fault.parquet"
     pids = client.run(os.getpid)
     victim, pid = min(pids.items())
@@ -271,11 +273,15 @@ def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, referenc
 
     def kill_after_first_chunk():
         deadline = time.monotonic() + 120
-        while not list(out.glob("chunk-*.parquet")) and time.monotonic() < deadline:
-            time.sleep(0.001)
-        seen["processing"] = list(client.processing(workers=[victim]).get(victim, ()))
-        os.kill(pid, signal.SIGKILL)
-        seen["chunks_at_kill"] = len(list(out.glob("chunk-*.parquet")))
+        while time.monotonic() < deadline:
+            if list(out.glob("chunk-*.parquet")):
+                processing = list(client.processing(workers=[victim]).get(victim, ()))
+                if processing:
+                    seen["processing"] = processing
+                    os.kill(pid, signal.SIGKILL)
+                    seen["chunks_at_kill"] = len(list(out.glob("chunk-*.parquet")))
+                    return
+            time.sleep(0.002)
 
     killer = threading.Thread(target=kill_after_first_chunk, daemon=True)
     killer.start()
@@ -283,7 +289,7 @@ def test_worker_killed_mid_sweep(tmp_path, cluster, client, scene_file, referenc
     killer.join(timeout=120)
     assert "chunks_at_kill" in seen, "the worker was not killed"
     assert seen["chunks_at_kill"] < 36, "the kill must land mid-sweep"
-    assert seen["processing"], "the killed worker was running a chunk"
+    assert all(str(key).startswith("delens-chunk-") for key in seen["processing"]), "the killed worker was running a chunk"
     assert victim not in client.scheduler_info()["workers"]  # its process is gone (the nanny starts a new one)
     assert report.computed == DESIGNS and sum(report.status_counts.values()) == DESIGNS
     assert len(list(out.glob("chunk-*.parquet"))) == 36
