@@ -76,13 +76,15 @@ class LevelResult:
     ``converged`` (bool), ``mode`` (int), ``quantities`` ((n, 3): rho0, phi_fail, rho_min in any
     fixed scale), ``embedded`` (the embedded error estimate; NaN where not converged) and
     ``numerical`` (bool: a failure that a finer mesh may cure, :data:`NUMERICAL_FAILURES`;
-    ``None`` counts none as such)."""
+    ``None`` counts none as such) and ``reach`` (the voltage the search got to: the ramp's end
+    voltage; NaN where unknown)."""
 
     converged: np.ndarray
     mode: np.ndarray
     quantities: np.ndarray
     embedded: np.ndarray
     numerical: np.ndarray | None = None
+    reach: np.ndarray | None = None
 
 
 def relative_difference(coarse: np.ndarray, fine: np.ndarray) -> np.ndarray:
@@ -159,11 +161,11 @@ def refine(
         best[rows] = est
         accurate[rows] = est <= rtol
         # A design that failed at two successive levels and never converged stops unless its
-        # failure is a numerical one (NUMERICAL_FAILURES); one that converged at a coarser level
+        # failure is a numerical one (NUMERICAL_FAILURES) whose search got further than at the
+        # coarser level (_progressing); one that converged at a coarser level
         # goes on to the cap (census: converged LT at 1x, gent_limit at 2x,
         # electromechanical_instability at 4x, LT at 8x).
-        numerical = np.zeros(len(rows), dtype=np.bool_) if level.numerical is None else level.numerical
-        stop = (~level.converged) & failed_before & ~ever_converged & ~numerical
+        stop = (~level.converged) & failed_before & ~ever_converged & ~_progressing(level, previous)
         pending[rows] = ~accurate[rows] & ~stop
         failed_before = ~level.converged
         ever_converged = ever_converged | level.converged
@@ -171,9 +173,22 @@ def refine(
     return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved)
 
 
+def _progressing(level: LevelResult, previous: LevelResult) -> np.ndarray:
+    """A numerical failure whose search reached a higher voltage than at the coarser level (by
+    more than 1e-6 relative): the mesh, not the model, stops it (census: b/B 3.692, v/a^3 2.556,
+    B/A 1.529, neo-Hookean, on the old ladder: non_finite at phi 0.2597, no_convergence at
+    0.2676 and 0.2709, then LT). A failure stuck at the same voltage stops."""
+    if level.numerical is None or level.reach is None or previous.reach is None:
+        return np.zeros(level.converged.shape, dtype=np.bool_)
+    with np.errstate(invalid="ignore"):
+        further = level.reach > previous.reach * (1.0 + 1e-6)
+    return level.numerical & further
+
+
 def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
     numerical = None if level.numerical is None else level.numerical[keep]
-    return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep], numerical)
+    reach = None if level.reach is None else level.reach[keep]
+    return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep], numerical, reach)
 
 
 #: The work counters of a failure result, summed over the levels a refined design was solved at.
@@ -203,6 +218,7 @@ def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bo
             quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
             embedded=np.array(part["error_estimate"]),
             numerical=numerical_failure(part["status"]),
+            reach=np.array(part["end_voltage"]),
         )
 
     if settings.rtol is None:

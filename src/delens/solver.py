@@ -106,8 +106,18 @@ class Settings:
             raise ValueError(f"max_refinement must be a power of 2 in [1, 64], got {self.max_refinement!r}")
 
     def refined(self, factor: int) -> Settings:
-        """The fixed-step settings at ``factor`` times this starting mesh."""
-        return replace(self, steps=int(self.steps) * factor, actuator_steps=int(self.actuator_steps) * factor, rtol=None)
+        """The fixed-step settings at refinement level ``factor`` of this starting mesh
+        (:meth:`mesh_at`)."""
+        steps, actuator_steps = self.mesh_at(factor)
+        return replace(self, steps=int(steps), actuator_steps=int(actuator_steps), rtol=None)
+
+    def mesh_at(self, factor):
+        """``(lens steps, actuator steps)`` at refinement level ``factor`` (an int or an integer
+        array): ``factor`` times the lens steps and ``factor**2`` times the actuator steps. The
+        actuator's error is the one that stays large where the ladder runs out (census designs at
+        v/a^3 > 2: at 160/256 steps an embedded estimate of 2e-4, at 160/1024 1e-6, with the lens
+        steps making no difference), and an actuator step costs less than a lens step."""
+        return self.steps * factor, self.actuator_steps * factor * factor
 
     def kernel_settings(self) -> SolverSettings:
         """The settings as the kernels take them (:class:`delens._core.records.SolverSettings`)."""
@@ -456,6 +466,7 @@ def failure_limit(
             quantities=np.array([[result.rho0_over_a, result.voltage, result.rho_min_over_a]]),
             embedded=np.array([result.error_estimate]),
             numerical=refine.numerical_failure([int(record["status"])]),
+            reach=np.array([float(record["end_voltage"])]),
         )
 
     plan = refine.refine(solve, 1, float(settings.rtol), int(settings.max_refinement))
@@ -470,7 +481,7 @@ def failure_limit(
         result,
         **spent,
         status=status,
-        steps=settings.steps * factor,
-        actuator_steps=settings.actuator_steps * factor,
+        steps=settings.mesh_at(factor)[0],
+        actuator_steps=settings.mesh_at(factor)[1],
         estimated_error=estimate if math.isfinite(estimate) else math.nan,
     )

@@ -188,16 +188,19 @@ def run_census(
     frame["baseline_reason"] = ""
     frame.loc[no_result, "baseline_reason"] = "no_delens_result"
     frame.loc[sample, "baseline_reason"] = "random_sample"
-    wanted = frame[frame.baseline_reason != ""]
     cached = pd.DataFrame()
     if reuse_baseline and out is not None and Path(out).exists():
         old = pd.read_parquet(out)
         keep = (old.baseline_status.notna()) & (old.baseline_rtol == baseline_rtol) & (old.tension_loss == tension_loss)
         old = old[keep]
         same = old.merge(
-            wanted[["design", "prestretch", "volume", "size", "jlim"]], on=["design", "prestretch", "volume", "size", "jlim"]
+            frame[["design", "prestretch", "volume", "size", "jlim"]], on=["design", "prestretch", "volume", "size", "jlim"]
         )
         cached = same[[c for c in same.columns if c.startswith("baseline_") and c != "baseline_reason"] + ["design"]]
+        # Designs a baseline was run for earlier (e.g. without a delens result then) stay compared.
+        earlier = frame.design.isin(cached.design) & (frame.baseline_reason == "")
+        frame.loc[earlier, "baseline_reason"] = "earlier_run"
+    wanted = frame[frame.baseline_reason != ""]
     todo = wanted[~wanted.design.isin(cached.design if not cached.empty else [])]
     rows = _baseline_rows(
         todo, tension_loss=tension_loss, rtol=baseline_rtol, timeout=baseline_timeout, workers=workers, progress=progress
@@ -267,7 +270,8 @@ def census_tables(frame: pd.DataFrame) -> str:
     lines.append("")
     lines.append(
         f"Baseline runs: {len(checked)} ({int((checked.baseline_reason == 'no_delens_result').sum())} designs without a "
-        f"delens result, {int((checked.baseline_reason == 'random_sample').sum())} random others); "
+        f"delens result, {int((checked.baseline_reason == 'random_sample').sum())} random others, "
+        f"{int((checked.baseline_reason == 'earlier_run').sum())} run earlier); "
         f"baseline statuses: " + ", ".join(f"{k} {v}" for k, v in checked.baseline_status.value_counts().items())
     )
     if len(both):

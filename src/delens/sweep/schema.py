@@ -47,7 +47,7 @@ _TABLE = [
     (
         "mode",
         _DICTIONARY,
-        "first failure: LT loss of tension, EB electrical breakdown, EMI electromechanical instability met first (status electromechanical_instability), none",
+        "first failure: LT loss of tension, EB electrical breakdown, EMI electromechanical instability (the branch folds, or the neo-Hookean frame runs away, before LT and EB), none",
     ),
     (
         "voltage",
@@ -105,7 +105,11 @@ _TABLE = [
         pa.int32(),
         "RK45 steps on the lens of the mesh the row was solved at (the starting mesh times the refinement factor; 0 for bad_input)",
     ),
-    ("actuator_steps", pa.int32(), "RK45 steps on the actuator of the mesh the row was solved at (0 for bad_input)"),
+    (
+        "actuator_steps",
+        pa.int32(),
+        "RK45 steps on the actuator of the mesh the row was solved at (the starting mesh times the square of the refinement factor; 0 for bad_input)",
+    ),
     (
         "newton_iterations",
         pa.int32(),
