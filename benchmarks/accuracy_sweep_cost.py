@@ -47,8 +47,9 @@ def main() -> None:
         run(TABLES, "default", Path(tmp) / "warm.parquet")  # compile / load the caches
         for name, scene in (("tables", TABLES), ("grid sub-sample", GRID)):
             for repeat in range(1):
-                fixed_time, fixed = run(scene, None, Path(tmp) / f"f{repeat}.parquet")
-                target_time, target = run(scene, "default", Path(tmp) / f"t{repeat}.parquet")
+                tag = scene["scene"]["name"]
+                fixed_time, fixed = run(scene, None, Path(tmp) / f"{tag}_f{repeat}.parquet")
+                target_time, target = run(scene, "default", Path(tmp) / f"{tag}_t{repeat}.parquet")
                 refined = int((target.steps > 20).sum())
                 # Work in RHS-evaluation units (shots x steps): the fixed run's rows at 20/32, plus,
                 # for a refined row, its extra shots (cumulative over the levels) at its final mesh

@@ -39,12 +39,14 @@ def test_bad_max_refinement_is_a_clear_error(cap):
 
 
 def test_refined_settings_are_fixed_step_multiples():
-    """Level ``f``: f times the lens steps, f**2 times the actuator steps (Settings.mesh_at)."""
+    """Level ``f``: f times the lens steps; the actuator steps f times at 2x, f**2 beyond
+    (Settings.mesh_at)."""
     s = delens.Settings(steps=24, actuator_steps=40)
     fine = s.refined(4)
     assert (fine.steps, fine.actuator_steps, fine.rtol) == (96, 640, None)
     steps, actuator_steps = s.mesh_at(np.array([1, 2, 8]))
-    assert list(steps) == [24, 48, 192] and list(actuator_steps) == [40, 160, 2560]
+    assert list(steps) == [24, 48, 192] and list(actuator_steps) == [40, 80, 2560]
+    assert s.refined(2).actuator_steps == 80
     assert fine.grading == s.grading and fine.tolerance == s.tolerance
 
 

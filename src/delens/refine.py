@@ -55,9 +55,11 @@ DIFFERENCE_GATE = 10.0
 #: Statuses that end a solve for want of resolution as often as for a physical reason: a design
 #: that never converged is refined on to ``max_refinement`` while it ends with one of these
 #: (census: b/B 3.692, v/a^3 2.556, B/A 1.529, neo-Hookean ends non_finite, no_convergence,
-#: no_convergence at 1x, 2x, 4x and converges at 8x: LT at the frame's runaway), and stops after
-#: two failed levels otherwise (gent_limit, no_failure_found, ...: not the mesh's).
+#: no_convergence at 1x, 2x, 4x and converges at 8x: LT at the frame's runaway; b/B 2.517,
+#: v/a^3 4.738, B/A 4.736, J_lim 964 ends gent_limit at 1x and 2x and converges at 8x), and stops
+#: after two failed levels otherwise (no_failure_found, loss of tension at rest, ...).
 NUMERICAL_FAILURES = (
+    status_codes.GENT_LIMIT,
     status_codes.NO_CONVERGENCE,
     status_codes.NON_FINITE,
     status_codes.WORK_LIMIT,

@@ -113,11 +113,16 @@ class Settings:
 
     def mesh_at(self, factor):
         """``(lens steps, actuator steps)`` at refinement level ``factor`` (an int or an integer
-        array): ``factor`` times the lens steps and ``factor**2`` times the actuator steps. The
-        actuator's error is the one that stays large where the ladder runs out (census designs at
-        v/a^3 > 2: at 160/256 steps an embedded estimate of 2e-4, at 160/1024 1e-6, with the lens
-        steps making no difference), and an actuator step costs less than a lens step."""
-        return self.steps * factor, self.actuator_steps * factor * factor
+        array): ``factor`` times the lens steps; the actuator steps ``factor`` times at the first
+        doubling and ``factor**2`` times beyond it (2x: 40/64, 4x: 80/512, 8x: 160/2048 from
+        20/32). The actuator's error is the one that stays large where the ladder runs out
+        (census designs at v/a^3 > 2: at 160/256 steps an embedded estimate of 2e-4, at 160/1024
+        1e-6, the lens steps making no difference), while the grid's refined rows stop at 2x,
+        where the ladder is the plain doubling."""
+        actuator = np.where(np.asarray(factor) <= 2, factor, np.asarray(factor) * factor)
+        if np.ndim(factor) == 0:
+            actuator = int(actuator)
+        return self.steps * factor, self.actuator_steps * actuator
 
     def kernel_settings(self) -> SolverSettings:
         """The settings as the kernels take them (:class:`delens._core.records.SolverSettings`)."""
