@@ -24,6 +24,9 @@ distributed = pytest.importorskip("distributed")
 
 from delens.sweep import dask as dask_backend  # noqa: E402  (after the importorskip)
 
+#: Worker processes load the kernels this process has loaded (or compiled, cold) first.
+pytestmark = pytest.mark.usefixtures("warm_kernels")
+
 SWEEPS = Path(scene_path("tables")).parent
 LOOPBACK = "tcp://127.0.0.1:"
 
@@ -47,7 +50,7 @@ def sorted_rows(path) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
-def cluster():
+def cluster(warm_kernels):
     """2 worker processes (nannies restart a killed one), one thread each, loopback only."""
     with distributed.LocalCluster(**dask_backend.local_cluster_options(2)) as local:
         assert local.scheduler_address.startswith(LOOPBACK)

@@ -44,6 +44,10 @@ SLOW = {
 }
 
 
+#: Every test here may start processes: the kernels are loaded (or compiled, cold) here first.
+pytestmark = pytest.mark.usefixtures("warm_kernels")
+
+
 def sweep_command(scene_file: Path, out: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress", *extra]
 
