@@ -68,6 +68,14 @@ class Settings:
     (:mod:`delens.refine`, ``docs/accuracy_contract.md``). ``rtol=None``: fixed steps, one solve
     per design (the work-precision study). States (:func:`equilibrium`, curves, profiles) are
     solved at the starting mesh.
+
+    ``warm_block`` applies to batches only (sweeps, :func:`delens.explore`, the design search):
+    their designs are solved in blocks of ``warm_block`` consecutive designs, each from the
+    solution of the nearest earlier design of its block, checked like a cold solve and solved
+    cold where the warm solve fails (:mod:`delens._core.batch`). Results then depend on the block
+    size and the chunk boundaries in the last digits (not on the number of workers); 0 solves
+    every design cold. Levels refined to ``rtol`` are solved cold. A single-design call
+    (:func:`failure_limit`) is always cold.
     """
 
     steps: int = 20
@@ -77,9 +85,10 @@ class Settings:
     max_iterations: int = 30
     rtol: float | None = 1e-6
     max_refinement: int = 8
+    warm_block: int = 64
 
     def __post_init__(self) -> None:
-        for name in ("steps", "actuator_steps", "max_iterations"):
+        for name in ("steps", "actuator_steps", "max_iterations", "warm_block"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
                 raise ValueError(f"{name} must be an integer, got {value!r}")
@@ -93,6 +102,8 @@ class Settings:
             raise ValueError(f"tolerance must be in (0, 1e-3), got {self.tolerance}")
         if not (1 <= self.max_iterations <= 1000):
             raise ValueError(f"max_iterations must be in [1, 1000], got {self.max_iterations}")
+        if not (0 <= self.warm_block <= 1_000_000):
+            raise ValueError(f"warm_block must be in [0, 1000000] (0: no warm starts), got {self.warm_block}")
         if self.rtol is not None:
             if isinstance(self.rtol, bool) or not isinstance(self.rtol, (int, float, np.floating)):
                 raise ValueError(f"rtol must be a number in [1e-12, 1e-2] or None (fixed steps), got {self.rtol!r}")
@@ -106,13 +117,24 @@ class Settings:
             raise ValueError(f"max_refinement must be a power of 2 in [1, 64], got {self.max_refinement!r}")
 
     def refined(self, factor: int) -> Settings:
-        """The fixed-step settings at ``factor`` times this starting mesh."""
-        return replace(self, steps=int(self.steps) * factor, actuator_steps=int(self.actuator_steps) * factor, rtol=None)
+        """The fixed-step settings at ``factor`` times this starting mesh (cold above ``factor`` 1)."""
+        return replace(
+            self,
+            steps=int(self.steps) * factor,
+            actuator_steps=int(self.actuator_steps) * factor,
+            rtol=None,
+            warm_block=int(self.warm_block) if factor == 1 else 0,
+        )
 
     def kernel_settings(self) -> SolverSettings:
         """The settings as the kernels take them (:class:`delens._core.records.SolverSettings`)."""
         return SolverSettings(
-            int(self.steps), int(self.actuator_steps), float(self.grading), float(self.tolerance), int(self.max_iterations)
+            int(self.steps),
+            int(self.actuator_steps),
+            float(self.grading),
+            float(self.tolerance),
+            int(self.max_iterations),
+            int(self.warm_block),
         )
 
 

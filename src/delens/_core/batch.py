@@ -1,14 +1,23 @@
 """The core kernels over many designs (record arrays in, record arrays out).
 
-Each design is solved independently from its own rest-state guess (no warm start from a
-neighbour, see :mod:`delens.sweep`), so a batch gives bit-identical results however it is
-split into chunks or spread over workers.
-
 ``designs`` is a record array of :data:`delens._core.records.DESIGN_DTYPE`; rows with
 ``valid[i]`` false get the ``bad_input`` status. The batches are cached like every kernel
 (the cache directory is keyed to the core's source, :mod:`delens._core`), release the GIL,
 and :func:`failure_batch_parallel` runs its loop under numba's ``prange`` (numba's threads in
 one process).
+
+Warm starts (``settings.warm_block`` > 0). The failure batches split the rows into consecutive
+blocks of ``warm_block`` rows (the last one shorter). Inside a block the designs are solved in
+order, each from the solution of the nearest earlier design of the block that the bordered
+solve solved (:func:`nearest_solved`; :func:`delens._core.direct.failure_search_from`); the
+first design of a block, and any design without such a neighbour, is solved cold. The blocks
+are independent: :func:`failure_batch_parallel` runs them under ``prange``, so the results do
+not depend on the number of threads, nor on how many workers share the chunks of a sweep.
+They do depend on the block size and on where a batch starts (a sweep's chunk boundaries):
+a warm and a cold solve of a design converge to the same Newton tolerance from different
+starts and may differ in the last digits (measured on the grid scene: docs/speed.md). With
+``warm_block = 0`` every design is solved cold, from its own rest-state guess, and a batch
+gives bit-identical results however it is split.
 """
 
 from __future__ import annotations
@@ -20,13 +29,25 @@ import numpy as np
 
 from delens._core import status
 from delens._core.continuation import clear_equilibrium, curve_kernel
-from delens._core.direct import failure_search
+from delens._core.direct import WARM_SIZE, failure_search, failure_search_from
 from delens._core.failure import clear_failure
 from delens._core.material import jit
 from delens._core.profiles import profile_kernel
 from delens._core.records import DesignParameters
 
-__all__ = ["curve_batch", "design_parameters", "failure_batch", "failure_batch_parallel", "profile_batch"]
+__all__ = [
+    "curve_batch",
+    "design_parameters",
+    "failure_batch",
+    "failure_batch_parallel",
+    "failure_block",
+    "nearest_solved",
+    "profile_batch",
+]
+
+#: Weight of 1/J_lim beside the logarithms of b/B, v/A^3, B/A and the breakdown field in the
+#: distance of :func:`nearest_solved` (J_lim = 30 then counts as one unit of log).
+JLIM_WEIGHT = 30.0
 
 
 @jit
@@ -36,9 +57,66 @@ def design_parameters(record):
 
 
 @jit
+def design_key(design, key):
+    """The coordinates of a design in which :func:`nearest_solved` measures distances."""
+    key[0] = math.log(design.prestretch)
+    key[1] = math.log(design.cap_volume)
+    key[2] = math.log(design.size)
+    key[3] = JLIM_WEIGHT * design.inverse_jlim
+    key[4] = math.log(design.breakdown_field)
+
+
+@jit
+def nearest_solved(keys, solutions, k):
+    """The row ``j < k`` with a solution (``solutions[j, 7]`` finite) nearest to row ``k`` in
+    ``keys`` (sum of absolute differences; the earliest of equals), or -1 if none."""
+    nearest = -1
+    best = math.inf
+    for j in range(k):
+        if math.isfinite(solutions[j, WARM_SIZE - 1]):
+            distance = 0.0
+            for c in range(keys.shape[1]):
+                distance += abs(keys[j, c] - keys[k, c])
+            if distance < best:
+                best = distance
+                nearest = j
+    return nearest
+
+
+@jit
+def failure_block(designs, valid, tension_reading, both_modes, settings, out, first, stop):
+    """Rows ``first..stop-1`` in order, each warm-started from :func:`nearest_solved` among the
+    earlier rows of this block (the first cold)."""
+    count = stop - first
+    solutions = np.full((count, WARM_SIZE), math.nan)
+    keys = np.zeros((count, 5))
+    start = np.empty(WARM_SIZE)
+    for k in range(count):
+        i = first + k
+        if not valid[i]:
+            clear_failure(out[i])
+            continue
+        design = design_parameters(designs[i])
+        design_key(design, keys[k])
+        nearest = nearest_solved(keys, solutions, k)
+        if nearest >= 0:
+            start[:] = solutions[nearest]
+        else:
+            start[:] = math.nan
+        failure_search_from(design, tension_reading, both_modes, settings, out[i], start, solutions[k])
+
+
+@jit
 def failure_batch(designs, valid, tension_reading, both_modes, settings, out):
-    """:func:`delens._core.direct.failure_search` on each design into the record ``out[i]``."""
-    for i in range(designs.shape[0]):
+    """:func:`delens._core.direct.failure_search` on each design into the record ``out[i]``;
+    with ``settings.warm_block`` > 0 in warm-started blocks (module docstring)."""
+    n = designs.shape[0]
+    block = settings.warm_block
+    if block > 0:
+        for b in range((n + block - 1) // block):
+            failure_block(designs, valid, tension_reading, both_modes, settings, out, b * block, min(n, (b + 1) * block))
+        return
+    for i in range(n):
         if valid[i]:
             failure_search(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
         else:
@@ -47,8 +125,15 @@ def failure_batch(designs, valid, tension_reading, both_modes, settings, out):
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 def failure_batch_parallel(designs, valid, tension_reading, both_modes, settings, out):
-    """:func:`failure_batch` with the loop under ``prange`` (numba threads in one process)."""
-    for i in numba.prange(designs.shape[0]):
+    """:func:`failure_batch` with the loop (over designs, or over warm-start blocks) under
+    ``prange`` (numba threads in one process); the same results as :func:`failure_batch`."""
+    n = designs.shape[0]
+    block = settings.warm_block
+    if block > 0:
+        for b in numba.prange((n + block - 1) // block):
+            failure_block(designs, valid, tension_reading, both_modes, settings, out, b * block, min(n, (b + 1) * block))
+        return
+    for i in numba.prange(n):
         if valid[i]:
             failure_search(design_parameters(designs[i]), tension_reading, both_modes, settings, out[i])
         else:

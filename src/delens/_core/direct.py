@@ -66,6 +66,12 @@ CHORD_NORM = 1e-5
 CHORD_GAIN = 1e-2
 #: Relative forward-difference steps of the Jacobian.
 DELTA = 1e-7
+#: A solved design as the start of a neighbour's solve (:func:`direct_failure`'s ``start`` and
+#: ``solution``): the rest state ``(l0, P, l1(B))`` in 0-2, the failure point
+#: ``z = (l0, P, l1(B), phi)`` in 3-6, the failure condition (0 LT, 1 EB) in 7, the failure
+#: point predicted from the rest state for that condition in 8-11 (the first prediction of a
+#: cold solve); NaN = none.
+WARM_SIZE = 12
 
 
 @jit
@@ -376,10 +382,79 @@ def _scaled_margins(tension_reading, design, scan, prestress, margins):
 
 
 @jit
-def direct_failure(design, tension_reading, settings, out, counters):
+def rest_predictions(rest, tangent, rest_margin, lt_slope, field_factor, breakdown, predictions):
+    """The failure point of each condition predicted from the rest state (the first prediction
+    of a cold solve) into ``predictions[condition]`` (NaN where there is none)."""
+    phis = (
+        math.sqrt(-rest_margin / lt_slope) if lt_slope < 0.0 else math.nan,
+        breakdown / field_factor if field_factor > 0.0 else math.nan,
+    )
+    for c in range(2):
+        for i in range(3):
+            predictions[c, i] = rest[i] + tangent[i] * phis[c] * phis[c]
+        predictions[c, 3] = phis[c]
+
+
+@jit
+def warm_attempt(
+    start,
+    predictions,
+    rest_margins,
+    rest_slopes,
+    tension_reading,
+    design,
+    settings,
+    work,
+    counters,
+    z,
+    J,
+    G,
+    lens_out,
+    act_out,
+    scan,
+):
+    """The bordered solve of the condition ``start[7]`` from a neighbour's failure point
+    (``start``, layout ``WARM_SIZE``), checked as the first try of a cold solve is: checks (a),
+    (b), (d) of the module docstring on ``[0, phi_fail]`` from this design's own rest state.
+    The start is this design's rest-state prediction (``predictions``) corrected by the
+    neighbour's error of its own: ``+ (z - prediction)`` in ``(l0, P, l1(B))``, ``x phi /
+    prediction`` in phi (the neighbour's point itself where a prediction is missing).
+    Returns ``(accepted, condition)``; when accepted, ``z``, ``J``, ``G``, ``lens_out``,
+    ``act_out`` and ``scan`` hold the solution as after a cold solve."""
+    condition = int(start[7])
+    if math.isfinite(predictions[condition, 3]) and math.isfinite(start[11]):
+        # This design's prediction corrected by the neighbour's error of its own prediction.
+        for i in range(3):
+            z[i] = predictions[condition, i] + (start[3 + i] - start[8 + i])
+        z[3] = predictions[condition, 3] * start[6] / start[11]
+    else:
+        for i in range(4):
+            z[i] = start[3 + i]
+    code = bordered_newton(z, condition, tension_reading, design, settings, work, counters, J, G, lens_out, act_out, scan)
+    if code != status.CONVERGED or not (z[3] > 0.0):
+        return False, condition
+    margins = np.empty(2)
+    slopes = np.empty(2)
+    _scaled_margins(tension_reading, design, scan, margin_scale(0, design), margins)
+    margins[condition] = 0.0  # solved to the tolerance
+    if not branch_slopes(J, G, slopes):
+        return False, condition
+    return first_failure_checked(condition, z[3], rest_margins, rest_slopes, margins, slopes), condition
+
+
+@jit
+def direct_failure(design, tension_reading, settings, out, counters, start, solution):
     """The first failure by the bordered solve; fills the FAILURE_DTYPE record ``out`` and
     returns True, or returns False (the caller falls back on the voltage ramp; ``out`` is then
-    to be overwritten). ``counters`` accumulates the work either way."""
+    to be overwritten). ``counters`` accumulates the work either way.
+
+    ``start`` (``WARM_SIZE`` floats; NaN in ``start[7]``: a cold solve) is a neighbour's
+    solution. The rest state is solved cold (the spherical cap starts it: fewer shots than the
+    neighbour's rest state, and the same rest outputs as a cold solve); the neighbour's failure
+    point starts the bordered Newton of its condition (:func:`warm_attempt`). A warm solve that
+    fails or fails a check goes on as a cold one, then to the ramp. ``solution`` receives this
+    design's solution in that layout when the bordered solve succeeds (untouched otherwise)."""
+    warm = math.isfinite(start[7])
     work = make_workspace(settings.actuator_steps)
     z = np.empty(4)
     J = np.zeros((4, 4))
@@ -451,7 +526,29 @@ def direct_failure(design, tension_reading, settings, out, counters):
     point_scan = make_scan()
     solved = False
     condition = 0
+    predictions = np.empty((2, 4))
+    rest_predictions(rest, tangent, rest_margins[0], lt_slope, field_factor, breakdown, predictions)
+    if warm:
+        solved, condition = warm_attempt(
+            start,
+            predictions,
+            rest_margins,
+            rest_slopes,
+            tension_reading,
+            design,
+            settings,
+            work,
+            counters,
+            z,
+            J,
+            G,
+            lens_out,
+            act_out,
+            scan,
+        )
     for attempt in range(MAX_PATH_POINTS + 1):
+        if solved:
+            break
         t_point = point[3] * point[3]
         predicted[0] = math.sqrt(t_point - point_margins[0] / lt_slope) if lt_slope < 0.0 else math.inf
         phi = breakdown / field_factor if field_factor > 0.0 else math.inf
@@ -555,6 +652,10 @@ def direct_failure(design, tension_reading, settings, out, counters):
     out.end_status = status.CONVERGED
     out.end_voltage = point[3]
     out.search = SEARCH_DIRECT
+    solution[:3] = rest[:3]
+    solution[3:7] = z
+    solution[7] = condition
+    solution[8:12] = predictions[condition]
     return True
 
 
@@ -563,11 +664,22 @@ def failure_search(design, tension_reading, both_modes, settings, out):
     """The failure-limited state into the FAILURE_DTYPE record ``out``: the bordered solve
     (:func:`direct_failure`), or the voltage ramp of :func:`delens._core.failure.failure_kernel`
     where it fails (and always with ``both_modes``). ``out.search`` says which path solved the
-    design; the work counters include a failed direct attempt."""
+    design; the work counters include a failed direct attempt. A cold solve: see
+    :func:`failure_search_from` for the warm start from a neighbour."""
+    start = np.full(WARM_SIZE, math.nan)
+    failure_search_from(design, tension_reading, both_modes, settings, out, start, np.empty(WARM_SIZE))
+
+
+@jit
+def failure_search_from(design, tension_reading, both_modes, settings, out, start, solution):
+    """:func:`failure_search` started from a neighbour's solution ``start`` (``WARM_SIZE``
+    floats, NaN: cold; see :func:`direct_failure`). ``solution`` receives this design's
+    solution for the next design, or NaN where the bordered solve did not solve it."""
     counters = make_counters()
+    solution[:] = math.nan
     if not both_modes:
         clear_failure(out)
-        if direct_failure(design, tension_reading, settings, out, counters):
+        if direct_failure(design, tension_reading, settings, out, counters, start, solution):
             out.newton_iterations = counters[0].newton_iterations
             out.lens_shots = counters[0].lens_shots
             out.actuator_shots = counters[0].actuator_shots

@@ -18,8 +18,9 @@ DesignParameters = namedtuple("DesignParameters", ("prestretch", "cap_volume", "
 #: A batch of designs (one record per design, the fields of :class:`DesignParameters`).
 DESIGN_DTYPE = np.dtype([(name, np.float64) for name in DesignParameters._fields])
 
-#: The fixed-step solver's settings (see :class:`delens.solver.Settings`).
-SolverSettings = namedtuple("SolverSettings", ("steps", "actuator_steps", "grading", "tolerance", "max_iterations"))
+#: The fixed-step solver's settings (see :class:`delens.solver.Settings`); ``warm_block`` is
+#: the block size of the warm starts in the failure batches (0: cold, :mod:`delens._core.batch`).
+SolverSettings = namedtuple("SolverSettings", ("steps", "actuator_steps", "grading", "tolerance", "max_iterations", "warm_block"))
 
 #: Scratch arrays of one kernel call: Dormand-Prince stages, state vectors, recorded actuator
 #: nodes (``actuator_steps + 1`` rows) and the empty node table of an unrecorded shot.
