@@ -5,7 +5,8 @@
 The grid scene (``delens sweep grid``, 16 000 designs) at its settings (the accuracy target
 ``rtol = 1e-6`` included) through the sweep's chunk computation (:func:`delens.explore.compute_scene`,
 ``--workers`` threads, default chunks), once with ``warm_block = 0`` (every design cold) and
-once per ``--blocks`` value, and the 15 table cells as one batch the same ways. Printed for
+once per ``--blocks`` value; the 15 table cells, and ``--census`` random designs of the
+census's wide domain (the worst case: no near neighbours), as one batch each the same ways. Printed for
 each: median and mean lens shots, actuator shots and Newton iterations per design, designs/s
 with the load average beside it; and the agreement of every warm run with the cold one (same
 status and mode; worst relative difference of phi_fail, rho0/a, rho_min/a; issue 11 asks
@@ -27,6 +28,7 @@ from delens.explore import compute_scene
 from delens.refine import failure_batch_to_target
 from delens.scenes import scene_path
 from delens.solver import MODE_NAMES, design_parameters
+from delens.studies.census import _design, draw_designs
 from delens.studies.tables import table_designs
 from delens.sweep.provenance import machine_line
 from delens.sweep.scene import load_scene
@@ -48,9 +50,9 @@ def grid_run(scene, block: int, workers: int) -> tuple[dict, float, float]:
     return columns, seconds, os.getloadavg()[0]
 
 
-def table_run(settings, block: int) -> tuple[dict, float, float]:
-    """The 15 table cells as one batch (one thread) at ``warm_block = block``."""
-    cells = table_designs()
+def table_run(settings, block: int, cells=None) -> tuple[dict, float, float]:
+    """The 15 table cells (or ``cells``) as one batch (one thread) at ``warm_block = block``."""
+    cells = table_designs() if cells is None else cells
     designs = nan_records(len(cells), DESIGN_DTYPE)
     for i, design in enumerate(cells):
         designs[i] = design_parameters(design)
@@ -103,6 +105,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--blocks", default="64", help="comma-separated warm_block values to compare with 0 (cold)")
     parser.add_argument("--repeat", type=int, default=1, help="alternate cold and warm this many times (rates)")
+    parser.add_argument("--census", type=int, default=300, help="random wide-domain designs (the census's draw) as one batch")
     args = parser.parse_args()
     blocks = [int(b) for b in args.blocks.split(",")]
     print(machine_line())
@@ -117,6 +120,15 @@ def main() -> int:
     print(work_line("cold", cold, seconds, load))
     for block in blocks:
         warm, seconds, load = table_run(scene.settings, block)
+        print(work_line(f"warm {block}", warm, seconds, load))
+        print("  " + agreement(cold, warm)[1])
+
+    census = [_design(row) for row in draw_designs(args.census).itertuples()]
+    print(f"\n== {len(census)} random designs over the census's wide domain (no near neighbours), one batch, one thread")
+    cold, seconds, load = table_run(scene.settings, 0, census)
+    print(work_line("cold", cold, seconds, load))
+    for block in blocks:
+        warm, seconds, load = table_run(scene.settings, block, census)
         print(work_line(f"warm {block}", warm, seconds, load))
         print("  " + agreement(cold, warm)[1])
 

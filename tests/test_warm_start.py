@@ -10,6 +10,7 @@ single-design calls).
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import replace
 
 import numba
@@ -25,7 +26,7 @@ from delens.refine import failure_batch_to_target
 from delens.scenes import scene_path
 from delens.solver import MODE_NAMES, design_parameters
 from delens.studies.tables import table_designs
-from delens.sweep.scene import AXES, load_scene
+from delens.sweep.scene import AXES, load_scene, parse_scene, to_toml
 
 AGREEMENT = 1e-9
 QUANTITIES = ("voltage", "rest_rho", "rho")
@@ -77,8 +78,7 @@ def assert_bits(a: np.ndarray, b: np.ndarray) -> None:
 @pytest.mark.parametrize("tension_reading", [0, 1])
 def test_warm_batch_agrees_with_cold_and_cuts_the_work(sub_grid, tension_reading):
     designs = records(scene_designs(sub_grid) + table_designs())
-    settings = delens.Settings()  # the defaults: rtol 1e-6 (refined levels run cold), warm_block 64
-    assert settings.warm_block > 0
+    settings = delens.Settings(warm_block=64)  # rtol 1e-6 (refined levels run cold)
     cold, cold_factor, _, _ = solve(designs, replace(settings, warm_block=0), tension_reading)
     warm, warm_factor, _, _ = solve(designs, settings, tension_reading)
     assert_agree(cold, warm)
@@ -94,7 +94,7 @@ def test_warm_batch_agrees_with_cold_and_cuts_the_work(sub_grid, tension_reading
 def test_refined_designs_agree(sub_grid):
     """A tight target refines most designs (those levels run cold): the same mesh and answer."""
     designs = records(table_designs() + scene_designs(sub_grid)[::4])
-    settings = delens.Settings(rtol=1e-9)
+    settings = delens.Settings(rtol=1e-9, warm_block=64)
     cold, cold_factor, _, cold_accurate = solve(designs, replace(settings, warm_block=0))
     warm, warm_factor, _, warm_accurate = solve(designs, settings)
     assert np.mean(cold_factor > 1) > 0.5
@@ -126,8 +126,9 @@ def test_same_bits_on_any_number_of_threads(sub_grid):
 
 
 def test_same_table_on_any_number_of_sweep_workers(sub_grid):
-    one = compute_scene(sub_grid, workers=1, chunk_size=48)["table"].to_pandas()
-    two = compute_scene(sub_grid, workers=2, chunk_size=48)["table"].to_pandas()
+    scene = replace(sub_grid, settings=replace(sub_grid.settings, warm_block=16))
+    one = compute_scene(scene, workers=1, chunk_size=48)["table"].to_pandas()
+    two = compute_scene(scene, workers=2, chunk_size=48)["table"].to_pandas()
     assert list(one.columns) == list(two.columns)
     for column in one.columns:
         a, b = one[column].to_numpy(), two[column].to_numpy()
@@ -143,7 +144,7 @@ def test_cold_path_unchanged():
     cells = table_designs()
     designs = records(cells)
     valid = np.ones(len(cells), dtype=np.bool_)
-    settings = delens.Settings(rtol=None)
+    settings = delens.Settings(rtol=None, warm_block=64)
     batch = np.empty(len(cells), FAILURE_DTYPE)
     failure_batch(designs, valid, 0, False, replace(settings, warm_block=0).kernel_settings(), batch)
     single = np.empty(len(cells), FAILURE_DTYPE)
@@ -197,8 +198,16 @@ def test_nearest_solved_neighbour():
 
 
 def test_warm_block_setting():
-    assert delens.Settings().refined(1).warm_block == delens.Settings().warm_block
-    assert delens.Settings().refined(2).warm_block == 0
+    assert delens.Settings().warm_block == 0  # cold by default (docs/speed.md says why)
+    assert delens.Settings(warm_block=64).refined(1).warm_block == 64
+    assert delens.Settings(warm_block=64).refined(2).warm_block == 0
     for bad in (-1, 1.5, True):
         with pytest.raises(ValueError, match="warm_block"):
             delens.Settings(warm_block=bad)
+
+
+def test_a_scene_switches_warm_starts_on():
+    data = {"scene": {"name": "warm"}, "grid": {"prestretch": [2.0, 3.0], "volume": [0.1], "size": [2.0]}}
+    assert parse_scene(data).settings.warm_block == 0
+    warm = parse_scene(tomllib.loads(to_toml(dict(data, solver={"warm_block": 64}))))
+    assert warm.settings.warm_block == 64 and warm.settings.kernel_settings().warm_block == 64

@@ -69,13 +69,15 @@ class Settings:
     per design (the work-precision study). States (:func:`equilibrium`, curves, profiles) are
     solved at the starting mesh.
 
-    ``warm_block`` applies to batches only (sweeps, :func:`delens.explore`, the design search):
-    their designs are solved in blocks of ``warm_block`` consecutive designs, each from the
-    solution of the nearest earlier design of its block, checked like a cold solve and solved
-    cold where the warm solve fails (:mod:`delens._core.batch`). Results then depend on the block
-    size and the chunk boundaries in the last digits (not on the number of workers); 0 solves
-    every design cold. Levels refined to ``rtol`` are solved cold. A single-design call
-    (:func:`failure_limit`) is always cold.
+    ``warm_block`` applies to batches only (sweeps, :func:`delens.explore`): with ``warm_block``
+    > 0 their designs are solved in blocks of ``warm_block`` consecutive designs (64 is the
+    measured choice), each from the solution of the nearest earlier design of its block,
+    checked like a cold solve and solved cold where the warm solve fails
+    (:mod:`delens._core.batch`). Results then depend on the block size and the chunk boundaries
+    in the last digits (~1e-12 relative), not on the number of workers. The default 0 solves
+    every design cold (results independent of any chunking; ``docs/speed.md`` says why it is
+    not the default). Levels refined to ``rtol`` and single-design calls
+    (:func:`failure_limit`) are always cold.
     """
 
     steps: int = 20
@@ -85,7 +87,7 @@ class Settings:
     max_iterations: int = 30
     rtol: float | None = 1e-6
     max_refinement: int = 8
-    warm_block: int = 64
+    warm_block: int = 0
 
     def __post_init__(self) -> None:
         for name in ("steps", "actuator_steps", "max_iterations", "warm_block"):
