@@ -26,6 +26,7 @@ from delens.refine import failure_batch_to_target
 from delens.scenes import scene_path
 from delens.solver import MODE_NAMES, design_parameters
 from delens.studies.tables import table_designs
+from delens.sweep.chunk import compute_chunk
 from delens.sweep.scene import AXES, load_scene, parse_scene, to_toml
 
 AGREEMENT = 1e-9
@@ -127,8 +128,17 @@ def test_same_bits_on_any_number_of_threads(sub_grid):
 
 def test_same_table_on_any_number_of_sweep_workers(sub_grid):
     scene = replace(sub_grid, settings=replace(sub_grid.settings, warm_block=16))
-    one = compute_scene(scene, workers=1, chunk_size=48)["table"].to_pandas()
-    two = compute_scene(scene, workers=2, chunk_size=48)["table"].to_pandas()
+    one = compute_scene(scene, workers=1, chunk_size=48)["table"]
+    assert_tables_identical(one, compute_scene(scene, workers=2, chunk_size=48)["table"])
+    assert set(one["search"].to_pylist()) == {"direct"}
+    # One chunk on numba's threads (the prange mechanism: blocks under prange) against serial.
+    serial, _, _ = compute_chunk(scene, 0, 0, scene.size)
+    parallel, _, _ = compute_chunk(scene, 0, 0, scene.size, parallel=True)
+    assert_tables_identical(serial["table"], parallel["table"])
+
+
+def assert_tables_identical(first, second) -> None:
+    one, two = first.to_pandas(), second.to_pandas()
     assert list(one.columns) == list(two.columns)
     for column in one.columns:
         a, b = one[column].to_numpy(), two[column].to_numpy()
@@ -136,7 +146,6 @@ def test_same_table_on_any_number_of_sweep_workers(sub_grid):
             assert np.array_equal(a, b, equal_nan=True), column
         else:
             assert [str(v) for v in a] == [str(v) for v in b], column
-    assert set(one["search"]) == {"direct"}
 
 
 def test_cold_path_unchanged():
