@@ -77,7 +77,8 @@ class Settings:
     in the last digits (~1e-12 relative), not on the number of workers. The default 0 solves
     every design cold (results independent of any chunking; ``docs/speed.md`` says why it is
     not the default). Levels refined to ``rtol`` and single-design calls
-    (:func:`failure_limit`) are always cold.
+    (:func:`failure_limit`) are always cold. Keep 0 for the design search
+    (:mod:`delens.studies.design_search`): it cuts its batches per worker.
     """
 
     steps: int = 20
