@@ -378,7 +378,6 @@ def actuator_part_variational(frame_stretch, voltage, design, settings, work, ou
     return status.CONVERGED
 
 
-
 @jit
 def shooting_jacobian(dlens, dact, design, prestress, jacobian):
     """The 3x3 Jacobian of the scaled residuals of :mod:`delens._core.newton` in
