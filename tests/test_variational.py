@@ -84,7 +84,7 @@ def test_lens_shot_state_and_sensitivities(failure_point, steps, actuator_steps)
     code, error = variational.lens_shot_variational(l0, pressure, inverse_jlim, steps, grading, work)
     assert code == 0
     plain = _plain_lens(l0, pressure, inverse_jlim, steps, grading)
-    assert np.array_equal(work.y, plain)  # the same expressions in the same order
+    assert np.array_equal(work.y[:5], plain)  # the same expressions in the same order
     k, y_stage = work_arrays()
     y = np.zeros(5)
     assert lens_shot(l0, pressure, inverse_jlim, steps, grading, k, y_stage, y, NO_NODES)[1] == error
@@ -93,7 +93,9 @@ def test_lens_shot_state_and_sensitivities(failure_point, steps, actuator_steps)
         def shot(h, column=column):
             return _plain_lens(l0 + h * (column == 0), pressure + h * (column == 1), inverse_jlim, steps, grading)
 
-        _assert_close(work.dy[column], _richardson(shot, value, STEP * value), f"lens d/d{'l0P'[column]}")
+        _assert_close(
+            work.y[5 + 5 * column : 10 + 5 * column], _richardson(shot, value, STEP * value), f"lens d/d{'l0P'[column]}"
+        )
 
 
 @pytest.mark.parametrize("steps, actuator_steps", MESHES)
@@ -102,16 +104,25 @@ def test_actuator_shot_state_and_sensitivities(failure_point, steps, actuator_st
     parameters = design_parameters(design)
     work = variational.make_variational_workspace()
     code, _error = variational.actuator_shot_variational(
-        frame, parameters.prestretch, parameters.size, phi, parameters.inverse_jlim, actuator_steps, work
+        frame, parameters.prestretch, parameters.size, phi, parameters.inverse_jlim, actuator_steps, 2, work
     )
     assert code == 0
     assert np.array_equal(work.y[:2], _plain_actuator(frame, phi, parameters, actuator_steps))
+    one = variational.make_variational_workspace()
+    variational.actuator_shot_variational(
+        frame, parameters.prestretch, parameters.size, phi, parameters.inverse_jlim, actuator_steps, 1, one
+    )
+    assert np.array_equal(one.y[:4], work.y[:4])  # the l1(B) direction alone: the same numbers
     for column, value in enumerate((frame, phi)):
 
         def shot(h, column=column):
             return _plain_actuator(frame + h * (column == 0), phi + h * (column == 1), parameters, actuator_steps)
 
-        _assert_close(work.dy[column, :2], _richardson(shot, value, STEP * value), f"actuator d/d{('l1B', 'phi')[column]}")
+        _assert_close(
+            work.y[2 + 2 * column : 4 + 2 * column],
+            _richardson(shot, value, STEP * value),
+            f"actuator d/d{('l1B', 'phi')[column]}",
+        )
 
 
 def test_output_derivatives_match_the_newton_outputs(failure_point):
@@ -123,7 +134,7 @@ def test_output_derivatives_match_the_newton_outputs(failure_point):
     lens_out, dlens = np.empty(4), np.empty((3, 2))
     act_out, dact = np.empty(3), np.empty((2, 2))
     assert variational.lens_part_variational(l0, pressure, parameters, settings, work, lens_out, dlens) == 0
-    assert variational.actuator_part_variational(frame, phi, parameters, settings, work, act_out, dact) == 0
+    assert variational.actuator_part_variational(frame, phi, parameters, settings, 2, work, act_out, dact) == 0
 
     def lens_outputs(a, p):
         y = _plain_lens(a, p, parameters.inverse_jlim, settings.steps, settings.grading)

@@ -3,15 +3,16 @@
 The lens shot of :func:`delens._core.shots.lens_shot` is differentiated in ``(l0, P)``, the
 actuator shot of :func:`delens._core.shots.actuator_shot` in ``(l1(B), phi)``. Every
 Dormand-Prince stage is differentiated (forward mode: the stage state ``Y_s = y + h sum a_sj k_j``
-gives ``dY_s = dy + h sum a_sj dk_j`` and ``dk_s = f_y(Y_s) dY_s + f_p``), and so is the apex
+gives ``dY_s = dy + h sum a_sj dk_j`` and ``dk_s = f_y(Y_s) dY_s + f_p``: the state and its
+sensitivities are stepped as one augmented state), and so is the apex
 series of :func:`delens._core.lens.apex_series`: the sensitivities are the derivatives of the
 discrete shot (same tableau, same mesh) up to roundoff, not of the ODE. The state is computed by
 the same expressions in the same order as the plain shots, so it is bit-identical to them.
 
 The RHS derivatives need the third derivatives of the Gent energy (:func:`gent_third_derivatives`)
-and the voltage derivatives of the Maxwell terms of eq (11). Sensitivity arrays are
-``(2, n)``: row 0 the derivative in the first parameter (l0, or l1(B)), row 1 in the second
-(P, or phi). Not wired into the Newton solvers (docs/speed.md, "Analytic Jacobian: measured").
+and the voltage derivatives of the Maxwell terms of eq (11). Layout of the augmented state
+(:data:`AUGMENTED`): ``y[:n]`` the state, ``y[n + d n:][:n]`` its derivative in parameter ``d``
+(0: l0 or l1(B); 1: P or phi). Not wired into the Newton solvers (docs/speed.md, "Analytic Jacobian: measured").
 """
 
 from __future__ import annotations
@@ -36,22 +37,19 @@ numba.config.CACHE_DIR = str(cache_directory())
 #: Parameters each shot is differentiated in.
 SENSITIVITIES = 2
 
-#: Scratch of the variational shots: stages ``k`` and their sensitivities ``dk`` (stage,
-#: parameter, component), the stage state and its sensitivities, the state and its sensitivities.
-VariationalWorkspace = namedtuple("VariationalWorkspace", ("k", "dk", "y_stage", "dy_stage", "y", "dy"))
+#: The augmented state: the ``n`` state components, then the ``n`` components of each
+#: sensitivity (``y[n + d n + i]`` is the derivative of component ``i`` in parameter ``d``), so
+#: that one stage loop of :func:`delens._core.rk45.rk_step`'s form steps all of them.
+AUGMENTED = MAX_STATE * (1 + SENSITIVITIES)
+
+#: Scratch of the variational shots: augmented stages ``k``, stage state and state.
+VariationalWorkspace = namedtuple("VariationalWorkspace", ("k", "y_stage", "y"))
 
 
 @jit
 def make_variational_workspace():
     """Fresh scratch arrays for the variational shots (allocate once, reuse)."""
-    return VariationalWorkspace(
-        np.zeros((STAGES, MAX_STATE)),
-        np.zeros((STAGES, SENSITIVITIES, MAX_STATE)),
-        np.zeros(MAX_STATE),
-        np.zeros((SENSITIVITIES, MAX_STATE)),
-        np.zeros(MAX_STATE),
-        np.zeros((SENSITIVITIES, MAX_STATE)),
-    )
+    return VariationalWorkspace(np.zeros((STAGES, AUGMENTED)), np.zeros(AUGMENTED), np.zeros(AUGMENTED))
 
 
 @jit
@@ -89,9 +87,10 @@ def gent_third_derivatives(l1, l2, inverse_jlim):
 
 
 @jit
-def lens_rhs_variational(radius, y, dy, pressure, inverse_jlim, f, df):
-    """:func:`delens._core.lens.lens_rhs` into ``f`` (same expressions) and its sensitivities
-    ``df[d] = f_y dy[d] + f_P [d == 1]`` (parameter 0 is l0, which enters through ``dy`` only)."""
+def lens_rhs_variational(radius, y, pressure, inverse_jlim, f):
+    """:func:`delens._core.lens.lens_rhs` on the augmented state ``y`` (15): ``f[:5]`` by the same
+    expressions, ``f[5 + 5 d:][:5] = f_y dy_d + f_P [d == 1]`` (l0, parameter 0, enters through
+    the initial values only)."""
     l1 = y[0]
     r = y[1]
     theta = y[2]
@@ -110,9 +109,9 @@ def lens_rhs_variational(radius, y, dy, pressure, inverse_jlim, f, df):
     f[4] = math.pi * r * r * l1 * sin_t
     s111, s112, s122, _s222 = gent_third_derivatives(l1, l2, inverse_jlim)
     for d in range(SENSITIVITIES):
-        dl1 = dy[d, 0]
-        dr = dy[d, 1]
-        dtheta = dy[d, 2]
+        dl1 = y[5 + 5 * d + 0]
+        dr = y[5 + 5 * d + 1]
+        dtheta = y[5 + 5 * d + 2]
         dl2 = dr / radius
         dpressure = 1.0 if d == 1 else 0.0
         ds1 = s11 * dl1 + s12 * dl2
@@ -122,19 +121,20 @@ def lens_rhs_variational(radius, y, dy, pressure, inverse_jlim, f, df):
         dsin = cos_t * dtheta
         dcos = -sin_t * dtheta
         dnumerator = ds2 * cos_t + s2 * dcos - ds1 + ds12 * (l2 - l1 * cos_t) + s12 * (dl2 - dl1 * cos_t - l1 * dcos)
-        df[d, 0] = dnumerator / (radius * s11) - f[0] * ds11 / s11
-        df[d, 1] = dl1 * cos_t + l1 * dcos
+        f[5 + 5 * d + 0] = dnumerator / (radius * s11) - f[0] * ds11 / s11
+        f[5 + 5 * d + 1] = dl1 * cos_t + l1 * dcos
         dnumerator2 = -(ds2 * sin_t + s2 * dsin) / radius + 2.0 * (dpressure * l1 * l2 + pressure * (dl1 * l2 + l1 * dl2))
-        df[d, 2] = (dnumerator2 - f[2] * ds1) / s1
-        df[d, 3] = -dl1 * sin_t - l1 * dsin
-        df[d, 4] = math.pi * (2.0 * r * dr * l1 * sin_t + r * r * (dl1 * sin_t + l1 * dsin))
+        f[5 + 5 * d + 2] = (dnumerator2 - f[2] * ds1) / s1
+        f[5 + 5 * d + 3] = -dl1 * sin_t - l1 * dsin
+        f[5 + 5 * d + 4] = math.pi * (2.0 * r * dr * l1 * sin_t + r * r * (dl1 * sin_t + l1 * dsin))
     return status.CONVERGED
 
 
 @jit
-def actuator_rhs_variational(radius, y, dy, voltage, inverse_jlim, f, df):
-    """:func:`delens._core.actuator.actuator_rhs` into ``f`` (same expressions) and its
-    sensitivities ``df[d] = f_y dy[d] + f_phi [d == 1]`` (parameter 0 is l1(B), through ``dy``)."""
+def actuator_rhs_variational(radius, y, voltage, inverse_jlim, f, directions):
+    """:func:`delens._core.actuator.actuator_rhs` on the augmented state ``y`` (6): ``f[:2]`` by
+    the same expressions, ``f[2 + 2 d:][:2] = f_y dy_d + f_phi [d == 1]`` (l1(B), parameter 0,
+    enters through the initial values only). ``directions`` 1 computes the l1(B) sensitivity only."""
     l1 = y[0]
     l2 = y[1]
     if not (l1 > 0.0 and l2 > 0.0):
@@ -151,60 +151,52 @@ def actuator_rhs_variational(radius, y, dy, voltage, inverse_jlim, f, df):
     s112 -= 2.0 * phi2 * l2  # Maxwell terms of eq (11): s11 -= phi^2 l2^2, s12 -= 2 phi^2 l1 l2
     s122 -= 2.0 * phi2 * l1
     two_phi = 2.0 * voltage
-    for d in range(SENSITIVITIES):
-        dl1 = dy[d, 0]
-        dl2 = dy[d, 1]
+    for d in range(directions):
+        dl1 = y[2 + 2 * d + 0]
+        dl2 = y[2 + 2 * d + 1]
         dphi = 1.0 if d == 1 else 0.0
         ds1 = s11 * dl1 + s12 * dl2 - two_phi * l1 * l2 * l2 * dphi
         ds2 = s12 * dl1 + s22 * dl2 - two_phi * l1 * l1 * l2 * dphi
         ds11 = s111 * dl1 + s112 * dl2 - two_phi * l2 * l2 * dphi
         ds12 = s112 * dl1 + s122 * dl2 - 2.0 * two_phi * l1 * l2 * dphi
         dnumerator = ds2 - ds1 + ds12 * (l2 - l1) + s12 * (dl2 - dl1)
-        df[d, 0] = dnumerator / (radius * s11) - f[0] * ds11 / s11
-        df[d, 1] = (dl1 - dl2) / radius
+        f[2 + 2 * d + 0] = dnumerator / (radius * s11) - f[0] * ds11 / s11
+        f[2 + 2 * d + 1] = (dl1 - dl2) / radius
     return status.CONVERGED
 
 
 @jit
-def rhs_variational(lens, radius, y, dy, parameter, inverse_jlim, f, df):
-    """The lens (``lens`` true) or actuator variational RHS."""
+def rhs_variational(lens, directions, radius, y, parameter, inverse_jlim, f):
+    """The lens (``lens`` true, both directions) or actuator variational RHS on the augmented
+    state (``directions`` sensitivities: 1 or 2)."""
     if lens:
-        return lens_rhs_variational(radius, y, dy, parameter, inverse_jlim, f, df)
-    return actuator_rhs_variational(radius, y, dy, parameter, inverse_jlim, f, df)
+        return lens_rhs_variational(radius, y, parameter, inverse_jlim, f)
+    return actuator_rhs_variational(radius, y, parameter, inverse_jlim, f, directions)
 
 
 @jit
-def rk_step_variational(lens, radius, h, parameter, inverse_jlim, work):
-    """One Dormand-Prince step of :func:`delens._core.rk45.rk_step` on ``work.y`` and its
-    sensitivities ``work.dy`` (in place); ``work.k[0]``, ``work.dk[0]`` must hold the RHS and its
-    sensitivities at the start, and hold them at the end (first same as last, copied).
-    Returns ``(status, local error estimate)``."""
+def rk_step_variational(lens, directions, radius, h, parameter, inverse_jlim, work):
+    """One Dormand-Prince step of :func:`delens._core.rk45.rk_step` on the augmented state
+    ``work.y`` (in place): the stage sums of the state components are those of ``rk_step``, term
+    by term. ``work.k[0]`` must hold the RHS at the start; it holds the RHS at the end (first
+    same as last). Returns ``(status, local error estimate)`` (of the state components only)."""
     n = 5 if lens else 2
+    m = n * (1 + directions)
     k = work.k
-    dk = work.dk
     y = work.y
-    dy = work.dy
     y_stage = work.y_stage
-    dy_stage = work.dy_stage
     for stage in range(1, STAGES):
-        for i in range(n):
+        for i in range(m):
             acc = 0.0
             for j in range(stage):
                 acc += TABLEAU_A[stage, j] * k[j, i]
             y_stage[i] = y[i] + h * acc
-            for d in range(SENSITIVITIES):
-                dacc = 0.0
-                for j in range(stage):
-                    dacc += TABLEAU_A[stage, j] * dk[j, d, i]
-                dy_stage[d, i] = dy[d, i] + h * dacc
-        code = rhs_variational(lens, radius + NODES_C[stage] * h, y_stage, dy_stage, parameter, inverse_jlim, k[stage], dk[stage])
+        code = rhs_variational(lens, directions, radius + NODES_C[stage] * h, y_stage, parameter, inverse_jlim, k[stage])
         if code != status.CONVERGED:
             return code, math.inf
     error = 0.0
     for i in range(n):
         y[i] = y_stage[i]
-        for d in range(SENSITIVITIES):
-            dy[d, i] = dy_stage[d, i]
         e = 0.0
         for j in range(STAGES):
             e += WEIGHTS_ERROR[j] * k[j, i]
@@ -213,23 +205,24 @@ def rk_step_variational(lens, radius, h, parameter, inverse_jlim, work):
             error = e
         if not math.isfinite(y[i]):
             return status.NON_FINITE, math.inf
+    for i in range(n, m):
+        y[i] = y_stage[i]
+    for i in range(m):
         k[0, i] = k[STAGES - 1, i]
-        for d in range(SENSITIVITIES):
-            dk[0, d, i] = dk[STAGES - 1, d, i]
     return status.CONVERGED, error
 
 
 @jit
-def _integrate_variational(lens, radius, h, steps, parameter, inverse_jlim, work):
-    """:func:`delens._core.rk45.integrate` (no recording) on the state and its sensitivities."""
-    code = rhs_variational(lens, radius, work.y, work.dy, parameter, inverse_jlim, work.k[0], work.dk[0])
+def _integrate_variational(lens, directions, radius, h, steps, parameter, inverse_jlim, work):
+    """:func:`delens._core.rk45.integrate` (no recording) on the augmented state."""
+    code = rhs_variational(lens, directions, radius, work.y, parameter, inverse_jlim, work.k[0])
     if code != status.CONVERGED:
         return code, math.inf
     total_error = 0.0
     start = radius
     here = radius
     for step in range(steps):
-        code, error = rk_step_variational(lens, here, h, parameter, inverse_jlim, work)
+        code, error = rk_step_variational(lens, directions, here, h, parameter, inverse_jlim, work)
         if code != status.CONVERGED:
             return code, math.inf
         total_error += error
@@ -238,9 +231,9 @@ def _integrate_variational(lens, radius, h, steps, parameter, inverse_jlim, work
 
 
 @jit
-def apex_series_variational(radius, apex_stretch, pressure, inverse_jlim, y, dy):
-    """:func:`delens._core.lens.apex_series` into ``y`` and its derivatives in ``(l0, P)`` into
-    ``dy[0]``, ``dy[1]``. Returns ``q`` at the apex."""
+def apex_series_variational(radius, apex_stretch, pressure, inverse_jlim, y):
+    """:func:`delens._core.lens.apex_series` into ``y[:5]`` and its derivatives in ``l0`` and
+    ``P`` into ``y[5:10]``, ``y[10:15]``. Returns ``q`` at the apex."""
     l0 = apex_stretch
     s, _, alpha, beta, _, q = gent_stresses(l0, l0, inverse_jlim)
     k1 = pressure * l0 * l0 / s
@@ -277,51 +270,55 @@ def apex_series_variational(radius, apex_stretch, pressure, inverse_jlim, y, dy)
             + 2.0 * (alpha * c2 + beta * d2) * ds / (s * s)
         )
         dk3 = 0.25 * (dk1 * inner + k1 * dinner)
-        dy[d, 0] = dl0 + dc2 * r2
-        dy[d, 1] = radius * (dl0 + dd2 * r2)
-        dy[d, 2] = radius * (dk1 + dk3 * r2)
-        dy[d, 3] = -0.5 * (dl0 * k1 + l0 * dk1) * r2
-        dy[d, 4] = 0.25 * math.pi * (3.0 * l0 * l0 * dl0 * k1 + l0**3 * dk1) * r2 * r2
+        y[5 + 5 * d + 0] = dl0 + dc2 * r2
+        y[5 + 5 * d + 1] = radius * (dl0 + dd2 * r2)
+        y[5 + 5 * d + 2] = radius * (dk1 + dk3 * r2)
+        y[5 + 5 * d + 3] = -0.5 * (dl0 * k1 + l0 * dk1) * r2
+        y[5 + 5 * d + 4] = 0.25 * math.pi * (3.0 * l0 * l0 * dl0 * k1 + l0**3 * dk1) * r2 * r2
     return q
 
 
 @jit
 def lens_shot_variational(apex_stretch, pressure, inverse_jlim, steps, grading, work):
     """:func:`delens._core.shots.lens_shot` (same mesh, same steps) with the sensitivities:
-    ``work.y`` ends as ``(l1, r, theta, z, V)`` at ``R = 1``, ``work.dy[0]`` its derivative in
-    ``l0``, ``work.dy[1]`` in ``P``. Returns ``(status, summed local error estimate)``."""
+    ``work.y[:5]`` ends as ``(l1, r, theta, z, V)`` at ``R = 1`` (bit-identical to the plain
+    shot), ``work.y[5:10]`` its derivative in ``l0``, ``work.y[10:15]`` in ``P``. Returns
+    ``(status, summed local error estimate)``."""
     graded, junction, h = lens_mesh(steps, grading)
     radius = junction * (1.0 / graded) ** grading
-    q = apex_series_variational(radius, apex_stretch, pressure, inverse_jlim, work.y, work.dy)
+    q = apex_series_variational(radius, apex_stretch, pressure, inverse_jlim, work.y)
     if not (q > 0.0):
         return status.GENT_LIMIT, math.inf
-    code = rhs_variational(True, radius, work.y, work.dy, pressure, inverse_jlim, work.k[0], work.dk[0])
+    code = rhs_variational(True, SENSITIVITIES, radius, work.y, pressure, inverse_jlim, work.k[0])
     if code != status.CONVERGED:
         return code, math.inf
     total = 0.0
     for node in range(2, graded + 1):
         next_radius = junction * (node / graded) ** grading
-        code, error = rk_step_variational(True, radius, next_radius - radius, pressure, inverse_jlim, work)
+        code, error = rk_step_variational(True, SENSITIVITIES, radius, next_radius - radius, pressure, inverse_jlim, work)
         if code != status.CONVERGED:
             return code, math.inf
         total += error
         radius = next_radius
-    code, error = _integrate_variational(True, junction, h, steps - graded, pressure, inverse_jlim, work)
+    code, error = _integrate_variational(True, SENSITIVITIES, junction, h, steps - graded, pressure, inverse_jlim, work)
     return code, total + error
 
 
 @jit
-def actuator_shot_variational(frame_stretch, prestretch, size, voltage, inverse_jlim, steps, work):
+def actuator_shot_variational(frame_stretch, prestretch, size, voltage, inverse_jlim, steps, directions, work):
     """:func:`delens._core.shots.actuator_shot` with the sensitivities: ``work.y[:2]`` ends as
-    ``(l1, l2)`` at ``R = 1``, ``work.dy[0, :2]`` its derivative in ``l1(B)``, ``work.dy[1, :2]``
-    in ``phi``. Returns ``(status, summed local error estimate)``."""
-    work.y[0] = frame_stretch
-    work.y[1] = prestretch
-    for d in range(SENSITIVITIES):
-        work.dy[d, 0] = 1.0 if d == 0 else 0.0
-        work.dy[d, 1] = 0.0
+    ``(l1, l2)`` at ``R = 1`` (bit-identical to the plain shot), ``work.y[2:4]`` its derivative
+    in ``l1(B)``, ``work.y[4:6]`` in ``phi`` (with ``directions`` 2; 1: the l1(B) sensitivity
+    only, all the 3x3 shooting Jacobian needs). Returns ``(status, summed local error estimate)``."""
+    y = work.y
+    y[0] = frame_stretch
+    y[1] = prestretch
+    y[2] = 1.0
+    y[3] = 0.0
+    y[4] = 0.0
+    y[5] = 0.0
     h = -(size - 1.0) / steps
-    return _integrate_variational(False, size, h, steps, voltage, inverse_jlim, work)
+    return _integrate_variational(False, directions, size, h, steps, voltage, inverse_jlim, work)
 
 
 @jit
@@ -333,7 +330,6 @@ def lens_part_variational(apex_stretch, pressure, design, settings, work, out, d
     if code != status.CONVERGED:
         return code
     y = work.y
-    dy = work.dy
     l1 = y[0]
     l2 = y[1]
     if not (l1 > 0.0 and l2 > 0.0):
@@ -348,33 +344,35 @@ def lens_part_variational(apex_stretch, pressure, design, settings, work, out, d
     out[2] = y[4]
     out[3] = error
     for d in range(SENSITIVITIES):
-        dout[0, d] = dy[d, 1]
-        dout[1, d] = (s11 * dy[d, 0] + s12 * dy[d, 1]) * cos_t - s1 * sin_t * dy[d, 2]
-        dout[2, d] = dy[d, 4]
+        dy = 5 + 5 * d
+        dout[0, d] = y[dy + 1]
+        dout[1, d] = (s11 * y[dy] + s12 * y[dy + 1]) * cos_t - s1 * sin_t * y[dy + 2]
+        dout[2, d] = y[dy + 4]
     return status.CONVERGED
 
 
 @jit
-def actuator_part_variational(frame_stretch, voltage, design, settings, work, out, dout):
+def actuator_part_variational(frame_stretch, voltage, design, settings, directions, work, out, dout):
     """:func:`delens._core.newton.actuator_part` with derivatives: ``out = (l2(1), s1(1), error)``,
-    ``dout[i, d]`` the derivative of ``out[i]`` (i < 2) in l1(B) (d = 0) or phi (d = 1)."""
+    ``dout[i, d]`` the derivative of ``out[i]`` (i < 2) in l1(B) (d = 0) or phi (d = 1, with
+    ``directions`` 2)."""
     code, error = actuator_shot_variational(
-        frame_stretch, design.prestretch, design.size, voltage, design.inverse_jlim, settings.actuator_steps, work
+        frame_stretch, design.prestretch, design.size, voltage, design.inverse_jlim, settings.actuator_steps, directions, work
     )
     if code != status.CONVERGED:
         return code
     y = work.y
-    dy = work.dy
     s1, _s2, s11, s12, _s22, q = actuator_stresses(y[0], y[1], voltage, design.inverse_jlim)
     if not (q > 0.0):
         return status.GENT_LIMIT
     out[0] = y[1]
     out[1] = s1
     out[2] = error
-    for d in range(SENSITIVITIES):
+    for d in range(directions):
         dphi = 1.0 if d == 1 else 0.0
-        dout[0, d] = dy[d, 1]
-        dout[1, d] = s11 * dy[d, 0] + s12 * dy[d, 1] - 2.0 * voltage * y[0] * y[1] * y[1] * dphi
+        dy = 2 + 2 * d
+        dout[0, d] = y[dy + 1]
+        dout[1, d] = s11 * y[dy] + s12 * y[dy + 1] - 2.0 * voltage * y[0] * y[1] * y[1] * dphi
     return status.CONVERGED
 
 
@@ -423,7 +421,7 @@ def newton_variational(x, voltage, design, settings, work, counts):
     counts[1] += 1
     if code != status.CONVERGED:
         return code
-    code = actuator_part_variational(x[2], voltage, design, settings, work, act_out, dact)
+    code = actuator_part_variational(x[2], voltage, design, settings, 1, work, act_out, dact)
     counts[2] += 1
     if code != status.CONVERGED:
         return code
@@ -450,7 +448,7 @@ def newton_variational(x, voltage, design, settings, work, counts):
                 code = lens_part_variational(x_trial[0], x_trial[1], design, settings, work, lens_trial, dlens_trial)
                 counts[1] += 1
                 if code == status.CONVERGED:
-                    code = actuator_part_variational(x_trial[2], voltage, design, settings, work, act_trial, dact_trial)
+                    code = actuator_part_variational(x_trial[2], voltage, design, settings, 1, work, act_trial, dact_trial)
                     counts[2] += 1
                 if code == status.CONVERGED:
                     new_norm = _residual(
