@@ -38,6 +38,7 @@ from delens._core.lens import lens_rhs
 from delens._core.material import gent_stresses
 from delens._core.newton import make_counters, make_workspace, newton
 from delens._core.records import DESIGN_DTYPE, FAILURE_DTYPE
+from delens._core.rk45 import TEST_OSCILLATOR, integrate
 from delens._core.shots import actuator_shot, lens_shot, scan_actuator
 from delens._core.variational import (
     actuator_shot_variational,
@@ -118,11 +119,15 @@ def loop_scan(n, nodes, steps, voltage, inverse_jlim, k, y_stage, y_start, y_try
     return acc
 
 
+# The RHS loops feed each result into the next call's radius (a dependent chain, as the stages
+# of a Runge-Kutta step are): the time per call is its latency, not its throughput.
+
+
 @numba.njit
 def loop_lens_rhs(n, radius, y, pressure, inverse_jlim, dy):
     acc = 0.0
-    for i in range(n):
-        lens_rhs(radius * (1.0 + 1e-13 * i), y, pressure, inverse_jlim, dy)
+    for _ in range(n):
+        lens_rhs(radius * (1.0 + 1e-30 * acc), y, pressure, inverse_jlim, dy)
         acc += dy[0]
     return acc
 
@@ -130,8 +135,8 @@ def loop_lens_rhs(n, radius, y, pressure, inverse_jlim, dy):
 @numba.njit
 def loop_actuator_rhs(n, radius, y, voltage, inverse_jlim, dy):
     acc = 0.0
-    for i in range(n):
-        actuator_rhs(radius * (1.0 + 1e-13 * i), y, voltage, inverse_jlim, dy)
+    for _ in range(n):
+        actuator_rhs(radius * (1.0 + 1e-30 * acc), y, voltage, inverse_jlim, dy)
         acc += dy[0]
     return acc
 
@@ -139,8 +144,21 @@ def loop_actuator_rhs(n, radius, y, voltage, inverse_jlim, dy):
 @numba.njit
 def loop_gent(n, l1, l2, inverse_jlim):
     acc = 0.0
-    for i in range(n):
-        acc += gent_stresses(l1 * (1.0 + 1e-13 * i), l2, inverse_jlim)[2]
+    for _ in range(n):
+        acc += gent_stresses(l1 * (1.0 + 1e-30 * acc), l2, inverse_jlim)[2]
+    return acc
+
+
+@numba.njit
+def loop_oscillator(n, steps, k, y_stage, y, nodes):
+    """The integrator on its 3-component test system (a trivial RHS): the stepping's own cost."""
+    acc = 0.0
+    for _ in range(n):
+        y[0] = 1.0
+        y[1] = 0.0
+        y[2] = 1.0
+        integrate(TEST_OSCILLATOR, 0.0, 0.05, steps, y, 0.0, 0.0, k, y_stage, nodes, 0)
+        acc += y[0]
     return acc
 
 
@@ -289,6 +307,24 @@ def shot_costs(repeats: int) -> dict:
     return costs
 
 
+def bordered_estimate(costs, scan_cost):
+    """What the exact Jacobian would save in the bordered 4x4 solve (not built: an estimate from
+    the measured shot and scan costs). Today one Jacobian is 2 lens shots and 2 recorded,
+    scanned actuator shots (columns l1(B), phi); exact, it is one variational lens shot and one
+    variational actuator shot in both directions, scanned once, plus one variational step at
+    each refined minimum (for the margin rows; ~1/32 of the shot, neglected here)."""
+    cost = costs[(20, 32)]
+    fd = 2 * cost["lens"] + 2 * (cost["act"] + scan_cost)
+    exact = cost["vlens"] + cost["vact"] + scan_cost
+    # With variational trials (as the prototype Newton), an iteration is trial + Jacobian.
+    fd_iteration = 3 * cost["lens"] + 3 * (cost["act"] + scan_cost)
+    print(
+        f"\n4. Bordered solve, estimated from the costs above (not built): one FD Jacobian {1e6 * fd:.1f} us, exact"
+        f" {1e6 * exact:.1f} us beside the base shots (ratio {exact / fd:.2f}); an iteration with variational trials"
+        f" {1e6 * exact:.1f} us against {1e6 * fd_iteration:.1f} us (ratio {exact / fd_iteration:.2f}) ({load()})"
+    )
+
+
 def newton_comparison(designs, label, costs, settings, repeats):
     """Both Newtons on the rest / 0.5 / 0.9 phi_fail problems of ``designs``."""
     kernel = settings.kernel_settings()
@@ -354,7 +390,7 @@ def newton_comparison(designs, label, costs, settings, repeats):
                 repeats, solve_problems, records, problem_starts, voltages, kernel, variational, roots, stats
             )
         print(
-            f"      wall: FD {1e3 * times[False]:.1f} ms, exact {1e3 * times[True]:.1f} ms, exact/FD {times[True] / times[False]:.3f} ({load()})"
+            f"      cpu: FD {1e3 * times[False]:.1f} ms, exact {1e3 * times[True]:.1f} ms, exact/FD {times[True] / times[False]:.3f} ({load()})"
         )
         summary[problem] = (fd[both, 1].mean(), vs[both, 1].mean(), work_v.sum() / work_fd.sum(), worst)
     return records, out, summary
@@ -444,11 +480,23 @@ def profile(records, out, costs, settings, repeats):
         function(10, *args)
         t = best(repeats, function, m, *args) / m
         print(f"   {name:34s} {1e9 * t:8.1f} ns per call")
+        if function is loop_lens_rhs:
+            t_lens_rhs = t
+        elif function is loop_actuator_rhs:
+            t_act_rhs = t
     lens_calls = 6 * kernel.steps + 2
     act_calls = 6 * kernel.actuator_steps + 1
     print(
-        f"   a lens shot makes {lens_calls} RHS calls, an actuator shot {act_calls}: RHS work is most of each shot"
-        f" (compare the RHS ns x calls with the shot us above)"
+        f"   a lens shot makes {lens_calls} RHS calls ({1e6 * lens_calls * t_lens_rhs:.2f} us,"
+        f" {100 * lens_calls * t_lens_rhs / cost['lens']:.0f} % of the shot), an actuator shot {act_calls}"
+        f" ({1e6 * act_calls * t_act_rhs:.2f} us, {100 * act_calls * t_act_rhs / cost['act']:.0f} %)"
+    )
+    k5 = np.zeros((7, 5))
+    loop_oscillator(10, kernel.actuator_steps, k5, np.zeros(5), np.zeros(5), np.zeros((0, 6)))
+    t_osc = best(repeats, loop_oscillator, 20_000, kernel.actuator_steps, k5, np.zeros(5), np.zeros(5), np.zeros((0, 6))) / 20_000
+    print(
+        f"   the integrator alone ({kernel.actuator_steps} steps of the 3-component test system, trivial RHS):"
+        f" {1e6 * t_osc:.2f} us = {100 * t_osc / cost['act']:.0f} % of an actuator shot"
     )
     print(
         f"   recorded actuator shot {1e6 * t_rec:.2f} us (unrecorded {1e6 * cost['act']:.2f} us); scan_actuator with its"
@@ -464,6 +512,7 @@ def profile(records, out, costs, settings, repeats):
         f" {1e9 * t_small:.0f} ns ({t_small / cost['lens']:.3f} lens shots)"
     )
     print(f"   ({load()})")
+    return t_scan
 
 
 def main() -> int:
@@ -480,7 +529,8 @@ def main() -> int:
     rng = np.random.default_rng(20261216)
     sample = [everything[i] for i in sorted(rng.choice(len(everything), size=args.sample, replace=False))]
     records, out, _ = newton_comparison(sample, f"a {args.sample}-design sample of the grid scene", costs, settings, args.repeats)
-    profile(records, out, costs, settings, args.repeats)
+    scan_cost = profile(records, out, costs, settings, args.repeats)
+    bordered_estimate(costs, scan_cost)
     return 0
 
 

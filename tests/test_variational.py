@@ -196,3 +196,27 @@ def test_exact_jacobian_newton_finds_the_same_root(failure_point):
     )
     assert np.allclose(exact, plain, rtol=1e-10, atol=0)
     assert counts[0] <= counters[0]["newton_iterations"] + 1
+
+
+@pytest.mark.parametrize("inverse_jlim", [0.0, 1.0 / 120.0])
+def test_apex_series_derivatives(inverse_jlim):
+    """At the shots' first node (R ~ 3e-4) the R^3, R^4 terms are below 1e-10 of the state, so
+    the shot tests cannot see them: check the series' derivatives at R = 0.2 on their own."""
+    from delens._core.lens import apex_series
+
+    radius, l0, pressure = 0.2, 3.1, 0.4
+    y = np.zeros(variational.AUGMENTED)
+    q = variational.apex_series_variational(radius, l0, pressure, inverse_jlim, y)
+    plain = np.zeros(5)
+    assert q == apex_series(radius, l0, pressure, inverse_jlim, plain)
+    assert np.array_equal(y[:5], plain)
+    for column, value in enumerate((l0, pressure)):
+
+        def series(h, column=column):
+            out = np.zeros(5)
+            apex_series(radius, l0 + h * (column == 0), pressure + h * (column == 1), inverse_jlim, out)
+            return out
+
+        differences = _richardson(series, value, STEP * value)
+        # component by component: the small R^3, R^4 terms are the point of this test
+        assert np.allclose(y[5 + 5 * column : 10 + 5 * column], differences, rtol=1e-8, atol=0)
