@@ -119,15 +119,17 @@ def loop_scan(n, nodes, steps, voltage, inverse_jlim, k, y_stage, y_start, y_try
     return acc
 
 
-# The RHS loops feed each result into the next call's radius (a dependent chain, as the stages
+# The RHS loops feed each result into the next call's stretch (a dependent chain, as the stages
 # of a Runge-Kutta step are): the time per call is its latency, not its throughput.
 
 
 @numba.njit
 def loop_lens_rhs(n, radius, y, pressure, inverse_jlim, dy):
     acc = 0.0
+    l1 = y[0]
     for _ in range(n):
-        lens_rhs(radius * (1.0 + 1e-30 * acc), y, pressure, inverse_jlim, dy)
+        y[0] = l1 * (1.0 + 1e-30 * acc)
+        lens_rhs(radius, y, pressure, inverse_jlim, dy)
         acc += dy[0]
     return acc
 
@@ -135,8 +137,10 @@ def loop_lens_rhs(n, radius, y, pressure, inverse_jlim, dy):
 @numba.njit
 def loop_actuator_rhs(n, radius, y, voltage, inverse_jlim, dy):
     acc = 0.0
+    l1 = y[0]
     for _ in range(n):
-        actuator_rhs(radius * (1.0 + 1e-30 * acc), y, voltage, inverse_jlim, dy)
+        y[0] = l1 * (1.0 + 1e-30 * acc)
+        actuator_rhs(radius, y, voltage, inverse_jlim, dy)
         acc += dy[0]
     return acc
 
