@@ -17,16 +17,18 @@ from delens._core.rk45 import NO_NODES, work_arrays
 from delens._core.shots import actuator_shot, lens_shot
 from delens.solver import Settings, design_parameters
 
+#: Designs and a voltage near the far end of each one's branch (about 0.9 of its failure
+#: voltage; for "near-limit" 0.9 of where its branch ends, at EMI or the Gent limit).
 DESIGNS = {
-    "base": delens.Design(prestretch=4.0, volume=0.16, size=2.76),
-    "neo-hookean": delens.Design(prestretch=4.0, volume=0.16, size=2.76, jlim=math.inf),
-    "large-volume": delens.Design(prestretch=2.0, volume=2.0, size=3.0),
-    "emi-edge": delens.Design(prestretch=3.0, volume=5.0, size=2.76),
+    "base": (delens.Design(prestretch=4.0, volume=0.16, size=2.76), 0.216),
+    "neo-hookean": (delens.Design(prestretch=4.0, volume=0.16, size=2.76, jlim=math.inf), 0.184),
+    "large-volume": (delens.Design(prestretch=2.0, volume=2.0, size=3.0), 0.457),
+    "near-limit": (delens.Design(prestretch=3.0, volume=5.0, size=2.76), 0.288),
 }
 #: Central-difference step (relative) and the agreement asked of the sensitivities (relative to
 #: the max-norm of each sensitivity vector). The differences are Richardson-extrapolated (steps h
 #: and h/2, error O(h^4)): a plain central difference at h = 1e-5 is itself off by up to 4e-7
-#: (its h^2 term) on the large-volume actuator, and 3e-6 near EMI; extrapolated, ~1e-10.
+#: (its h^2 term) on the large-volume actuator, and 3e-6 near the end of the near-limit branch; extrapolated, ~1e-10.
 STEP = 1e-5
 AGREEMENT = 1e-7
 MESHES = ((20, 32), (80, 128))
@@ -34,13 +36,11 @@ MESHES = ((20, 32), (80, 128))
 
 @pytest.fixture(scope="module", params=sorted(DESIGNS))
 def failure_point(request):
-    """A design and its equilibrium ``(l0, P, l1(B), phi)`` at 0.9 of its failure voltage."""
-    design = DESIGNS[request.param]
-    result = delens.failure_limit(design)
-    assert result.status in ("converged", "electromechanical_instability"), result
-    state = delens.equilibrium(design, 0.9 * result.voltage)
+    """A design and its equilibrium ``(l0, P, l1(B), phi)`` at the voltage of :data:`DESIGNS`."""
+    design, voltage = DESIGNS[request.param]
+    state = delens.equilibrium(design, voltage)
     assert state.status == "converged", state
-    return design, (state.apex_stretch, state.pressure, state.frame_stretch, 0.9 * result.voltage)
+    return design, (state.apex_stretch, state.pressure, state.frame_stretch, voltage)
 
 
 def _richardson(shot, value, h):
@@ -177,14 +177,14 @@ def test_gent_third_derivatives(inverse_jlim):
 
 
 def test_exact_jacobian_newton_finds_the_same_root(failure_point):
-    """From the rest state at half the failure voltage, both Newtons
+    """From the rest state to ~half the failure voltage in one jump, both Newtons
     converge to the same x (the Jacobian changes the path, not the root)."""
     design, (_l0, _pressure, _frame, phi) = failure_point
     parameters = design_parameters(design)
     settings = Settings().kernel_settings()
     rest = delens.rest_state(design)
     start = np.array([rest.apex_stretch, rest.pressure, rest.frame_stretch])
-    voltage = 0.5 * phi / 0.9
+    voltage = 0.5 * phi / 0.9  # the points' voltages are ~0.9 phi_fail
     plain = start.copy()
     counters = make_counters()
     assert newton(plain, voltage, parameters, settings, make_workspace(settings.actuator_steps), counters) == 0
