@@ -55,7 +55,7 @@ def main() -> None:
 
     def solve(item):
         design_id, row = item
-        result = failure_limit(Design(row.prestretch, row.volume, row.size, jlim=row.jlim))
+        result = failure_limit(Design(row.prestretch, row.volume, row["size"], jlim=row.jlim))
         return design_id, result
 
     start = time.perf_counter()
@@ -105,7 +105,7 @@ def main() -> None:
     over = checked[checked.error > TARGET]
     print(f"over the target: {len(over)}")
     if len(over):
-        print(over.to_string(index=False))
+        print(over.sort_values("error").tail(40).to_string(index=False))
 
 
 if __name__ == "__main__":
