@@ -51,12 +51,31 @@ def with_cap_volume(design, cap_volume):
     return DesignParameters(design.prestretch, cap_volume, design.size, design.inverse_jlim, design.breakdown_field)
 
 
+#: A volume continuation of the rest state that stops with the apex's invariant above this
+#: fraction of J_lim is reported as ``status.GENT_LIMIT``: the membrane cannot hold more liquid
+#: before its Gent limit (census: 36 designs, J_lim 31-218, b/B 2.7-7.7, v/a^3 1-5, stopped at
+#: I/J_lim = 0.93-0.98 with the pressure rising steeply; the scipy baseline timed out on all).
+GENT_REST_RATIO = 0.9
+
+
+@jit
+def rest_failure(code, x, design):
+    """The status of a volume continuation that stopped at the last converged state ``x``: the
+    Gent limit if the apex is near it (:data:`GENT_REST_RATIO`), else the solver's ``code``."""
+    apex = x[0]
+    invariant = 2.0 * apex * apex + apex**-4 - 3.0
+    if design.inverse_jlim > 0.0 and invariant * design.inverse_jlim > GENT_REST_RATIO:
+        return status.GENT_LIMIT
+    return code
+
+
 @jit
 def solve_rest(x, design, settings, work, counters):
     """The rest state (phi = 0) at the prescribed volume, into ``x``.
 
     Newton from the spherical-cap guess; if that fails, continuation in the volume from a
-    small fraction of it (secant predictor, step halving).
+    small fraction of it (secant predictor, step halving). A continuation that stops near the
+    Gent limit at the apex ends ``GENT_LIMIT`` (:func:`rest_failure`).
     """
     spherical_cap_guess(design, x)
     code = newton(x, 0.0, design, settings, work, counters)
@@ -88,7 +107,7 @@ def solve_rest(x, design, settings, work, counters):
         if code != status.CONVERGED:
             step *= 0.5
             if step < 1e-4:
-                return code
+                return rest_failure(code, x, design)
             continue
         x_previous[:] = x
         fraction_previous = fraction

@@ -245,6 +245,24 @@ def _reason(row) -> str:
     return text
 
 
+def physical_reason(row) -> str:
+    """Why delens ends a design without a failure point, in the model's terms."""
+    end = row.delens_continuation_end
+    if row.delens_status == "gent_limit":
+        if end == "not_started":
+            return "Gent limit reached at rest: the membrane cannot hold the volume"
+        return "Gent limit reached under voltage before LT or EB"
+    if row.delens_status == "electromechanical_instability":
+        return "the branch ends singular (ds1/dl1 -> 0) before LT or EB, not located"
+    if row.delens_status == "no_failure_found":
+        return "no failure below the voltage ceiling"
+    if row.delens_status == "inaccurate":
+        return "solved, but the accuracy target not met by 8x"
+    if end == "not_started":
+        return "rest state not found"
+    return "the voltage search stopped (numerical: not resolved by the meshes up to 8x)"
+
+
 def census_tables(frame: pd.DataFrame) -> str:
     """Markdown: statuses by region, the baseline comparison, the one-sided designs."""
     lines = []
@@ -307,7 +325,9 @@ def census_tables(frame: pd.DataFrame) -> str:
     lines.append("")
     lines.append(f"Designs where neither finds a failure point: {len(neither)}")
     if len(neither):
-        reasons = neither.apply(lambda r: f"delens {r.delens_status} / baseline {r.baseline_status}", axis=1).value_counts()
+        reasons = neither.apply(
+            lambda r: f"{physical_reason(r)} (delens {r.delens_status} / baseline {r.baseline_status})", axis=1
+        ).value_counts()
         for reason, n in reasons.items():
             lines.append(f"- {n}: {reason}")
     return "\n".join(lines)
