@@ -167,7 +167,7 @@ def refine(
         # coarser level (_progressing); one that converged at a coarser level
         # goes on to the cap (census: converged LT at 1x, gent_limit at 2x,
         # electromechanical_instability at 4x, LT at 8x).
-        stop = (~level.converged) & failed_before & ~ever_converged & ~_progressing(level, previous)
+        stop = (~level.converged) & failed_before & ~ever_converged & ~_progressing(level, previous, current)
         pending[rows] = ~accurate[rows] & ~stop
         failed_before = ~level.converged
         ever_converged = ever_converged | level.converged
@@ -175,16 +175,18 @@ def refine(
     return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved)
 
 
-def _progressing(level: LevelResult, previous: LevelResult) -> np.ndarray:
-    """A numerical failure whose search reached a higher voltage than at the coarser level (by
-    more than 1e-6 relative): the mesh, not the model, stops it (census: b/B 3.692, v/a^3 2.556,
-    B/A 1.529, neo-Hookean, on the old ladder: non_finite at phi 0.2597, no_convergence at
-    0.2676 and 0.2709, then LT). A failure stuck at the same voltage stops."""
+def _progressing(level: LevelResult, previous: LevelResult, current: int) -> np.ndarray:
+    """A numerical failure that goes on to the next level: always up to 4x (the first level
+    with the finer actuator ladder: b/B 2.513, v/a^3 2.266, B/A 9.93, J_lim 860 ends
+    no_convergence at 1x and 2x, at phi 0.3991 and 0.3988, and converges at 4x), beyond that
+    only while its search reaches a higher voltage than at the coarser level (by more than 1e-6
+    relative; census: b/B 3.692, v/a^3 2.556, B/A 1.529, neo-Hookean, on the old ladder:
+    non_finite at phi 0.2597, no_convergence at 0.2676 and 0.2709, then LT)."""
     if level.numerical is None or level.reach is None or previous.reach is None:
         return np.zeros(level.converged.shape, dtype=np.bool_)
     with np.errstate(invalid="ignore"):
         further = level.reach > previous.reach * (1.0 + 1e-6)
-    return level.numerical & further
+    return level.numerical & (further | (current < 4))
 
 
 def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
