@@ -68,6 +68,17 @@ class Settings:
     (:mod:`delens.refine`, ``docs/accuracy_contract.md``). ``rtol=None``: fixed steps, one solve
     per design (the work-precision study). States (:func:`equilibrium`, curves, profiles) are
     solved at the starting mesh.
+
+    ``warm_block`` applies to batches only (sweeps, :func:`delens.explore`): with ``warm_block``
+    > 0 their designs are solved in blocks of ``warm_block`` consecutive designs (64 is the
+    measured choice), each from the solution of the nearest earlier design of its block,
+    checked like a cold solve and solved cold where the warm solve fails
+    (:mod:`delens._core.batch`). Results then depend on the block size and the chunk boundaries
+    in the last digits (~1e-12 relative), not on the number of workers. The default 0 solves
+    every design cold (results independent of any chunking; ``docs/speed.md`` says why it is
+    not the default). Levels refined to ``rtol`` and single-design calls
+    (:func:`failure_limit`) are always cold. Keep 0 for the design search
+    (:mod:`delens.studies.design_search`): it cuts its batches per worker.
     """
 
     steps: int = 20
@@ -77,9 +88,10 @@ class Settings:
     max_iterations: int = 30
     rtol: float | None = 1e-6
     max_refinement: int = 8
+    warm_block: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("steps", "actuator_steps", "max_iterations"):
+        for name in ("steps", "actuator_steps", "max_iterations", "warm_block"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
                 raise ValueError(f"{name} must be an integer, got {value!r}")
@@ -93,6 +105,8 @@ class Settings:
             raise ValueError(f"tolerance must be in (0, 1e-3), got {self.tolerance}")
         if not (1 <= self.max_iterations <= 1000):
             raise ValueError(f"max_iterations must be in [1, 1000], got {self.max_iterations}")
+        if not (0 <= self.warm_block <= 1_000_000):
+            raise ValueError(f"warm_block must be in [0, 1000000] (0: no warm starts), got {self.warm_block}")
         if self.rtol is not None:
             if isinstance(self.rtol, bool) or not isinstance(self.rtol, (int, float, np.floating)):
                 raise ValueError(f"rtol must be a number in [1e-12, 1e-2] or None (fixed steps), got {self.rtol!r}")
@@ -107,9 +121,15 @@ class Settings:
 
     def refined(self, factor: int) -> Settings:
         """The fixed-step settings at refinement level ``factor`` of this starting mesh
-        (:meth:`mesh_at`)."""
+        (:meth:`mesh_at`); cold (``warm_block = 0``) above level 1."""
         steps, actuator_steps = self.mesh_at(factor)
-        return replace(self, steps=int(steps), actuator_steps=int(actuator_steps), rtol=None)
+        return replace(
+            self,
+            steps=int(steps),
+            actuator_steps=int(actuator_steps),
+            rtol=None,
+            warm_block=int(self.warm_block) if factor == 1 else 0,
+        )
 
     def mesh_at(self, factor):
         """``(lens steps, actuator steps)`` at refinement level ``factor`` (an int or an integer
@@ -127,7 +147,12 @@ class Settings:
     def kernel_settings(self) -> SolverSettings:
         """The settings as the kernels take them (:class:`delens._core.records.SolverSettings`)."""
         return SolverSettings(
-            int(self.steps), int(self.actuator_steps), float(self.grading), float(self.tolerance), int(self.max_iterations)
+            int(self.steps),
+            int(self.actuator_steps),
+            float(self.grading),
+            float(self.tolerance),
+            int(self.max_iterations),
+            int(self.warm_block),
         )
 
 
