@@ -6,6 +6,8 @@ State ``y = (l1, l2)``. It is integrated inward from the frame, where ``l2 = b/B
 
 from __future__ import annotations
 
+import math
+
 from delens._core import status
 from delens._core.material import actuator_stresses, jit
 
@@ -17,7 +19,8 @@ def actuator_rhs(radius, y, voltage, inverse_jlim, dy):
     """Eqs (19) and (20) at ``R = radius`` and voltage ``phi``.
 
     Returns ``ELECTROMECHANICAL_INSTABILITY`` where ``ds1/dl1 <= 0`` (the denominator of eq 19
-    vanishes: a limit point of the voltage-stretch response) and ``GENT_LIMIT`` beyond the limit.
+    vanishes: a limit point of the voltage-stretch response), ``GENT_LIMIT`` beyond the limit and
+    ``NON_FINITE`` where the Gent factor is NaN or -inf (a non-finite or overflowed invariant).
     """
     l1 = y[0]
     l2 = y[1]
@@ -25,7 +28,7 @@ def actuator_rhs(radius, y, voltage, inverse_jlim, dy):
         return status.NON_FINITE
     s1, s2, s11, s12, s22, q = actuator_stresses(l1, l2, voltage, inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
+        return status.GENT_LIMIT if q > -math.inf else status.NON_FINITE
     if not (s11 > 0.0):
         return status.ELECTROMECHANICAL_INSTABILITY
     dy[0] = (s2 - s1 + s12 * (l2 - l1)) / (radius * s11)

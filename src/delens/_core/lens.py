@@ -21,7 +21,8 @@ def lens_rhs(radius, y, pressure, inverse_jlim, dy):
     """Right-hand side of the lens ODEs at material radius ``R = radius`` (> 0).
 
     ``dl1/dR`` is eq (18), ``dtheta/dR`` eq (17), ``dr/dR`` eq (1), ``dz/dR`` eq (2).
-    Returns a status code (``GENT_LIMIT`` beyond the Gent limit).
+    Returns a status code (``GENT_LIMIT`` beyond the Gent limit, ``NON_FINITE`` for a NaN or
+    -inf Gent factor: a non-finite state or an overflowed invariant).
     """
     l1 = y[0]
     r = y[1]
@@ -29,7 +30,7 @@ def lens_rhs(radius, y, pressure, inverse_jlim, dy):
     l2 = r / radius
     s1, s2, s11, s12, s22, q = gent_stresses(l1, l2, inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
+        return status.GENT_LIMIT if q > -math.inf else status.NON_FINITE
     if not (l1 > 0.0 and l2 > 0.0):
         return status.NON_FINITE
     sin_t = math.sin(theta)

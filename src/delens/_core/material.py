@@ -47,8 +47,10 @@ def gent_energy(l1, l2, inverse_jlim):
 def gent_stresses(l1, l2, inverse_jlim):
     """Gent nominal stresses and their stretch derivatives.
 
-    Returns ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)`` where ``q = 1 - I/J_lim``; ``q <= 0``
-    means the stretch is beyond the Gent limit and the stresses are meaningless there.
+    Returns ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)`` where ``q = 1 - I/J_lim``; a finite
+    ``q <= 0`` means the stretch is beyond the Gent limit (status ``gent_limit``) and the stresses
+    are meaningless there. ``q`` NaN (a NaN stretch, or ``I = inf`` times ``1/J_lim = 0``) or
+    ``-inf`` (an overflowed ``I``) is not a Gent limit: the callers report ``non_finite``.
     ``ds2/dl1 = ds1/dl2`` (the stresses derive from one energy).
     """
     inv_l1 = 1.0 / l1

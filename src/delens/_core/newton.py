@@ -71,7 +71,7 @@ def lens_part(apex_stretch, pressure, design, settings, work):
         return status.NON_FINITE, math.nan, math.nan, math.nan, math.nan
     s1, _s2, _a, _b, _c, q = gent_stresses(l1, l2, design.inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT, math.nan, math.nan, math.nan, math.nan
+        return (status.GENT_LIMIT if q > -math.inf else status.NON_FINITE), math.nan, math.nan, math.nan, math.nan
     return status.CONVERGED, l2, s1 * math.cos(y[2]), y[4], error
 
 
@@ -96,7 +96,7 @@ def actuator_part(frame_stretch, voltage, design, settings, work, nodes):
         return code, math.nan, math.nan, math.nan
     s1, _s2, _a, _b, _c, q = actuator_stresses(y[0], y[1], voltage, design.inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT, math.nan, math.nan, math.nan
+        return (status.GENT_LIMIT if q > -math.inf else status.NON_FINITE), math.nan, math.nan, math.nan
     return status.CONVERGED, y[1], s1, error
 
 

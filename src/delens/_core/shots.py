@@ -44,7 +44,7 @@ def lens_shot(apex_stretch, pressure, inverse_jlim, steps, grading, k, y_stage, 
     radius = junction * (1.0 / graded) ** grading
     q = apex_series(radius, apex_stretch, pressure, inverse_jlim, y)
     if not (q > 0.0):
-        return status.GENT_LIMIT, math.inf
+        return (status.GENT_LIMIT if q > -math.inf else status.NON_FINITE), math.inf
     code = rhs(LENS, radius, y, pressure, inverse_jlim, k[0])
     if code != status.CONVERGED:
         return code, math.inf
