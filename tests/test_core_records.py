@@ -133,15 +133,16 @@ def test_near_hang_equilibrium_ends_within_the_work_budget():
 )
 def test_extreme_designs_end_with_a_named_status(size, volume):
     """B/A = 1e20 (any volume) and B/A >= 1e50 with v/a^3 <= 1e-6 raised ZeroDivisionError
-    inside the compiled solver (issue 12); now a division by zero gives inf/NaN and a status."""
-    design = delens.Design(prestretch=4.0, volume=volume, size=size)
-    result = delens.failure_limit(design)
-    assert result.status in ALL_NAMES and result.status != "converged"
-    assert result.status == "non_finite"
-    # The rest state is a named status too (at B/A >= 1e50 with a tiny volume the spherical-cap
-    # guess already meets the tolerance: "converged" with 0 Newton iterations).
-    for state in (delens.rest_state(design), delens.equilibrium(design, 0.1)):
-        assert state.status in ALL_NAMES
+    inside the compiled solver (issue 12); a division by zero now gives inf/NaN and a status.
+    Such frames are outside a Design (B/A <= 1000: at 1e50 the rest state was "converged" on
+    steps of 3e48), so the kernels are called on the raw records here."""
+    with pytest.raises(ValueError, match=r"size \(B/A\) must be in \(1, 1000\]"):
+        delens.Design(prestretch=4.0, volume=volume, size=size)
+    designs = np.zeros(1, DESIGN_DTYPE)
+    designs[0] = (4.0, volume * 64.0, size, 1.0 / 120.0, 7.042)
+    out = np.empty(1, FAILURE_DTYPE)
+    failure_batch(designs, np.ones(1, dtype=np.bool_), 0, False, delens.Settings().kernel_settings(), out)
+    assert out[0]["status"] == status.NON_FINITE
 
 
 def test_a_chunk_with_extreme_designs_gives_rows_with_named_statuses():
@@ -160,7 +161,7 @@ def test_a_chunk_with_extreme_designs_gives_rows_with_named_statuses():
     table = tables["table"].to_pandas()
     assert len(table) == 6 and set(table.status.astype(str)) <= set(ALL_NAMES)
     extreme = table[table["size"] > 1e10]
-    assert (extreme.status.astype(str) == "non_finite").all()
+    assert (extreme.status.astype(str) == "bad_input").all()  # outside a Design: B/A <= 1000
     assert (table[table["size"] < 10].status.astype(str) == "converged").all()
     assert sum(counts.values()) == 6
     assert set(tables["curves"].to_pandas().status.astype(str)) <= set(ALL_NAMES)

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+import delens
 from delens._core import status
 from delens._core.actuator import actuator_rhs
 from delens._core.lens import lens_rhs
@@ -20,6 +21,8 @@ from delens._core.newton import actuator_part, lens_part, make_workspace
 from delens._core.records import DesignParameters
 from delens._core.rk45 import MAX_STATE, STAGES
 from delens._core.shots import actuator_shot, lens_shot
+from delens._core.status import ALL_NAMES
+from delens.design import MAX_PRESTRETCH, MAX_SIZE, MAX_VOLUME
 from delens.solver import DEFAULT_SETTINGS
 
 NEO_HOOKEAN = 0.0
@@ -105,3 +108,141 @@ def test_the_newton_parts_pass_non_finite_through(inverse_jlim):
     assert lens_part(4.0, 0.5, design, settings, work)[0] == status.CONVERGED
     if inverse_jlim:
         assert lens_part(8.0, 0.5, design, settings, work)[0] == status.GENT_LIMIT
+
+
+# ---------------------------------------------------------------------------------------------
+# 2. The domain of a design: every parameter has a documented range, beyond it a ValueError.
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("volume", 1e10, r"volume \(v/a\^3\) must be in \(0, 100\]"),  # accepted before, then non_finite
+        ("volume", 2e229, r"volume \(v/a\^3\) must be in \(0, 100\]"),
+        ("volume", 100.5, r"volume \(v/a\^3\) must be in \(0, 100\]"),
+        ("prestretch", 1e15, r"prestretch \(b/B\) must be in \(1, 100\]"),  # rest state non_finite before
+        ("prestretch", 100.5, r"prestretch \(b/B\) must be in \(1, 100\]"),
+        ("size", 1e50, r"size \(B/A\) must be in \(1, 1000\]"),  # rest state "converged" on steps of 3e48 before
+        ("size", 1e4, r"size \(B/A\) must be in \(1, 1000\]"),
+    ],
+)
+def test_design_refuses_values_outside_its_domain(field, value, message):
+    arguments = {"prestretch": 4.0, "volume": 0.16, "size": 2.76, "jlim": math.inf, field: value}
+    with pytest.raises(ValueError, match=message):
+        delens.Design(**arguments)
+
+
+def test_the_bounds_themselves_are_designs():
+    for arguments in (
+        {"prestretch": MAX_PRESTRETCH, "volume": 0.16, "size": 2.76, "jlim": math.inf},
+        {"prestretch": 1.1, "volume": MAX_VOLUME, "size": 2.76, "jlim": math.inf},
+        {"prestretch": 4.0, "volume": 0.16, "size": MAX_SIZE},
+    ):
+        design = delens.Design(**arguments)
+        assert delens.rest_state(design).status in ALL_NAMES
+    assert (MAX_PRESTRETCH, MAX_VOLUME, MAX_SIZE) == (100.0, 100.0, 1000.0)  # the numbers docs/model.md states
+
+
+def test_a_volume_just_inside_the_bound_has_a_finite_neo_hookean_rest_state():
+    """The bound is below where the solve stops producing numbers: v/a^3 = 100 at b/B 1.1-2 is a
+    converged rest state (apex stretch 22-26); the measured first non_finite rest state is at
+    v/a^3 = 1e8 (docs/model.md, Domain)."""
+    for prestretch in (1.1, 2.0):
+        state = delens.rest_state(delens.Design(prestretch, 100.0, 2.76, jlim=math.inf), settings=delens.Settings(rtol=None))
+        assert state.status == "converged" and 20.0 < state.apex_stretch < 30.0
+
+
+def test_out_of_range_designs_are_bad_input_rows_of_a_sweep(tmp_path):
+    """One bad design never stops a sweep: with the new bounds, the designs outside them are rows
+    of status bad_input whose reason names the parameter and its range; the design beside them
+    in the same chunk is what the API gives."""
+    from delens.sweep import execute_scene, read_output
+
+    scene = {
+        "scene": {"name": "domain"},
+        "grid": {"prestretch": [4.0, 150.0], "volume": [0.16, 1e10], "size": [2.76, 1e50]},
+        "outputs": {"table": True},
+    }
+    report = execute_scene(scene, tmp_path / "domain.parquet", progress=False, chunk_size=8)
+    frame = read_output(report.paths["table"])
+    assert len(frame) == 8
+    good = (frame.prestretch == 4.0) & (frame.volume == 0.16) & (frame["size"] == 2.76)
+    assert (frame.status[~good].astype(str) == "bad_input").all()
+    reasons = frame.reason[~good]
+    assert reasons[frame.prestretch[~good] == 150.0].str.startswith("prestretch (b/B) must be in (1, 100]").all()
+    rest = ~good & (frame.prestretch == 4.0)
+    assert reasons[rest & (frame.volume == 1e10)].str.startswith("volume (v/a^3) must be in (0, 100]").all()
+    assert reasons[rest & (frame.volume == 0.16)].str.startswith("size (B/A) must be in (1, 1000]").all()
+    limit = delens.failure_limit(delens.Design(4.0, 0.16, 2.76))
+    row = frame[good].iloc[0]
+    assert str(row.status) == limit.status == "converged" and row.voltage == limit.voltage
+
+
+def test_out_of_range_designs_are_bad_input_in_the_design_search():
+    from delens.studies.design_search import _R, evaluate_designs
+
+    points = np.array([[4.0, 0.16, 2.76, 120.0, 7.042], [4.0, 1e10, 2.76, math.inf, 7.042], [4.0, 0.16, 1e50, 120.0, 7.042]])
+    rows = evaluate_designs(points, delens.Settings(), "anywhere", 0.0, 1)
+    codes = rows[:, _R["status_code"]]
+    assert codes[0] == status.CONVERGED
+    assert (codes[1:] == status.BAD_INPUT).all()
+
+
+# ---------------------------------------------------------------------------------------------
+# 3. No "converged" state on an unresolved mesh.
+
+#: b/B 1.5, v/a^3 4, B/A 100: the rest state at the default mesh (32 actuator steps of 3.1) was
+#: "converged" though it is 6.7e-3 off rho/a (against 320/6400 steps); its estimate is 5.3e-3.
+UNRESOLVED = delens.Design(1.5, 4.0, 100.0)
+
+
+def test_a_state_is_refined_to_the_target_or_inaccurate_never_falsely_converged():
+    fine = delens.rest_state(UNRESOLVED, settings=delens.Settings(steps=320, actuator_steps=6400))
+    assert fine.status == "converged" and fine.error_estimate < 1e-9
+    # fixed steps (rtol=None, and every state before): "converged", but 6.7e-3 off
+    fixed = delens.rest_state(UNRESOLVED, settings=delens.Settings(rtol=None))
+    assert fixed.status == "converged" and fixed.steps == 20 and fixed.actuator_steps == 32
+    assert abs(fixed.rho_over_a / fine.rho_over_a - 1.0) > 1e-3
+    # to the target: refined to the cap (8x), still above 1e-6 there, so "inaccurate", with an
+    # estimate that bounds the true error; the numbers are kept
+    state = delens.rest_state(UNRESOLVED)
+    error = abs(state.rho_over_a / fine.rho_over_a - 1.0)
+    assert (state.steps, state.actuator_steps) == (160, 256)
+    assert state.status == "inaccurate" and state.solved
+    assert state.estimated_error > delens.Settings().rtol and state.estimated_error >= error
+    assert error < 1e-5  # the refined state is much closer than the fixed-step one
+    # the equilibrium and the curve are refined too: never "converged" here
+    assert delens.equilibrium(UNRESOLVED, 0.05).status != "converged"
+    assert "converged" not in {s.status for s in delens.characteristic_curve(UNRESOLVED, [0.0, 0.05])}
+
+
+@pytest.mark.parametrize("volume, expected_steps", [(0.16, 40), (1.0, 80)])
+def test_a_long_actuator_is_refined_until_it_meets_the_target(volume, expected_steps):
+    """B/A = 20 at 20/32 steps: estimate 1.7e-6 (v 0.16) and 3.8e-5 (v 1), true error 1e-8 and
+    8.6e-7. Refined to 40/64 and 80/128 the states meet 1e-6 (checked against 320/1280 steps)."""
+    design = delens.Design(4.0, volume, 20.0)
+    state = delens.rest_state(design)
+    fine = delens.rest_state(design, settings=delens.Settings(steps=320, actuator_steps=1280, rtol=None))
+    assert state.status == "converged" and state.steps == expected_steps
+    assert state.estimated_error <= 1e-6
+    assert abs(state.rho_over_a / fine.rho_over_a - 1.0) <= 1e-6
+
+
+def test_a_resolved_state_is_solved_once_and_unchanged():
+    """The base case meets the target at the starting mesh: one solve, the fixed-step numbers
+    to the bit (the committed results rest on this)."""
+    design = delens.Design(4.0, 0.16, 2.76)
+    for refined, fixed in (
+        (delens.rest_state(design), delens.rest_state(design, settings=delens.Settings(rtol=None))),
+        (delens.equilibrium(design, 0.2), delens.equilibrium(design, 0.2, settings=delens.Settings(rtol=None))),
+    ):
+        assert refined.status == fixed.status == "converged" and refined.steps == 20
+        assert refined.rho_over_a == fixed.rho_over_a and refined.newton_iterations == fixed.newton_iterations
+
+
+def test_the_failure_search_on_long_actuators_never_claims_converged_above_the_target():
+    """B/A = 200: the refinement cap (8 x 32 actuator steps) cannot meet 1e-6; the result is
+    "inaccurate" with its estimate, as it was already (the accuracy contract)."""
+    result = delens.failure_limit(delens.Design(4.0, 0.16, 200.0))
+    assert result.status == "inaccurate" and result.estimated_error > 1e-6
+    assert result.actuator_steps == 8 * 32

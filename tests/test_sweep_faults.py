@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -272,7 +271,7 @@ def test_extreme_designs_are_rows_with_named_statuses(tmp_path):
     status = frame.status.astype(str)
     huge = frame.prestretch == 1.4e154
     assert (status[huge] == "bad_input").all()
-    assert frame.reason[huge].str.startswith("prestretch (b/B) must be in (1, 1.16e+77)").all()
+    assert frame.reason[huge].str.startswith("prestretch (b/B) must be in (1, 100]").all()
     volume = (frame.volume == 1e300) & ~huge
     assert (status[volume] == "bad_input").all() and frame.reason[volume].str.startswith("volume (v/a^3) must be in").all()
     # B/A = 1e20, or 1e50 with v/a^3 = 1e-6, once raised ZeroDivisionError inside the compiled
@@ -307,13 +306,9 @@ def test_design_refuses_non_numbers_and_overflowing_values():
             delens.Design(prestretch=value, volume=0.16, size=2.76)
     assert delens.Design(prestretch=np.float64(4.0), volume=np.int64(1), size=np.float32(2.5)).prestretch == 4.0
     for field, value, message in (
-        ("prestretch", 1.34e154, r"prestretch \(b/B\) must be in \(1, 1.16e\+77\)"),
-        (
-            "volume",
-            1e300,
-            r"volume \(v/a\^3\) must be in \(0, " + re.escape(f"{(2**256 / 4) ** 3:.3g}") + r"\) for prestretch 4.0",
-        ),
-        ("size", 1e80, r"size \(B/A\) must be in \(1, 1.16e\+77\)"),
+        ("prestretch", 1.34e154, r"prestretch \(b/B\) must be in \(1, 100\]"),
+        ("volume", 1e300, r"volume \(v/a\^3\) must be in \(0, 100\]"),
+        ("size", 1e80, r"size \(B/A\) must be in \(1, 1000\]"),
         ("breakdown_field", 1e78, "breakdown_field must be in"),
     ):
         arguments = {"prestretch": 4.0, "volume": 0.16, "size": 2.76, field: value}

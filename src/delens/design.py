@@ -21,11 +21,20 @@ def prestretch_invariant(prestretch: float) -> float:
     return 2.0 * prestretch**2 + prestretch**-4 - 3.0
 
 
-#: Largest magnitude of a length ratio (prestretch, size, and the cap's length scale
-#: ``(v/a^3)^(1/3) b/B``) and of the breakdown field: the model forms their fourth powers
-#: (e.g. the Gent invariant's ``l^-4`` of the stretches, the Maxwell stress), which overflow
-#: a float beyond ``2**256 = 1.16e77``.
+#: Largest magnitude of the breakdown field and of a voltage: the model forms their squares times
+#: fourth powers of stretches (the Maxwell stress), which overflow a float beyond ``2**256``.
 MAX_RATIO = 2.0**256
+#: The domain of a design (``docs/model.md``, "Domain", has the measurements behind each bound).
+#: Largest prestretch b/B: a Gent invariant of 2e4 from the prestretch alone, far past any
+#: elastomer (a finite ``jlim`` allows less: the check on ``jlim``).
+MAX_PRESTRETCH = 100.0
+#: Largest cap volume v/a^3 (a hemisphere is 2 pi/3): the neo-Hookean apex stretch there is
+#: beyond the Gent limit of real elastomers; larger caps made the solve end non_finite.
+MAX_VOLUME = 100.0
+#: Largest frame size B/A: the actuator mesh is uniform over [1, B/A]; beyond it the solve at
+#: the refinement cap no longer resolves R ~ 1 (no convergence, non-finite values, or a
+#: "converged" state on steps of 3e48 at B/A = 1e50).
+MAX_SIZE = 1000.0
 
 
 def _require_finite(name: str, value: float) -> float:
@@ -46,13 +55,14 @@ class Design:
     Parameters
     ----------
     prestretch:
-        ``b/B``, the equibiaxial prestretch of the membrane; valid range ``(1, 2**256)``
-        (:data:`MAX_RATIO`: beyond it the model's fourth powers overflow).
+        ``b/B``, the equibiaxial prestretch of the membrane; valid range ``(1, 100]``
+        (:data:`MAX_PRESTRETCH`; a finite ``jlim`` allows less, see there).
     volume:
         ``v/a^3``, the liquid volume of ONE cap over the cube of the prestretched lens radius
-        ``a = (b/B) A``; valid range ``(0, (2**256 / (b/B))^3)``.
+        ``a = (b/B) A``; valid range ``(0, 100]`` (:data:`MAX_VOLUME`).
     size:
-        ``B/A``, outer radius of the actuator over the lens radius; valid range ``(1, 2**256)``.
+        ``B/A``, outer radius of the actuator over the lens radius; valid range ``(1, 1000]``
+        (:data:`MAX_SIZE`).
     jlim:
         Gent limit ``J_lim`` (eq 16); ``inf`` gives the neo-Hookean model. Must exceed the
         invariant of the prestretch, ``2 (b/B)^2 + (b/B)^-4 - 3``.
@@ -73,16 +83,12 @@ class Design:
         size = _require_finite("size", self.size)
         jlim = _require_finite("jlim", self.jlim)
         breakdown = _require_finite("breakdown_field", self.breakdown_field)
-        if not (1.0 < prestretch < MAX_RATIO):
-            raise ValueError(f"prestretch (b/B) must be in (1, {MAX_RATIO:.3g}), got {prestretch}")
-        cap_limit = (MAX_RATIO / prestretch) ** 3
-        if not (0.0 < volume < cap_limit):
-            raise ValueError(
-                f"volume (v/a^3) must be in (0, {cap_limit:.3g}) for prestretch {prestretch} "
-                f"(the cap's length scale (v/a^3)^(1/3) b/B must stay below {MAX_RATIO:.3g}), got {volume}"
-            )
-        if not (1.0 < size < MAX_RATIO):
-            raise ValueError(f"size (B/A) must be in (1, {MAX_RATIO:.3g}), got {size}")
+        if not (1.0 < prestretch <= MAX_PRESTRETCH):
+            raise ValueError(f"prestretch (b/B) must be in (1, {MAX_PRESTRETCH:g}] (docs/model.md, Domain), got {prestretch}")
+        if not (0.0 < volume <= MAX_VOLUME):
+            raise ValueError(f"volume (v/a^3) must be in (0, {MAX_VOLUME:g}] (docs/model.md, Domain), got {volume}")
+        if not (1.0 < size <= MAX_SIZE):
+            raise ValueError(f"size (B/A) must be in (1, {MAX_SIZE:g}] (docs/model.md, Domain), got {size}")
         invariant = prestretch_invariant(prestretch)
         if not (jlim > invariant):
             raise ValueError(

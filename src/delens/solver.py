@@ -66,8 +66,10 @@ class Settings:
     ``actuator_steps`` and the mesh is doubled until the error estimate is at most ``rtol``, up
     to ``max_refinement`` times the starting mesh; beyond that the status is "inaccurate"
     (:mod:`delens.refine`, ``docs/accuracy_contract.md``). ``rtol=None``: fixed steps, one solve
-    per design (the work-precision study). States (:func:`equilibrium`, curves, profiles) are
-    solved at the starting mesh.
+    per design (the work-precision study). States (:func:`rest_state`, :func:`equilibrium`,
+    :func:`characteristic_curve`, with their profiles) are refined the same way on their
+    embedded estimate and the difference of rho, lens radius and stretches between levels (a
+    curve as a whole); the sweep's curves and profiles are still solved at the starting mesh.
     """
 
     steps: int = 20
@@ -163,8 +165,11 @@ class State(ResultMixin):
 
     ``status`` is "converged", "loss_of_tension" or "electrical_breakdown" for a solved state
     (the latter two: solved, but beyond that failure, where the flat-membrane model is not
-    valid), or the reason no state was found ("no_convergence", "gent_limit",
-    "electromechanical_instability", ...), in which case the numbers are NaN.
+    valid), "inaccurate" for a state solved but not to the accuracy target ``Settings.rtol``
+    by ``max_refinement`` (numbers kept, at the finest mesh), or the reason no state was found
+    ("no_convergence", "gent_limit", "electromechanical_instability", ...), in which case the
+    numbers are NaN. ``steps``/``actuator_steps`` are the mesh it was solved at,
+    ``estimated_error`` the estimate of :mod:`delens.refine` (NaN for ``rtol=None``).
     """
 
     design: Design
@@ -188,11 +193,15 @@ class State(ResultMixin):
     lens_profile: dict | None = field(default=None, repr=False)
     actuator_profile: dict | None = field(default=None, repr=False)
     tension_loss: str = "anywhere"
+    steps: int = 0
+    actuator_steps: int = 0
+    estimated_error: float = math.nan
     _SUMMARY = ("voltage", "status", "rho_over_a", "lens_radius_over_a")
 
     @property
     def solved(self) -> bool:
-        return self.status in ("converged", "loss_of_tension", "electrical_breakdown")
+        """The state was found (its numbers are kept), whatever its label."""
+        return self.status in ("converged", "loss_of_tension", "electrical_breakdown", "inaccurate")
 
 
 @dataclass(frozen=True, repr=False)
@@ -261,9 +270,67 @@ def _check_design(design: Design) -> Design:
     return design
 
 
-def _state(design: Design, voltage: float, out, x: np.ndarray, profiles: bool, settings: Settings, tension_loss: str) -> State:
+def _state_quantities(out) -> np.ndarray:
+    """The compared quantities of states (rho, lens radius, apex stretch, frame stretch), one
+    row of ``4 len(out)`` columns; 0 where a state was not solved."""
+    solved = np.asarray(out["status"]) == status_codes.CONVERGED
+    fields = ("rho", "lens_radius", "apex_stretch", "frame_stretch")
+    values = np.column_stack([np.where(solved, out[f], 0.0) for f in fields])
+    return values.reshape(1, -1)
+
+
+def _solve_states(run, settings: Settings):
+    """Solve states to the accuracy target (:mod:`delens.refine`): ``run(level_settings)``
+    returns ``(out, unknowns)`` (EQUILIBRIUM_DTYPE records and their x) for a mesh level. The
+    states of one call are refined together, on the worst embedded estimate of the solved ones;
+    a level pairs with the one below only if the same states were solved. Where no state is
+    found at the starting mesh, that is the answer (a failure of the model, not of the mesh).
+
+    Returns ``(out, unknowns, level settings, estimate, accurate)``; ``accurate`` is None for
+    ``rtol=None`` (one solve at the starting mesh, no accuracy claim)."""
+    if settings.rtol is None:
+        out, unknowns = run(settings)
+        return out, unknowns, settings, math.nan, None
+    levels = {}
+
+    def solve(factor, rows):
+        if factor not in levels:
+            level = settings.refined(factor)
+            levels[factor] = (*run(level), level)
+        out = levels[factor][0]
+        solved = np.asarray(out["status"]) == status_codes.CONVERGED
+        return refine.LevelResult(
+            converged=np.array([bool(solved.any())]),
+            mode=np.array([hash(solved.tobytes())]),
+            quantities=_state_quantities(out),
+            embedded=np.array([float(np.max(out["error_estimate"][solved])) if solved.any() else math.nan]),
+        )
+
+    if not solve(1, None).converged[0]:
+        # no state was found at the starting mesh: its reason is not the mesh's (no retry)
+        out, unknowns, level = levels[1]
+        return out, unknowns, level, math.nan, None
+    plan = refine.refine(solve, 1, float(settings.rtol), int(settings.max_refinement))
+    out, unknowns, level = levels[int(plan.factor[0])]
+    estimate = float(plan.estimate[0])
+    return out, unknowns, level, estimate if math.isfinite(estimate) else math.nan, bool(plan.accurate[0])
+
+
+def _state(
+    design: Design,
+    voltage: float,
+    out,
+    x: np.ndarray,
+    profiles: bool,
+    settings: Settings,
+    tension_loss: str,
+    estimate: float = math.nan,
+    accurate: bool | None = None,
+) -> State:
     code = int(out["status"])
     name = classify_states(out, design.breakdown_field, tension_loss)[0]
+    if name == "converged" and accurate is False:
+        name = "inaccurate"
     lens_profile = actuator_profile = None
     if profiles and code == status_codes.CONVERGED:
         lens = np.empty(settings.steps, LENS_ROW_DTYPE)
@@ -294,6 +361,9 @@ def _state(design: Design, voltage: float, out, x: np.ndarray, profiles: bool, s
         lens_profile=lens_profile,
         actuator_profile=actuator_profile,
         tension_loss=tension_loss,
+        steps=int(settings.steps),
+        actuator_steps=int(settings.actuator_steps),
+        estimated_error=estimate,
     )
 
 
@@ -316,10 +386,15 @@ def equilibrium(
     voltage = check_voltage(voltage)
     settings = _settings(settings)
     tension_reading_code(tension_loss)
-    out = np.empty(1, EQUILIBRIUM_DTYPE)
-    x = np.empty(3)
-    equilibrium_kernel(design_parameters(design), voltage, settings.kernel_settings(), out[0], x)
-    return _state(design, voltage, out[0], x, profiles, settings, tension_loss)
+
+    def run(level: Settings):
+        out = np.empty(1, EQUILIBRIUM_DTYPE)
+        x = np.empty(3)
+        equilibrium_kernel(design_parameters(design), voltage, level.kernel_settings(), out[0], x)
+        return out, x
+
+    out, x, level, estimate, accurate = _solve_states(run, settings)
+    return _state(design, voltage, out[0], x, profiles, level, tension_loss, estimate, accurate)
 
 
 def characteristic_curve(
@@ -338,10 +413,17 @@ def characteristic_curve(
     voltages = np.asarray([check_voltage(v) for v in np.atleast_1d(voltages)], dtype=float)
     if np.any(np.diff(voltages) < 0.0):
         raise ValueError("voltages must be non-decreasing")
-    out = np.empty(len(voltages), EQUILIBRIUM_DTYPE)
-    unknowns = np.empty((len(voltages), 3))
-    curve_kernel(design_parameters(design), voltages, settings.kernel_settings(), out, unknowns)
-    return Curve(_state(design, v, out[j], unknowns[j], profiles, settings, tension_loss) for j, v in enumerate(voltages))
+
+    def run(level: Settings):
+        out = np.empty(len(voltages), EQUILIBRIUM_DTYPE)
+        unknowns = np.empty((len(voltages), 3))
+        curve_kernel(design_parameters(design), voltages, level.kernel_settings(), out, unknowns)
+        return out, unknowns
+
+    out, unknowns, level, estimate, accurate = _solve_states(run, settings)
+    return Curve(
+        _state(design, v, out[j], unknowns[j], profiles, level, tension_loss, estimate, accurate) for j, v in enumerate(voltages)
+    )
 
 
 def rest_state(
