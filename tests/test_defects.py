@@ -224,6 +224,8 @@ def test_a_long_actuator_is_refined_until_it_meets_the_target(volume, expected_s
     state = delens.rest_state(design)
     fine = delens.rest_state(design, settings=delens.Settings(steps=320, actuator_steps=1280, rtol=None))
     assert state.status == "converged" and state.steps == expected_steps
+    once = delens.rest_state(design, settings=delens.Settings(rtol=None))
+    assert state.newton_iterations > once.newton_iterations  # the work of every level is counted
     assert state.estimated_error <= 1e-6
     assert abs(state.rho_over_a / fine.rho_over_a - 1.0) <= 1e-6
 

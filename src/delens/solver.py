@@ -286,8 +286,9 @@ def _solve_states(run, settings: Settings):
     a level pairs with the one below only if the same states were solved. Where no state is
     found at the starting mesh, that is the answer (a failure of the model, not of the mesh).
 
-    Returns ``(out, unknowns, level settings, estimate, accurate)``; ``accurate`` is None for
-    ``rtol=None`` (one solve at the starting mesh, no accuracy claim)."""
+    Returns ``(out, unknowns, level settings, estimate, accurate)``, ``newton_iterations``
+    summed over the levels; ``accurate`` is None for ``rtol=None`` (one solve at the starting
+    mesh, no accuracy claim)."""
     if settings.rtol is None:
         out, unknowns = run(settings)
         return out, unknowns, settings, math.nan, None
@@ -312,6 +313,9 @@ def _solve_states(run, settings: Settings):
         return out, unknowns, level, math.nan, None
     plan = refine.refine(solve, 1, float(settings.rtol), int(settings.max_refinement))
     out, unknowns, level = levels[int(plan.factor[0])]
+    if len(levels) > 1:  # the Newton iterations of every level solved, as failure_limit counts them
+        out = out.copy()
+        out["newton_iterations"] = sum(solved[0]["newton_iterations"] for solved in levels.values())
     estimate = float(plan.estimate[0])
     return out, unknowns, level, estimate if math.isfinite(estimate) else math.nan, bool(plan.accurate[0])
 
