@@ -194,32 +194,42 @@ def test_out_of_range_designs_are_bad_input_in_the_design_search():
 #: b/B 1.5, v/a^3 4, B/A 100: the rest state at the default mesh (32 actuator steps of 3.1) was
 #: "converged" though it is 6.7e-3 off rho/a (against 320/6400 steps); its estimate is 5.3e-3.
 UNRESOLVED = delens.Design(1.5, 4.0, 100.0)
+#: b/B 4, v/a^3 1, B/A 1000: at 20/32 steps "converged" with an estimate of 0.13; at the top of
+#: the ladder (160/2048) still 2e-5.
+OUT_OF_REACH = delens.Design(4.0, 1.0, 1000.0)
 
 
-def test_a_state_is_refined_to_the_target_or_inaccurate_never_falsely_converged():
+def test_a_state_is_refined_to_the_target_never_falsely_converged():
     fine = delens.rest_state(UNRESOLVED, settings=delens.Settings(steps=320, actuator_steps=6400))
     assert fine.status == "converged" and fine.error_estimate < 1e-9
     # fixed steps (rtol=None, and every state before): "converged", but 6.7e-3 off
     fixed = delens.rest_state(UNRESOLVED, settings=delens.Settings(rtol=None))
     assert fixed.status == "converged" and fixed.steps == 20 and fixed.actuator_steps == 32
     assert abs(fixed.rho_over_a / fine.rho_over_a - 1.0) > 1e-3
-    # to the target: refined to the cap (8x), still above 1e-6 there, so "inaccurate", with an
-    # estimate that bounds the true error; the numbers are kept
+    # to the target: refined up the ladder until the estimate meets 1e-6, and then within it
     state = delens.rest_state(UNRESOLVED)
-    error = abs(state.rho_over_a / fine.rho_over_a - 1.0)
-    assert (state.steps, state.actuator_steps) == (160, 256)
-    assert state.status == "inaccurate" and state.solved
-    assert state.estimated_error > delens.Settings().rtol and state.estimated_error >= error
-    assert error < 1e-5  # the refined state is much closer than the fixed-step one
+    assert state.status == "converged" and state.actuator_steps > 32
+    assert state.estimated_error <= delens.Settings().rtol
+    assert abs(state.rho_over_a / fine.rho_over_a - 1.0) <= delens.Settings().rtol
+
+
+def test_a_state_out_of_reach_of_the_ladder_is_inaccurate():
+    fixed = delens.rest_state(OUT_OF_REACH, settings=delens.Settings(rtol=None))
+    assert fixed.status == "converged" and fixed.error_estimate > 0.1  # the old false "converged"
+    state = delens.rest_state(OUT_OF_REACH)
+    top = delens.Settings().mesh_at(delens.Settings().max_refinement)
+    assert (state.steps, state.actuator_steps) == top
+    assert state.status == "inaccurate" and state.solved and math.isfinite(state.rho_over_a)  # numbers kept
+    assert state.estimated_error > delens.Settings().rtol
     # the equilibrium and the curve are refined too: never "converged" here
-    assert delens.equilibrium(UNRESOLVED, 0.05).status != "converged"
-    assert "converged" not in {s.status for s in delens.characteristic_curve(UNRESOLVED, [0.0, 0.05])}
+    assert delens.equilibrium(OUT_OF_REACH, 0.05).status != "converged"
+    assert "converged" not in {s.status for s in delens.characteristic_curve(OUT_OF_REACH, [0.0, 0.05])}
 
 
 @pytest.mark.parametrize("volume, expected_steps", [(0.16, 40), (1.0, 80)])
 def test_a_long_actuator_is_refined_until_it_meets_the_target(volume, expected_steps):
     """B/A = 20 at 20/32 steps: estimate 1.7e-6 (v 0.16) and 3.8e-5 (v 1), true error 1e-8 and
-    8.6e-7. Refined to 40/64 and 80/128 the states meet 1e-6 (checked against 320/1280 steps)."""
+    8.6e-7. Refined to 40/64 and 80/512 (the ladder, Settings.mesh_at) the states meet 1e-6 (checked against 320/1280 steps)."""
     design = delens.Design(4.0, volume, 20.0)
     state = delens.rest_state(design)
     fine = delens.rest_state(design, settings=delens.Settings(steps=320, actuator_steps=1280, rtol=None))
@@ -243,8 +253,8 @@ def test_a_resolved_state_is_solved_once_and_unchanged():
 
 
 def test_the_failure_search_on_long_actuators_never_claims_converged_above_the_target():
-    """B/A = 200: the refinement cap (8 x 32 actuator steps) cannot meet 1e-6; the result is
-    "inaccurate" with its estimate, as it was already (the accuracy contract)."""
-    result = delens.failure_limit(delens.Design(4.0, 0.16, 200.0))
+    """B/A = 500: the top of the ladder (160/2048 steps) cannot meet 1e-6; the result is
+    "inaccurate" with its estimate (the accuracy contract)."""
+    result = delens.failure_limit(delens.Design(4.0, 0.16, 500.0))
     assert result.status == "inaccurate" and result.estimated_error > 1e-6
-    assert result.actuator_steps == 8 * 32
+    assert (result.steps, result.actuator_steps) == delens.Settings().mesh_at(8)
