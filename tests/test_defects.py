@@ -258,3 +258,37 @@ def test_the_failure_search_on_long_actuators_never_claims_converged_above_the_t
     result = delens.failure_limit(delens.Design(4.0, 0.16, 500.0))
     assert result.status == "inaccurate" and result.estimated_error > 1e-6
     assert (result.steps, result.actuator_steps) == delens.Settings().mesh_at(8)
+
+
+# The analytic-Jacobian kernels (delens._core.variational) check the same Gent factor.
+
+
+@pytest.mark.parametrize("inverse_jlim", [NEO_HOOKEAN, GENT_120])
+@pytest.mark.parametrize("l1", [math.nan, math.inf, 1e200])
+def test_the_variational_kernels_call_a_non_finite_gent_term_non_finite(l1, inverse_jlim):
+    from delens._core.variational import (
+        actuator_rhs_variational,
+        lens_rhs_variational,
+        lens_shot_variational,
+        make_variational_workspace,
+    )
+
+    lens_y = np.zeros(15)
+    lens_y[:3] = (l1, 2.0, 0.1)
+    assert lens_rhs_variational(0.5, lens_y, 0.5, inverse_jlim, np.zeros(15)) == status.NON_FINITE
+    actuator_y = np.zeros(6)
+    actuator_y[:2] = (l1, 4.0)
+    assert actuator_rhs_variational(2.0, actuator_y, 0.1, inverse_jlim, np.zeros(6), 2) == status.NON_FINITE
+    code, _ = lens_shot_variational(l1, 0.5, inverse_jlim, 20, 3.0, make_variational_workspace())
+    assert code == status.NON_FINITE
+
+
+def test_the_variational_kernels_keep_a_real_gent_limit():
+    from delens._core.variational import actuator_rhs_variational, lens_rhs_variational
+
+    lens_y = np.zeros(15)
+    lens_y[:3] = (12.0, 2.0, 0.1)  # l2 = 4 at R = 0.5: I = 157 > 120
+    assert lens_rhs_variational(0.5, lens_y, 0.5, GENT_120, np.zeros(15)) == status.GENT_LIMIT
+    actuator_y = np.zeros(6)
+    actuator_y[:2] = (12.0, 4.0)
+    assert actuator_rhs_variational(2.0, actuator_y, 0.1, GENT_120, np.zeros(6), 2) == status.GENT_LIMIT

@@ -97,7 +97,7 @@ def lens_rhs_variational(radius, y, pressure, inverse_jlim, f):
     l2 = r / radius
     s1, s2, s11, s12, s22, q = gent_stresses(l1, l2, inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
+        return status.GENT_LIMIT if q > -math.inf else status.NON_FINITE
     if not (l1 > 0.0 and l2 > 0.0):
         return status.NON_FINITE
     sin_t = math.sin(theta)
@@ -141,7 +141,7 @@ def actuator_rhs_variational(radius, y, voltage, inverse_jlim, f, directions):
         return status.NON_FINITE
     s1, s2, s11, s12, s22, q = actuator_stresses(l1, l2, voltage, inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
+        return status.GENT_LIMIT if q > -math.inf else status.NON_FINITE
     if not (s11 > 0.0):
         return status.ELECTROMECHANICAL_INSTABILITY
     f[0] = (s2 - s1 + s12 * (l2 - l1)) / (radius * s11)
@@ -288,7 +288,7 @@ def lens_shot_variational(apex_stretch, pressure, inverse_jlim, steps, grading, 
     radius = junction * (1.0 / graded) ** grading
     q = apex_series_variational(radius, apex_stretch, pressure, inverse_jlim, work.y)
     if not (q > 0.0):
-        return status.GENT_LIMIT, math.inf
+        return (status.GENT_LIMIT if q > -math.inf else status.NON_FINITE), math.inf
     code = rhs_variational(True, SENSITIVITIES, radius, work.y, pressure, inverse_jlim, work.k[0])
     if code != status.CONVERGED:
         return code, math.inf
@@ -336,7 +336,7 @@ def lens_part_variational(apex_stretch, pressure, design, settings, work, out, d
         return status.NON_FINITE
     s1, _s2, s11, s12, _s22, q = gent_stresses(l1, l2, design.inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
+        return status.GENT_LIMIT if q > -math.inf else status.NON_FINITE
     cos_t = math.cos(y[2])
     sin_t = math.sin(y[2])
     out[0] = l2
@@ -364,7 +364,7 @@ def actuator_part_variational(frame_stretch, voltage, design, settings, directio
     y = work.y
     s1, _s2, s11, s12, _s22, q = actuator_stresses(y[0], y[1], voltage, design.inverse_jlim)
     if not (q > 0.0):
-        return status.GENT_LIMIT
+        return status.GENT_LIMIT if q > -math.inf else status.NON_FINITE
     out[0] = y[1]
     out[1] = s1
     out[2] = error
