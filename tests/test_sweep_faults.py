@@ -330,31 +330,34 @@ def test_design_refuses_non_numbers_and_overflowing_values():
 # ---------------------------------------------------------------------------------------------
 # Ctrl-C, huge grids.
 
-#: 1920 designs, 96 chunks of 20: at the fastest measured rate (~1000 designs/s on 2 threads, idle)
-#: about 2 s of a run, so the 1 s interrupt (counted from the lock, before the kernels load) always
-#: lands mid-sweep; the resume computes the rest in the test.
-INTERRUPTED = {
-    "scene": {"name": "ctrlc"},
-    "grid": {"prestretch": {"linspace": [2.0, 6.0, 12]}, "volume": [0.05, 0.1, 0.2, 0.3], "size": {"linspace": [1.6, 4.0, 40]}},
-    "outputs": {"table": True},
-}
-INTERRUPTED_CHUNK = 20
-INTERRUPTED_CHUNKS = 96
+
+def interrupted(sizes: int) -> dict:
+    """12 x 4 x ``sizes`` designs for the Ctrl-C tests."""
+    grid = {"prestretch": {"linspace": [2.0, 6.0, 12]}, "volume": [0.05, 0.1, 0.2, 0.3], "size": {"linspace": [1.6, 4.0, sizes]}}
+    return {"scene": {"name": "ctrlc"}, "grid": grid, "outputs": {"table": True}}
+
+
+#: ``(scene, chunk size, chunks)`` per interrupt. The 1 s interrupt (counted from the lock, before
+#: the kernels load) must land mid-sweep: 4800 designs, 192 chunks of 25, 2.6 s on 2 threads at the
+#: fastest rate measured (1829 designs/s, idle; 1920 designs were once done within the second). The
+#: 30 % one is triggered by the committed chunks, whatever the speed: 1920 designs suffice.
+INTERRUPTS = {"1 s": (interrupted(100), 25, 192), "30 %": (interrupted(40), 20, 96)}
 
 
 @pytest.mark.parametrize("when, layout", [("1 s", "dataset"), ("30 %", "file")])
 def test_ctrl_c_keeps_the_finished_chunks(tmp_path, when, layout):
     scene_file = tmp_path / "ctrlc.toml"
-    scene_file.write_text(to_toml(INTERRUPTED))
+    scene, chunk_size, chunks = INTERRUPTS[when]
+    scene_file.write_text(to_toml(scene))
     out = tmp_path / "ctrlc.parquet"
     chunks_dir = out if layout == "dataset" else tmp_path / "ctrlc.partial" / "table"
-    command = sweep_command(scene_file, out, "--workers", "2", "--chunk-size", str(INTERRUPTED_CHUNK), "--layout", layout)
+    command = sweep_command(scene_file, out, "--workers", "2", "--chunk-size", str(chunk_size), "--layout", layout)
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if when == "1 s":
         wait_for(lambda: (tmp_path / "ctrlc.lock").exists(), process)
         time.sleep(1.0)
     else:
-        wait_for(lambda: committed(chunks_dir) >= 0.3 * INTERRUPTED_CHUNKS, process)
+        wait_for(lambda: committed(chunks_dir) >= 0.3 * chunks, process)
     sent = time.monotonic()
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=60)
@@ -364,18 +367,16 @@ def test_ctrl_c_keeps_the_finished_chunks(tmp_path, when, layout):
     assert "Traceback" not in stderr and "chunks kept" in stderr and "rerun with --resume" in stderr
     assert took < 30  # a hang guard (the measured time is printed), not a benchmark
     kept = committed(chunks_dir)
-    assert (
-        0 <= kept < INTERRUPTED_CHUNKS and f"interrupted: {kept} chunks kept" in stderr
-    )  # at 1 s on a busy machine: maybe none yet
+    assert 0 <= kept < chunks and f"interrupted: {kept} chunks kept" in stderr  # at 1 s on a busy machine: maybe none yet
     assert not (tmp_path / "ctrlc.lock").exists()
     with pytest.raises(ValueError, match="unfinished"):
         read_output(out)
     # resume, asking for the other layout: the run's own layout is kept (and said)
     other = "file" if layout == "dataset" else "dataset"
     report = execute_scene(scene_file, out, workers=2, resume=True, progress=False, layout=other)
-    designs = INTERRUPTED_CHUNK * INTERRUPTED_CHUNKS
-    assert parse_scene(INTERRUPTED).size == designs
-    assert report.resumed == INTERRUPTED_CHUNK * kept and report.computed == designs - report.resumed
+    designs = chunk_size * chunks
+    assert parse_scene(scene).size == designs
+    assert report.resumed == chunk_size * kept and report.computed == designs - report.resumed
     assert any(f"layout {layout}" in note for note in report.notes)
     rows = read_output(out)
     assert rows.design_id.tolist() == list(range(designs)) and sum(report.status_counts.values()) == designs
