@@ -159,9 +159,12 @@ def refine(
         level = solve(current, rows)
         solved[rows] += 1
         est = estimate(level, previous, safety, difference_factor, rtol)
-        factor[rows] = current
-        best[rows] = est
-        accurate[rows] = est <= rtol
+        # A level that fails after a coarser one converged does not replace it: the design
+        # reports its finest converged level (inaccurate, numbers kept) unless a finer one converges.
+        update = level.converged | ~ever_converged
+        factor[rows[update]] = current
+        best[rows[update]] = est[update]
+        accurate[rows[update]] = est[update] <= rtol
         # A design that failed at two successive levels and never converged stops unless its
         # failure is a numerical one (NUMERICAL_FAILURES) whose search got further than at the
         # coarser level (_progressing); one that converged at a coarser level
@@ -231,6 +234,8 @@ def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bo
 
     spent = {name: np.zeros(n, dtype=np.int64) for name in WORK_COUNTERS}
 
+    levels = {}
+
     def solve(factor, rows):
         part = np.empty(len(rows), FAILURE_DTYPE)
         kernel(
@@ -241,12 +246,15 @@ def failure_batch_to_target(designs, valid, tension_reading: int, both_modes: bo
             settings.refined(factor).kernel_settings(),
             part,
         )
-        out[rows] = part
+        levels[factor] = (rows.copy(), part)
         for name in WORK_COUNTERS:
             spent[name][rows] += part[name]
         return level_of(part)
 
     plan = refine(solve, n, float(settings.rtol), int(settings.max_refinement))
+    for factor, (rows, part) in levels.items():  # each design's record at the level it reports
+        take = plan.factor[rows] == factor
+        out[rows[take]] = part[take]
     for name in WORK_COUNTERS:  # the work of every level solved, not only of the last one
         out[name] = spent[name]
     return out, plan.factor, plan.estimate, plan.accurate
