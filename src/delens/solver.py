@@ -89,7 +89,7 @@ class Settings:
     tolerance: float = 1e-12
     max_iterations: int = 30
     rtol: float | None = 1e-6
-    max_refinement: int = 16
+    max_refinement: int = 8
     warm_block: int = 0
 
     def __post_init__(self) -> None:

@@ -257,10 +257,10 @@ def physical_reason(row) -> str:
     if row.delens_status == "no_failure_found":
         return "no failure below the voltage ceiling"
     if row.delens_status == "inaccurate":
-        return "solved, but the accuracy target not met by 8x"
+        return "solved, but the accuracy target not met by the cap of the ladder"
     if end == "not_started":
         return "rest state not found"
-    return "the voltage search stopped (numerical: not resolved by the meshes up to 8x)"
+    return "the voltage search stopped (numerical: not resolved by the meshes of the ladder)"
 
 
 def census_tables(frame: pd.DataFrame) -> str:
