@@ -94,7 +94,7 @@ def run(args) -> int:
     try:
         scene = find_scene(args.scene)
         if not kernels_cached():
-            _say("compiling numba kernels (first run only, ~20 s)")
+            _say("compiling numba kernels (first run only, about a minute)")
         report = execute_scene(
             scene,
             out=args.out,
