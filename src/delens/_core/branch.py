@@ -214,6 +214,56 @@ def _root(condition, z_a, m_a, z_b, m_b, tension_reading, design, settings, work
 
 
 @jit
+def _record_crossings(
+    z_a,
+    margins_a,
+    z_b,
+    margins_b,
+    tension_reading,
+    design,
+    settings,
+    work,
+    counters,
+    found,
+    found_voltage,
+    found_radius,
+    found_x,
+    z,
+    lens_out,
+    act_out,
+    scan,
+):
+    """Solve each condition not found yet whose margin crosses between the branch points
+    ``z_a`` and ``z_b`` (:func:`_root`, the solution into the scratch ``z``) and record it in
+    ``found*``. Returns a status code."""
+    for condition in range(2):
+        if not found[condition] and margins_b[condition] <= 0.0:
+            code = _root(
+                condition,
+                z_a,
+                margins_a[condition],
+                z_b,
+                margins_b[condition],
+                tension_reading,
+                design,
+                settings,
+                work,
+                counters,
+                z,
+                lens_out,
+                act_out,
+                scan,
+            )
+            if code != status.CONVERGED:
+                return code
+            found[condition] = True
+            found_voltage[condition] = z[3]
+            found_radius[condition] = margin_radius(condition, tension_reading, design, scan)
+            found_x[condition, :] = z[:3]
+    return status.CONVERGED
+
+
+@jit
 def follow_branch(
     z_previous,
     z_current,
@@ -311,60 +361,54 @@ def follow_branch(
             if code != status.CONVERGED:
                 return code, steps, z_b[3]
             _scaled_margins(tension_reading, design, scan, margins)
-            for condition in range(2):
-                if not found[condition] and margins[condition] <= 0.0:
-                    # The crossing comes before the fold: solve it between z_b and the fold.
-                    code = _root(
-                        condition,
-                        z_b,
-                        margins_b[condition],
-                        z_root,
-                        margins[condition],
-                        tension_reading,
-                        design,
-                        settings,
-                        work,
-                        counters,
-                        z,
-                        lens_out,
-                        act_out,
-                        scan,
-                    )
-                    if code != status.CONVERGED:
-                        return code, steps, z_b[3]
-                    found[condition] = True
-                    found_voltage[condition] = z[3]
-                    found_radius[condition] = margin_radius(condition, tension_reading, design, scan)
-                    found_x[condition, :] = z[:3]
+            # A crossing between z_b and the fold comes before the fold.
+            code = _record_crossings(
+                z_b,
+                margins_b,
+                z_root,
+                margins,
+                tension_reading,
+                design,
+                settings,
+                work,
+                counters,
+                found,
+                found_voltage,
+                found_radius,
+                found_x,
+                z,
+                lens_out,
+                act_out,
+                scan,
+            )
+            if code != status.CONVERGED:
+                return code, steps, z_b[3]
             counters[0].actuator_shots += 1
             shoot_actuator(z_root[2], z_root[3], design, settings, work, act_out, scan, True)
             _stiffness, where = least_stiffness(work, settings, z_root[3], design.inverse_jlim)
             _set_end(emi, END_FOLD, z_root[3], where, z_root)
             return status.CONVERGED, steps, z_root[3]
-        for condition in range(2):
-            if not found[condition] and margins[condition] <= 0.0:
-                code = _root(
-                    condition,
-                    z_b,
-                    margins_b[condition],
-                    z,
-                    margins[condition],
-                    tension_reading,
-                    design,
-                    settings,
-                    work,
-                    counters,
-                    z_root,
-                    lens_out,
-                    act_out,
-                    scan,
-                )
-                if code != status.CONVERGED:
-                    return code, steps, z_b[3]
-                found[condition] = True
-                found_voltage[condition] = z_root[3]
-                found_radius[condition] = margin_radius(condition, tension_reading, design, scan)
-                found_x[condition, :] = z_root[:3]
+        code = _record_crossings(
+            z_b,
+            margins_b,
+            z,
+            margins,
+            tension_reading,
+            design,
+            settings,
+            work,
+            counters,
+            found,
+            found_voltage,
+            found_radius,
+            found_x,
+            z_root,
+            lens_out,
+            act_out,
+            scan,
+        )
+        if code != status.CONVERGED:
+            return code, steps, z_b[3]
         if (found[0] or found[1]) and not both_modes:
             return status.CONVERGED, steps, z[3]
         stiffness = frame_stiffness(z[2], z[3], design)
