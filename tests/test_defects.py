@@ -216,23 +216,25 @@ def test_a_state_is_refined_to_the_target_never_falsely_converged():
 def test_a_state_out_of_reach_of_the_ladder_is_inaccurate():
     fixed = delens.rest_state(OUT_OF_REACH, settings=delens.Settings(rtol=None))
     assert fixed.status == "converged" and fixed.error_estimate > 0.1  # the old false "converged"
-    state = delens.rest_state(OUT_OF_REACH)
-    # 8x (160/2048, the default cap) converges short of the target: inaccurate, numbers kept.
-    # With the cap at 16x the 16x level fails (no_convergence) and the state still reports its
-    # finest converged level.
+    capped = delens.Settings(max_refinement=8)
+    state = delens.rest_state(OUT_OF_REACH, settings=capped)
+    # 8x (160/2048) converges short of the target: with the cap there, inaccurate, numbers kept.
     assert (state.steps, state.actuator_steps) == delens.Settings().mesh_at(8)
-    capped16 = delens.rest_state(OUT_OF_REACH, settings=delens.Settings(max_refinement=16))
-    assert capped16.status == "inaccurate" and (capped16.steps, capped16.actuator_steps) == (160, 2048)
     assert state.status == "inaccurate" and state.solved and math.isfinite(state.rho_over_a)  # numbers kept
     assert state.estimated_error > delens.Settings().rtol
-    # the equilibrium is refined too: not converged up to 8x; with the cap at 16x (320/8192) it
-    # converges, within 1e-6 of the solve at half the actuator steps (measured 4.6e-8)
-    assert delens.equilibrium(OUT_OF_REACH, 0.05).status != "converged"
-    equilibrium = delens.equilibrium(OUT_OF_REACH, 0.05, settings=delens.Settings(max_refinement=16))
+    # the default ladder goes on: converged at 16x (320/8192), within 1e-6 of half its actuator steps
+    default = delens.rest_state(OUT_OF_REACH)
+    assert default.status == "converged" and (default.steps, default.actuator_steps) == (320, 8192)
+    half_rest = delens.rest_state(OUT_OF_REACH, settings=delens.Settings(steps=320, actuator_steps=4096, rtol=None))
+    assert default.rho_over_a == pytest.approx(half_rest.rho_over_a, rel=1e-6)
+    # the equilibrium is refined too: not converged up to 8x; at 16x (320/8192) it converges,
+    # within 1e-6 of the solve at half the actuator steps (measured 4.6e-8)
+    assert delens.equilibrium(OUT_OF_REACH, 0.05, settings=capped).status != "converged"
+    equilibrium = delens.equilibrium(OUT_OF_REACH, 0.05)
     assert equilibrium.status == "converged" and (equilibrium.steps, equilibrium.actuator_steps) == (320, 8192)
     half = delens.equilibrium(OUT_OF_REACH, 0.05, settings=delens.Settings(steps=320, actuator_steps=4096, rtol=None))
     assert equilibrium.rho_over_a == pytest.approx(half.rho_over_a, rel=1e-6)
-    assert "converged" not in {s.status for s in delens.characteristic_curve(OUT_OF_REACH, [0.0, 0.05])}
+    assert "converged" not in {s.status for s in delens.characteristic_curve(OUT_OF_REACH, [0.0, 0.05], settings=capped)}
 
 
 @pytest.mark.parametrize("volume, expected_steps", [(0.16, 40), (1.0, 80)])
@@ -262,14 +264,14 @@ def test_a_resolved_state_is_solved_once_and_unchanged():
 
 
 def test_the_failure_search_on_long_actuators_never_claims_converged_above_the_target():
-    """B/A = 500: at the default cap (8x, 160/2048 steps) the search cannot meet 1e-6 and says
-    "inaccurate" with its estimate; with the cap at 16x (320/8192) it converges, within 1e-6 of
-    a solve with 4x the actuator steps (measured 1.5e-10)."""
+    """B/A = 500: with the cap at 8x (160/2048 steps) the search cannot meet 1e-6 and says
+    "inaccurate" with its estimate; the default ladder converges at 16x (320/8192), within 1e-6
+    of a solve with 4x the actuator steps (measured 1.5e-10)."""
     design = delens.Design(4.0, 0.16, 500.0)
-    capped = delens.failure_limit(design)
+    capped = delens.failure_limit(design, settings=delens.Settings(max_refinement=8))
     assert capped.status == "inaccurate" and capped.estimated_error > 1e-6
     assert (capped.steps, capped.actuator_steps) == delens.Settings().mesh_at(8)
-    result = delens.failure_limit(design, settings=delens.Settings(max_refinement=16))
+    result = delens.failure_limit(design)
     assert result.status == "converged" and (result.steps, result.actuator_steps) == delens.Settings().mesh_at(16)
     fine = delens.failure_limit(design, settings=delens.Settings(steps=640, actuator_steps=32768, rtol=None))
     for name in ("voltage", "rho0_over_a", "rho_min_over_a"):

@@ -37,6 +37,29 @@ def test_neo_hookean_base_case_tends_to_one_over_prestretch():
     assert 0.245 < both.continuation_end_voltage < 0.25
 
 
+def test_neo_hookean_base_case_fails_by_emi_where_lt_and_eb_are_off():
+    """The same design with loss of tension ignored (a membrane allowed to wrinkle) and no
+    breakdown: the first failure is the EMI, the runaway's limit phi = B/b at the frame. With
+    breakdown on (the paper's 7.042) EB comes first, just below the limit, where the field
+    phi l1 l2 at the frame reaches it."""
+    off = delens.Design(4.0, 0.16, 2.76, jlim=math.inf, breakdown_field=math.inf)
+    emi = delens.failure_limit(off, tension_loss="ignored", settings=FIXED)
+    assert emi.status == "converged" and emi.mode == "EMI"
+    assert emi.voltage == 0.25 and emi.emi_voltage == 0.25
+    assert emi.radius == 2.76
+    assert math.isnan(emi.lt_voltage) and math.isnan(emi.eb_voltage)
+    breakdown = delens.Design(4.0, 0.16, 2.76, jlim=math.inf)
+    coarse = delens.failure_limit(breakdown, tension_loss="ignored", settings=FIXED)
+    # The default mesh follows the runaway only to l1(B) ~ 5.6, short of the breakdown (~7):
+    # not claimed as EMI, since the field grows without bound there, but named and refined.
+    assert coarse.status == "electromechanical_instability" and coarse.mode == "none"
+    eb = delens.failure_limit(breakdown, tension_loss="ignored")
+    assert eb.status == "converged" and eb.mode == "EB" and eb.radius == 2.76
+    assert 0.245 < eb.voltage < 0.25
+    lt = delens.failure_limit(off, settings=FIXED)  # loss of tension on: LT first, as above
+    assert lt.mode == "LT" and lt.voltage == pytest.approx(0.2043, abs=1e-4)
+
+
 def test_first_failure_search_stops_before_the_instability():
     """Without both_modes the search ends at the first failure: no EMI is looked for."""
     design = delens.Design(4.0, 0.16, 2.76, jlim=math.inf)

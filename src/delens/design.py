@@ -67,7 +67,8 @@ class Design:
         Gent limit ``J_lim`` (eq 16); ``inf`` gives the neo-Hookean model. Must exceed the
         invariant of the prestretch, ``2 (b/B)^2 + (b/B)^-4 - 3``.
     breakdown_field:
-        Electrical breakdown strength over ``sqrt(mu/eps)``; valid range ``(0, 2**256)``.
+        Electrical breakdown strength over ``sqrt(mu/eps)``; valid range ``(0, 2**256)``, or
+        ``inf``: no electrical breakdown (only LT and EMI end the voltage search).
         Default: 200 MV/m / 2.84e7 V/m = 7.042 (paper, Sec. V).
     """
 
@@ -95,8 +96,8 @@ class Design:
                 f"jlim must be in ({invariant:.6g}, inf] for prestretch {prestretch} "
                 f"(the prestretched state has Gent invariant I = {invariant:.6g}), got {jlim}"
             )
-        if not (0.0 < breakdown < MAX_RATIO):
-            raise ValueError(f"breakdown_field must be in (0, {MAX_RATIO:.3g}), got {breakdown}")
+        if not (0.0 < breakdown < MAX_RATIO or breakdown == math.inf):
+            raise ValueError(f"breakdown_field must be in (0, {MAX_RATIO:.3g}) or inf (no breakdown), got {breakdown}")
         for name, value in (
             ("prestretch", prestretch),
             ("volume", volume),

@@ -11,16 +11,18 @@ The estimate of a level, for the reported quantities rho0/a, phi_fail and rho_mi
 (worst relative error of the three):
 
 - ``SAFETY`` times the embedded Dormand-Prince estimate of the final solve (the screen: free);
-- where the level below was solved too, converged, with the same failure mode, and the
-  screen is within ``DIFFERENCE_GATE`` of the target: the smaller of
-  the screen and ``DIFFERENCE_FACTOR`` times the difference between the two levels. The
-  difference bounds the finer level's error where the error at least halves when the mesh
+- where the level below was solved too, converged, with the same failure mode, and either
+  the screen is within ``DIFFERENCE_GATE`` of the target or the two levels below converged
+  with that mode too and the differences shrink by at least ``RATIO_GATE`` per level: the
+  smaller of the screen and ``DIFFERENCE_FACTOR`` times the difference between the two levels.
+  The difference bounds the finer level's error where the error at least halves when the mesh
   doubles (observed order 4-5: then it over-estimates ~20x), but the census has designs where
   it does not (see ``DIFFERENCE_FACTOR``). Only the finer level's numbers are reported.
 
 A level that fails (no convergence, a shot that hit the Gent limit, ...) is retried at twice
 the mesh; a design that fails at two successive levels and never converged stops there with
-the finer level's status. One that converged at a coarser level is refined up to the cap. The calibration of
+the finer level's status. One that converged at a coarser level is refined up to the cap.
+Beyond ``NUMERICAL_CAP`` (16x) only designs whose last level converged are refined. The calibration of
 ``SAFETY`` and the validation of both estimates against references (the scipy baseline at
 rtol 1e-12, and 16x finer delens solves) are in :mod:`delens.studies.accuracy` and
 ``docs/accuracy_contract.md``.
@@ -50,6 +52,16 @@ DIFFERENCE_FACTOR = 4.0
 #: times the target: on long actuators (B/A 10-19, LT) two coarse levels can agree while both
 #: are off (census: the 2x error 69x the 1x-2x difference, both with embedded estimates > 1e-6).
 DIFFERENCE_GATE = 10.0
+#: The difference also counts, whatever the embedded estimate, where three successive levels
+#: converged with one mode and their differences fall at least this much per level (the
+#: asymptotic regime): the embedded estimate, the error of the 4th-order solution, grows
+#: pessimistic on fine meshes (census designs at v/a^3 > 2: an embedded 3e-6 to 7e-5 at 8x
+#: where 8x differs from 16x by 3e-9 to 3e-8).
+RATIO_GATE = 0.125
+#: Beyond this level only designs whose level below converged are refined (the accurate-enough
+#: result of a solved design, not another try at a failed search: a failing search on a 32x mesh
+#: costs seconds to minutes).
+NUMERICAL_CAP = 16
 
 
 #: Statuses that end a solve for want of resolution as often as for a physical reason: a design
@@ -105,15 +117,26 @@ def estimate(
     difference_factor: float = DIFFERENCE_FACTOR,
     rtol: float = math.inf,
     difference_gate: float = DIFFERENCE_GATE,
+    earlier: LevelResult | None = None,
+    ratio_gate: float = RATIO_GATE,
 ) -> np.ndarray:
     """The error estimate of each design at ``level`` (inf where it did not converge); the
-    level difference is used only where ``level.embedded <= difference_gate * rtol``."""
+    level difference is used where ``level.embedded <= difference_gate * rtol``, or where the
+    level ``earlier`` (below ``previous``) converged too, with the same mode, and the
+    difference to ``previous`` is at most ``ratio_gate`` times the one before it."""
     screen = np.where(level.converged, safety * level.embedded, math.inf)
     screen = np.where(np.isfinite(screen), screen, math.inf)
     if previous is None:
         return screen
-    pair = level.converged & previous.converged & (level.mode == previous.mode) & (level.embedded <= difference_gate * rtol)
-    difference = np.where(pair, difference_factor * relative_difference(previous.quantities, level.quantities), math.inf)
+    same = level.converged & previous.converged & (level.mode == previous.mode)
+    step = relative_difference(previous.quantities, level.quantities)
+    pair = same & (level.embedded <= difference_gate * rtol)
+    if earlier is not None:
+        before = relative_difference(earlier.quantities, previous.quantities)
+        with np.errstate(invalid="ignore"):
+            shrinking = same & earlier.converged & (earlier.mode == level.mode) & (step <= ratio_gate * before)
+        pair = pair | shrinking
+    difference = np.where(pair, difference_factor * step, math.inf)
     difference = np.where(np.isfinite(difference), difference, math.inf)
     return np.minimum(screen, difference)
 
@@ -149,16 +172,18 @@ def refine(
     failed_before = ~level.converged
     ever_converged = level.converged.copy()
     previous = level
+    earlier = None
     current = 1
     pending = ~accurate
     while current * 2 <= max_refinement and np.any(pending[rows]):
         keep = pending[rows]
         rows, previous = rows[keep], _take(previous, keep)
+        earlier = None if earlier is None else _take(earlier, keep)
         failed_before, ever_converged = failed_before[keep], ever_converged[keep]
         current *= 2
         level = solve(current, rows)
         solved[rows] += 1
-        est = estimate(level, previous, safety, difference_factor, rtol)
+        est = estimate(level, previous, safety, difference_factor, rtol, earlier=earlier)
         # A level that fails after a coarser one converged does not replace it: the design
         # reports its finest converged level (inaccurate, numbers kept) unless a finer one converges.
         update = level.converged | ~ever_converged
@@ -171,9 +196,12 @@ def refine(
         # goes on to the cap (census: converged LT at 1x, gent_limit at 2x,
         # electromechanical_instability at 4x, LT at 8x).
         stop = (~level.converged) & failed_before & ~ever_converged & ~_progressing(level, previous, current)
+        if current >= NUMERICAL_CAP:
+            stop = stop | ~level.converged
         pending[rows] = ~accurate[rows] & ~stop
         failed_before = ~level.converged
         ever_converged = ever_converged | level.converged
+        earlier = previous
         previous = level
     return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved)
 

@@ -28,13 +28,14 @@ from delens._core.failure import (
     SEARCH_RAMP,
     failure_kernel,
 )
-from delens._core.newton import TENSION_ANYWHERE, TENSION_OUTER_EDGE
+from delens._core.newton import TENSION_ANYWHERE, TENSION_IGNORED, TENSION_OUTER_EDGE
 from delens._core.profiles import profile_kernel
 from delens._core.records import (
     ACTUATOR_ROW_DTYPE,
     EQUILIBRIUM_DTYPE,
     FAILURE_DTYPE,
     LENS_ROW_DTYPE,
+    NO_BREAKDOWN,
     DesignParameters,
     SolverSettings,
     columns,
@@ -42,8 +43,8 @@ from delens._core.records import (
 from delens.design import Design, check_voltage
 from delens.results import Curve, ResultMixin
 
-TensionReading = Literal["anywhere", "outer_edge"]
-TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE}
+TensionReading = Literal["anywhere", "outer_edge", "ignored"]
+TENSION_READINGS = {"anywhere": TENSION_ANYWHERE, "outer_edge": TENSION_OUTER_EDGE, "ignored": TENSION_IGNORED}
 MODE_NAMES = {MODE_LT: "LT", MODE_EB: "EB", MODE_EMI: "EMI", MODE_NONE: "none"}
 SEARCH_NAMES = {SEARCH_DIRECT: "direct", SEARCH_RAMP: "ramp", SEARCH_NONE: "none"}
 Search = Literal["auto", "ramp"]
@@ -89,7 +90,7 @@ class Settings:
     tolerance: float = 1e-12
     max_iterations: int = 30
     rtol: float | None = 1e-6
-    max_refinement: int = 8
+    max_refinement: int = 64
     warm_block: int = 0
 
     def __post_init__(self) -> None:
@@ -168,7 +169,7 @@ def design_parameters(design: Design) -> DesignParameters:
         float(design.cap_volume),
         float(design.size),
         float(design.inverse_jlim),
-        float(design.breakdown_field),
+        min(float(design.breakdown_field), NO_BREAKDOWN),
     )
 
 
@@ -186,11 +187,12 @@ def classify_states(equilibria: np.ndarray, breakdown_field, tension_loss: str =
     whose maximum field has reached ``breakdown_field`` is "electrical_breakdown" (solved, but
     beyond that failure); any other status is the kernel's."""
     equilibria = np.atleast_1d(equilibria)
-    hoop_field = "frame_hoop_stress" if tension_reading_code(tension_loss) == TENSION_OUTER_EDGE else "min_hoop_stress"
+    reading = tension_reading_code(tension_loss)
+    hoop_field = "frame_hoop_stress" if reading == TENSION_OUTER_EDGE else "min_hoop_stress"
     breakdown = np.broadcast_to(np.asarray(breakdown_field, dtype=np.float64), equilibria.shape)
     names = []
     for code, hoop, field_max, limit in zip(equilibria["status"], equilibria[hoop_field], equilibria["max_field"], breakdown):
-        if code == status_codes.CONVERGED and hoop <= 0.0:
+        if code == status_codes.CONVERGED and hoop <= 0.0 and reading != TENSION_IGNORED:
             names.append("loss_of_tension")
         elif code == status_codes.CONVERGED and field_max >= limit:
             names.append("electrical_breakdown")
@@ -558,7 +560,9 @@ def failure_limit(
     """The failure-limited minimum apex radius of curvature as the voltage ramps up.
 
     ``tension_loss="anywhere"`` takes loss of tension where the hoop stress first vanishes in
-    the actuator; ``"outer_edge"`` only at the frame (the paper's wording). ``both_modes=True``
+    the actuator; ``"outer_edge"`` only at the frame (the paper's wording); ``"ignored"`` never
+    (a membrane allowed to wrinkle: only EB and EMI end the search; with
+    ``Design(breakdown_field=inf)`` too, only EMI, see ``docs/model.md``). ``both_modes=True``
     also continues past the first failure to report the other condition's voltage (by the
     voltage ramp). ``search="ramp"`` forces the voltage ramp for the first failure too (the
     search before the bordered solve; for comparisons); ``result.search`` names the path.

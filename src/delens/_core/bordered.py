@@ -30,7 +30,7 @@ import numpy as np
 from delens._core import status
 from delens._core.continuation import make_scan, scan_recorded
 from delens._core.material import gent_stresses, jit
-from delens._core.newton import NEWTON_BUDGET, TENSION_OUTER_EDGE, actuator_part, lens_part
+from delens._core.newton import TENSION_IGNORED, TENSION_OUTER_EDGE, actuator_part, at_roundoff_floor, iteration_budget, lens_part
 
 #: The two failure conditions (``condition`` of the bordered system).
 LOSS_OF_TENSION, ELECTRICAL_BREAKDOWN = 0, 1
@@ -41,6 +41,9 @@ CHORD_NORM = 1e-5
 CHORD_GAIN = 1e-2
 #: Relative forward-difference steps of the Jacobian.
 DELTA = 1e-7
+#: The LT margin where loss of tension is ignored (``TENSION_IGNORED``): positive, constant, finite
+#: (its slopes are 0, so no crossing is predicted or found).
+IGNORED_MARGIN = 1e100
 
 
 @jit
@@ -49,6 +52,8 @@ def margin(condition, tension_reading, design, scan):
     if condition == LOSS_OF_TENSION:
         if tension_reading == TENSION_OUTER_EDGE:
             return scan[0].frame_hoop_stress
+        if tension_reading == TENSION_IGNORED:
+            return IGNORED_MARGIN
         return scan[0].min_hoop_stress
     return design.breakdown_field - scan[0].max_field
 
@@ -59,6 +64,8 @@ def margin_radius(condition, tension_reading, design, scan):
     if condition == LOSS_OF_TENSION:
         if tension_reading == TENSION_OUTER_EDGE:
             return design.size
+        if tension_reading == TENSION_IGNORED:
+            return math.nan
         return scan[0].min_hoop_stress_radius
     return scan[0].max_field_radius
 
@@ -251,7 +258,8 @@ def newton_bordered(z, condition, w, c, tension_reading, design, settings, work,
     rhs = np.empty(4)
     step = np.empty(4)
     z_trial = np.empty(4)
-    if counters[0].newton_iterations >= NEWTON_BUDGET:
+    budget = iteration_budget(settings)
+    if counters[0].newton_iterations >= budget:
         return status.WORK_LIMIT
     code = shoot_lens(z[0], z[1], design, settings, work, lens_out)
     counters[0].lens_shots += 1
@@ -271,7 +279,7 @@ def newton_bordered(z, condition, w, c, tension_reading, design, settings, work,
             break
         if iteration == settings.max_iterations:
             break
-        if counters[0].newton_iterations >= NEWTON_BUDGET:
+        if counters[0].newton_iterations >= budget:
             return status.WORK_LIMIT
         counters[0].newton_iterations += 1
         chord = have_jacobian and norm <= CHORD_NORM
@@ -320,6 +328,9 @@ def newton_bordered(z, condition, w, c, tension_reading, design, settings, work,
             have_jacobian = False  # recompute the Jacobian at the same point
             continue
         if not accepted:
+            if at_roundoff_floor(n, step, z) and norm <= 1e3 * tolerance:
+                converged = True  # the step is below roundoff (see delens._core.newton.newton)
+                break
             return last_code
         small_step = True
         for i in range(n):

@@ -1,7 +1,7 @@
 """Rest state and continuation in voltage: the equilibrium and the characteristic curve kernels.
 
 Every kernel call is bounded: a continuation takes at most :data:`MAX_CONTINUATION_STEPS`
-accepted steps, and all Newton solves of one call share :data:`delens._core.newton.NEWTON_BUDGET`
+accepted steps, and all Newton solves of one call share :func:`delens._core.newton.iteration_budget`
 iterations; past either the call ends with ``status.WORK_LIMIT``. The failure search (Sec. V
 of the paper) is in :mod:`delens._core.failure`.
 """

@@ -15,7 +15,7 @@ import numpy as np
 
 from delens._core import status
 from delens._core.bordered import margin, margin_radius
-from delens._core.branch import END_FOLD, END_NONE, follow_branch
+from delens._core.branch import END_ASYMPTOTE, END_FOLD, END_NONE, follow_branch
 from delens._core.continuation import (
     MAX_CONTINUATION_STEPS,
     evaluate,
@@ -27,6 +27,7 @@ from delens._core.continuation import (
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import gent_stresses, jit
 from delens._core.newton import make_counters, make_workspace, newton
+from delens._core.records import NO_BREAKDOWN
 
 #: The failure mode of a failure-limited state (``mode`` of a FAILURE_DTYPE record).
 MODE_NONE, MODE_LT, MODE_EB, MODE_EMI = -1, 0, 1, 2
@@ -324,6 +325,12 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
     if root_failed:
         # A failure root did not converge: a mode found in the same step may not be the first.
         out.status = final_code
+        out.mode = MODE_NONE
+        return
+    if emi[0] == END_ASYMPTOTE and design.breakdown_field < NO_BREAKDOWN and not (found[0] or found[1]):
+        # On the frame's runaway the field phi l1(B) b/B grows without bound: a finite breakdown
+        # strength is reached before the limit, on a part of the branch this mesh did not resolve.
+        out.status = status.ELECTROMECHANICAL_INSTABILITY
         out.mode = MODE_NONE
         return
     if emi[0] != END_NONE and emi[1] < min(found_voltage[0], found_voltage[1]):

@@ -26,9 +26,23 @@ from delens._core.shots import actuator_shot, lens_shot
 # Tension-loss readings.
 TENSION_ANYWHERE = 0
 TENSION_OUTER_EDGE = 1
+#: Loss of tension not a failure (a membrane allowed to wrinkle): only EB and EMI end the search.
+TENSION_IGNORED = 2
 #: Newton iterations one kernel call may spend in all (every solve of a continuation counts):
 #: past it every solve ends at once with ``status.WORK_LIMIT``. The committed tables need <= 40.
 NEWTON_BUDGET = 20_000
+#: The same budget in integrator steps, for fine meshes: an iteration costs about three lens
+#: and two actuator shots, and a call may spend this many steps (the iteration budget at 4x,
+#: 80/512 steps), so :func:`iteration_budget` is NEWTON_BUDGET up to 4x, 5 500 iterations at
+#: 8x and 1 400 at 16x. Without it a search that fails on a 16x mesh ran 30-40 s (census).
+STEP_BUDGET = 25_000_000
+
+
+@jit
+def iteration_budget(settings):
+    """The Newton iterations a kernel call may spend at these ``settings``' mesh."""
+    per_iteration = 3 * settings.steps + 2 * settings.actuator_steps
+    return min(NEWTON_BUDGET, STEP_BUDGET // per_iteration)
 
 
 @jit
@@ -148,6 +162,16 @@ def det3(J):
 
 
 @jit
+def at_roundoff_floor(n, step, x):
+    """Whether the Newton ``step`` (first ``n`` entries) changes no entry of ``x`` by more than
+    1e-14 relative: the iteration is at the roundoff floor of the shots."""
+    for i in range(n):
+        if abs(step[i]) > 1e-14 * abs(x[i]):
+            return False
+    return True
+
+
+@jit
 def newton(x, voltage, design, settings, work, counters):
     """Damped Newton on ``F(x) = 0`` at fixed voltage, starting from and updating ``x``.
 
@@ -155,9 +179,10 @@ def newton(x, voltage, design, settings, work, counters):
     the step is halved until the residual norm decreases. ``counters`` (see
     :func:`make_counters`) accumulates the iterations and shots
     and receives the determinant of the last Jacobian and the error estimate at convergence.
-    Returns a status code; ``WORK_LIMIT`` once the call's :data:`NEWTON_BUDGET` is spent.
+    Returns a status code; ``WORK_LIMIT`` once the call's :func:`iteration_budget` is spent.
     """
-    if counters[0].newton_iterations >= NEWTON_BUDGET:
+    budget = iteration_budget(settings)
+    if counters[0].newton_iterations >= budget:
         return status.WORK_LIMIT
     tolerance = settings.tolerance
     max_iterations = settings.max_iterations
@@ -185,7 +210,7 @@ def newton(x, voltage, design, settings, work, counters):
             return status.CONVERGED
         if iteration == max_iterations:
             break
-        if counters[0].newton_iterations >= NEWTON_BUDGET:
+        if counters[0].newton_iterations >= budget:
             return status.WORK_LIMIT
         counters[0].newton_iterations += 1
         # Forward-difference Jacobian; the lens depends on (l0, P), the actuator on l1(B) only.
@@ -251,6 +276,12 @@ def newton(x, voltage, design, settings, work, counters):
                     last_code = code  # only a failed shot names the reason; else NO_CONVERGENCE
             t *= 0.5
         if not accepted:
+            if at_roundoff_floor(3, step, x) and norm <= 1e3 * tolerance:
+                # No trial decreases the residual, and the Newton step itself is below the
+                # roundoff of x: converged (near a singular Jacobian the residual's floor can
+                # lie above ``tolerance``; census design 476: 8.6e-12 at ds1/dl1 ~ 1e-4).
+                counters[0].error_estimate = lens_error + actuator_error
+                return status.CONVERGED
             return last_code
         small_step = True
         for i in range(3):

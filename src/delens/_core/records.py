@@ -15,6 +15,9 @@ import numpy as np
 #: A design as the kernels take it: b/B, v/A^3 (the volume over the frame-free radius A, that is
 #: ``volume * prestretch^3``), B/A, 1/J_lim (0 = neo-Hookean) and the breakdown field.
 DesignParameters = namedtuple("DesignParameters", ("prestretch", "cap_volume", "size", "inverse_jlim", "breakdown_field"))
+#: The kernels' breakdown field of a design without breakdown (``Design.breakdown_field = inf``):
+#: finite, so that scaled EB margins stay numbers (about 1, never reached).
+NO_BREAKDOWN = 2.0**255
 #: A batch of designs (one record per design, the fields of :class:`DesignParameters`).
 DESIGN_DTYPE = np.dtype([(name, np.float64) for name in DesignParameters._fields])
 

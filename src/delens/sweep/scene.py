@@ -15,7 +15,7 @@ Format (every section but ``[scene]`` and ``[grid]`` is optional)::
     steps = 24                     #   tolerance, max_iterations, rtol, max_refinement
     rtol = 1e-6                    #   accuracy target per design; "none": fixed steps (defaults: delens.Settings())
     [failure]
-    tension_loss = "anywhere"      # or "outer_edge" (see delens.failure_limit); default "anywhere"
+    tension_loss = "anywhere"      # or "outer_edge", "ignored" (see delens.failure_limit)
     both_modes = false             # also continue past the first failure to the other one
     [outputs]                      # compute ONLY these (default, if the section is absent: table)
     table = true                   # failure table, one row per design
@@ -64,7 +64,7 @@ AXIS_RANGES = {
     "volume": (0.0, False),
     "size": (1.0, False),
     "jlim": (0.0, True),
-    "breakdown_field": (0.0, False),
+    "breakdown_field": (0.0, True),
 }
 SECTIONS = ("scene", "grid", "solver", "failure", "outputs", "plot")
 OUTPUTS = ("table", "curves", "lens_profiles", "actuator_profiles")
