@@ -310,3 +310,19 @@ def test_the_variational_kernels_keep_a_real_gent_limit():
     actuator_y = np.zeros(6)
     actuator_y[:2] = (12.0, 4.0)
     assert actuator_rhs_variational(2.0, actuator_y, 0.1, GENT_120, np.zeros(6), 2) == status.GENT_LIMIT
+
+
+def test_a_state_that_fails_on_the_coarse_meshes_is_retried_on_finer_ones():
+    """Census design 476 (b/B 3.238, v/a^3 4.400, B/A 7.604, neo-Hookean) at phi = 0.3: the
+    continuation ends work_limit at 20/32 and no_convergence at 40/64, and converges at 80/512.
+    A state whose failure is a numerical one is refined like a failure search (not taken as
+    the model's answer at the starting mesh), and then to the target."""
+    from delens.studies.census import _design, draw_designs
+
+    designs = draw_designs()
+    design = _design(next(designs[designs.design == 476].itertuples()))
+    fixed = delens.equilibrium(design, 0.3, settings=delens.Settings(rtol=None))
+    assert fixed.status == "work_limit"
+    state = delens.equilibrium(design, 0.3)
+    assert state.status == "converged" and state.actuator_steps > 512
+    assert state.estimated_error <= delens.Settings().rtol

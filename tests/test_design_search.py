@@ -168,6 +168,9 @@ def test_margin_reads_the_objective_below_the_failure_voltage():
     [
         ({"free": {"prestretch": [4.0, 2.0]}}, "low < high"),
         ({"free": {"prestretch": [0.5, 2.0]}}, r"prestretch must be in \(1"),
+        ({"free": {"prestretch": [2.0, 200.0]}}, r"prestretch must be in \(1, 100\]"),
+        ({"free": {"size": [2.0, 2000.0]}}, r"size must be in \(1, 1000\]"),
+        ({"free": {"jlim": [100.0, math.inf]}}, r"jlim must be in \(0, inf\)"),
         ({"objective": "wavefront"}, "objective"),
         ({"constraints": {"max_voltage_kv": 5.0}}, "needs \\[design.units\\]"),
         ({"constraints": {"margin": 1.0}}, "margin"),

@@ -129,6 +129,19 @@ def test_rest_state_with_and_without_profile_agree_and_match_the_formula():
     assert a.strehl == pytest.approx(math.exp(-((2 * math.pi * a.rms_wavefront_waves) ** 2)), rel=1e-12)
 
 
+def test_a_refined_state_is_traced_on_the_mesh_it_was_solved_at():
+    """b/B 1.5, v/a^3 4, B/A 100 is refined to 160/2048 at rest: without settings the optics
+    re-integrate its lens on those 160 steps (as its profile does), not on the default 20."""
+    state = delens.rest_state(delens.Design(1.5, 4.0, 100.0))
+    assert state.status == "converged" and state.steps == 160
+    kwargs = dict(lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40)
+    own = delens.optical_performance(state, **kwargs)
+    same = delens.optical_performance(state, settings=delens.Settings(steps=160), **kwargs)
+    coarse = delens.optical_performance(state, settings=delens.Settings(), **kwargs)
+    assert own.power_diopters == same.power_diopters and own.center_thickness_mm == same.center_thickness_mm
+    assert own.center_thickness_mm != coarse.center_thickness_mm
+
+
 def test_actuation_raises_the_power_up_to_failure():
     rest = delens.optical_performance(delens.rest_state(FIG2), lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.4)
     failure = delens.failure_limit(FIG2)

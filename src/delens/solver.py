@@ -331,7 +331,9 @@ def _solve_states(run, settings: Settings):
     returns ``(out, unknowns)`` (EQUILIBRIUM_DTYPE records and their x) for a mesh level. The
     states of one call are refined together, on the worst embedded estimate of the solved ones;
     a level pairs with the one below only if the same states were solved. Where no state is
-    found at the starting mesh, that is the answer (a failure of the model, not of the mesh).
+    found at the starting mesh and no state failed for a reason a finer mesh may cure
+    (:data:`delens.refine.NUMERICAL_FAILURES`), that is the answer (a failure of the model, not
+    of the mesh); otherwise the finer levels are tried too (two failed levels end it).
 
     Returns ``(out, unknowns, level settings, estimate, accurate)``, ``newton_iterations``
     summed over the levels; ``accurate`` is None for ``rtol=None`` (one solve at the starting
@@ -352,10 +354,12 @@ def _solve_states(run, settings: Settings):
             mode=np.array([hash(solved.tobytes())]),
             quantities=_state_quantities(out),
             embedded=np.array([float(np.max(out["error_estimate"][solved])) if solved.any() else math.nan]),
+            numerical=np.array([bool(refine.numerical_failure(out["status"]).any())]),
+            reach=np.array([math.nan]),  # a numerical failure goes on to 4x (refine._progressing)
         )
 
-    if not solve(1, None).converged[0]:
-        # no state was found at the starting mesh: its reason is not the mesh's (no retry)
+    if not solve(1, None).converged[0] and not refine.numerical_failure(levels[1][0]["status"]).any():
+        # no state was found at the starting mesh, for a reason not the mesh's (no retry)
         out, unknowns, level = levels[1]
         return out, unknowns, level, math.nan, None
     plan = refine.refine(solve, 1, float(settings.rtol), int(settings.max_refinement))

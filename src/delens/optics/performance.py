@@ -95,7 +95,9 @@ def state_surface(state: State | FailureLimit, lens_radius_mm: float, settings: 
 
     From ``state.lens_profile`` if it has one, else by integrating the lens at the state's own
     unknowns ``(apex_stretch, pressure)`` with ``settings.steps`` and ``settings.grading`` (the
-    profile kernel's shot: the same nodes as ``profiles=True``, without re-solving).
+    profile kernel's shot: the same nodes as ``profiles=True``, without re-solving); without
+    ``settings``, on the lens mesh the state was solved at (``state.steps``: a refined state
+    keeps its refined mesh).
     """
     design = state.design
     scale = float(lens_radius_mm) / design.prestretch  # mm per A: a = (b/B) A is lens_radius_mm
@@ -108,12 +110,13 @@ def state_surface(state: State | FailureLimit, lens_radius_mm: float, settings: 
         profile_sag(columns[0], columns[4], state.apex_stretch, state.pressure, design.inverse_jlim, sag)
         code = surface_from_nodes(*columns[:4], sag, state.apex_stretch, state.pressure, design.inverse_jlim, scale, *arrays)
     else:
-        settings = DEFAULT_SETTINGS if settings is None else settings
-        n = settings.steps + 1
-        arrays = [np.empty(n) for _ in range(4)]
-        code = surface_from_unknowns(
-            state.apex_stretch, state.pressure, design.inverse_jlim, settings.steps, float(settings.grading), scale, *arrays
-        )
+        if settings is None:
+            steps = int(getattr(state, "steps", 0)) or DEFAULT_SETTINGS.steps
+            grading = float(DEFAULT_SETTINGS.grading)
+        else:
+            steps, grading = int(settings.steps), float(settings.grading)
+        arrays = [np.empty(steps + 1) for _ in range(4)]
+        code = surface_from_unknowns(state.apex_stretch, state.pressure, design.inverse_jlim, steps, grading, scale, *arrays)
     return int(code), *arrays
 
 
@@ -147,7 +150,7 @@ def optical_performance(
     fraction of the current lens radius, in (0, 1]; or ``aperture_mm``, a fixed clear aperture
     radius in mm (then the status is "aperture_outside_lens" where the lens is smaller).
     ``wavelength_nm``: for the wavefront in waves (587.6 nm, the helium d line). ``settings``:
-    the lens mesh when the state carries no profile (default ``delens.Settings()``).
+    the lens mesh when the state carries no profile (default: the mesh the state was solved at).
     """
     lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index = check_inputs(
         lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index

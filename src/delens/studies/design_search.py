@@ -78,7 +78,7 @@ import delens
 from delens._core import status as status_codes
 from delens._core.continuation import equilibrium_kernel
 from delens._core.records import DESIGN_DTYPE, EQUILIBRIUM_DTYPE, FAILURE_DTYPE, nan_records
-from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM, Design
+from delens.design import DEFAULT_BREAKDOWN_FIELD, DEFAULT_JLIM, MAX_PRESTRETCH, MAX_SIZE, MAX_VOLUME, Design
 from delens.refine import failure_batch_to_target
 from delens.solver import MODE_NAMES, TENSION_READINGS, Settings, design_parameters, tension_reading_code
 from delens.sweep.provenance import code_fingerprint, machine
@@ -418,11 +418,23 @@ def _integer(where: str, value, low: int, high: int) -> int:
 
 
 _PARAMETER_LOW = {"prestretch": 1.0, "volume": 0.0, "size": 1.0, "jlim": 0.0, "breakdown_field": 0.0}
+#: The upper bounds of :class:`delens.Design` (inf allowed where the model has a meaning for it,
+#: as a fixed value only: neo-Hookean, no breakdown).
+_PARAMETER_HIGH = {
+    "prestretch": MAX_PRESTRETCH,
+    "volume": MAX_VOLUME,
+    "size": MAX_SIZE,
+    "jlim": math.inf,
+    "breakdown_field": math.inf,
+}
 
 
 def _check_parameter(where: str, name: str, value: float, allow_inf: bool = False) -> float:
-    if not (value > _PARAMETER_LOW[name]) or (math.isinf(value) and not (allow_inf and name == "jlim")):
-        _fail(where, f"{name} must be in ({_PARAMETER_LOW[name]:g}, inf), got {value}")
+    low, high = _PARAMETER_LOW[name], _PARAMETER_HIGH[name]
+    infinite_ok = allow_inf and name in ("jlim", "breakdown_field")
+    if not (low < value <= high) or (math.isinf(value) and not infinite_ok):
+        bound = f"{high:g}]" if math.isfinite(high) else ("inf]" if infinite_ok else "inf)")
+        _fail(where, f"{name} must be in ({low:g}, {bound}, got {value}")
     return value
 
 
