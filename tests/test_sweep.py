@@ -200,6 +200,28 @@ def test_curves_and_profiles_equal_the_api(tmp_path):
                 assert np.array_equal(actuator_rows[column].to_numpy(), values), column
 
 
+def test_curves_and_profiles_are_solved_on_the_failure_rows_mesh(tmp_path):
+    """b/B 4, v/a^3 1, B/A 20: the failure search meets the target at 80/512 steps, and the
+    design's curve and profiles are solved on that mesh, not on the starting 20/32."""
+    scene = {
+        "scene": {"name": "fine"},
+        "grid": {"prestretch": [4.0], "volume": [1.0], "size": [20.0]},
+        "outputs": {"table": True, "curves": {"points": 4}, "profiles": {"fractions": [0.5]}},
+    }
+    paths = run_scene(scene, tmp_path / "fine.parquet", progress=False)
+    table = read_output(paths["table"])
+    assert (table.steps.iloc[0], table.actuator_steps.iloc[0]) == (80, 512)
+    design = delens.Design(4.0, 1.0, 20.0)
+    mesh = delens.Settings(steps=80, actuator_steps=512, rtol=None)
+    curves = read_output(paths["curves"])
+    states = delens.characteristic_curve(design, curves.voltage.to_numpy(), settings=mesh)
+    assert np.array_equal(curves.rho_over_a.to_numpy(), [s.rho_over_a for s in states])
+    actuator = read_output(paths["actuator_profiles"])
+    assert len(actuator) == 513 and len(read_output(paths["lens_profiles"])) == 80
+    state = delens.equilibrium(design, 0.5 * table.voltage.iloc[0], settings=mesh, profiles=True)
+    assert np.array_equal(actuator.l1.to_numpy(), state.actuator_profile["l1"])
+
+
 def test_failed_design_gets_rows_in_every_output(tmp_path):
     scene = {
         "scene": {"name": "bad"},

@@ -70,7 +70,8 @@ class Settings:
     per design (the work-precision study). States (:func:`rest_state`, :func:`equilibrium`,
     :func:`characteristic_curve`, with their profiles) are refined the same way on their
     embedded estimate and the difference of rho, lens radius and stretches between levels (a
-    curve as a whole); the sweep's curves and profiles are still solved at the starting mesh.
+    curve as a whole); a sweep's curves and profiles are solved on the mesh of the design's
+    failure row (its failure voltage scales them).
 
     ``warm_block`` applies to batches only (sweeps, :func:`delens.explore`): with ``warm_block``
     > 0 their designs are solved in blocks of ``warm_block`` consecutive designs (64 is the

@@ -106,10 +106,11 @@ def _status_array(codes) -> pa.DictionaryArray:
     return pa.DictionaryArray.from_arrays(indices, pa.array(list(ALL_STATUS_NAMES)))
 
 
-def from_failure(spec: OpticsSpec, designs, valid, failure, steps: int, grading: float) -> dict:
+def from_failure(spec: OpticsSpec, designs, valid, failure, steps, grading: float) -> dict:
     """The optical columns of a sweep chunk: ``designs`` a ``DESIGN_DTYPE`` record array,
     ``failure`` the failure kernel's ``FAILURE_DTYPE`` records (its rest and failure unknowns,
-    NaN'd where that state was not converged)."""
+    NaN'd where that state was not converged); ``steps`` the lens steps, one for all or one per
+    design (the mesh each design was solved at)."""
     unknowns = np.stack(
         [failure["rest_apex_stretch"], failure["rest_pressure"], failure["apex_stretch"], failure["pressure"]], axis=1
     ).astype(np.float64)
@@ -123,31 +124,40 @@ def compute(spec: OpticsSpec, prestretch, inverse_jlim, valid, unknowns, steps: 
     columns (numpy arrays, status columns as Arrow dictionaries) for ``n`` designs.
 
     ``prestretch``, ``inverse_jlim``: per design (b/B, 1/J_lim); ``valid``: bool per design;
-    ``unknowns``: ``(n, 4)`` = rest ``(l0, P)``, failure ``(l0, P)`` (NaN where there is none).
+    ``unknowns``: ``(n, 4)`` = rest ``(l0, P)``, failure ``(l0, P)`` (NaN where there is none);
+    ``steps``: the lens steps, an int or one per design.
     """
     prestretch = np.ascontiguousarray(prestretch, dtype=np.float64)
     n = prestretch.shape[0]
     out = np.empty((n, 2, k.OPTICS_FIELDS))
     rho, weights = gauss_pupil(DEFAULT_PUPIL_RAYS)
     aperture_mm = math.nan if spec.aperture_mm is None else spec.aperture_mm
-    k.table_kernel(
-        prestretch,
-        np.ascontiguousarray(inverse_jlim, dtype=np.float64),
-        np.ascontiguousarray(valid, dtype=np.bool_),
-        np.ascontiguousarray(unknowns, dtype=np.float64),
-        int(steps),
-        float(grading),
-        spec.lens_radius_mm,
-        spec.refractive_index,
-        spec.medium_index,
-        spec.aperture,
-        aperture_mm,
-        spec.wavelength_nm * 1e-6,
-        rho,
-        weights,
-        DEFAULT_FAN_RAYS,
-        out,
-    )
+    inverse_jlim = np.ascontiguousarray(inverse_jlim, dtype=np.float64)
+    valid = np.ascontiguousarray(valid, dtype=np.bool_)
+    unknowns = np.ascontiguousarray(unknowns, dtype=np.float64)
+    per_design = np.broadcast_to(np.asarray(steps, dtype=np.int64), (n,))
+    for mesh in np.unique(per_design):  # one kernel call per lens mesh
+        rows = np.flatnonzero(per_design == mesh)
+        part = np.empty((len(rows), 2, k.OPTICS_FIELDS))
+        k.table_kernel(
+            np.ascontiguousarray(prestretch[rows]),
+            np.ascontiguousarray(inverse_jlim[rows]),
+            np.ascontiguousarray(valid[rows]),
+            np.ascontiguousarray(unknowns[rows]),
+            int(mesh),
+            float(grading),
+            spec.lens_radius_mm,
+            spec.refractive_index,
+            spec.medium_index,
+            spec.aperture,
+            aperture_mm,
+            spec.wavelength_nm * 1e-6,
+            rho,
+            weights,
+            DEFAULT_FAN_RAYS,
+            part,
+        )
+        out[rows] = part
     rest, failure = out[:, 0], out[:, 1]
     f_rest, f_fail = rest[:, k.O_FOCAL_LENGTH_MM], failure[:, k.O_FOCAL_LENGTH_MM]
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -56,6 +56,9 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
     prestretch = params["prestretch"]
 
     failure = None
+    # The mesh level of each design: its failure row's (curves and profiles are solved there too,
+    # so that they are as fine as the failure voltage they are scaled by), else the starting mesh.
+    factor = np.ones(n, dtype=np.int64)
     if scene.needs_failure:
         # Refined per design to the scene's accuracy target (delens.refine; rtol = None: fixed).
         failure, factor, estimated_error, accurate = failure_batch_to_target(
@@ -103,14 +106,27 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
         )
         if scene.optics is not None:  # the lens at rest and at the failure limit (delens.optics.columns)
             columns.update(
-                optics_columns.from_failure(scene.optics, designs, valid, failure, scene.settings.steps, scene.settings.grading)
+                optics_columns.from_failure(
+                    scene.optics, designs, valid, failure, scene.settings.mesh_at(factor)[0], scene.settings.grading
+                )
             )
         tables["table"] = _table("table", columns, chunk)
+
+    def level_settings(level):
+        return settings if level == 1 else scene.settings.refined(int(level)).kernel_settings()
 
     def states(voltages):
         equilibria = np.empty(voltages.shape, EQUILIBRIUM_DTYPE)
         unknowns = np.empty(voltages.shape + (3,))
-        curve_batch(designs, valid, voltages, settings, equilibria, unknowns)
+        for level in np.unique(factor):  # each design on its failure row's mesh
+            rows = np.flatnonzero(factor == level)
+            part = np.empty((len(rows), voltages.shape[1]), EQUILIBRIUM_DTYPE)
+            part_unknowns = np.empty((len(rows), voltages.shape[1], 3))
+            curve_batch(
+                designs[rows], valid[rows], np.ascontiguousarray(voltages[rows]), level_settings(level), part, part_unknowns
+            )
+            equilibria[rows] = part
+            unknowns[rows] = part_unknowns
         names = [classify_states(equilibria[i], designs[i]["breakdown_field"], scene.tension_loss) for i in range(n)]
         for i in range(n):
             if not valid[i]:
@@ -160,19 +176,34 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
         equilibria, unknowns, names = states(voltages)
         if failure is None:
             counts.update(s for row in names for s in row)
-        steps, actuator_steps = scene.settings.steps, scene.settings.actuator_steps
-        lens = np.empty((n, m, steps), LENS_ROW_DTYPE)
-        actuator = np.empty((n, m, actuator_steps + 1), ACTUATOR_ROW_DTYPE)
-        codes = profile_batch(designs, voltages, equilibria, unknowns, settings, lens, actuator)
+        lens, actuator = [None] * n, [None] * n  # per design: (m, nodes) records on its mesh
+        codes = np.empty((n, m), dtype=np.int64)
+        for level in np.unique(factor):
+            rows = np.flatnonzero(factor == level)
+            steps, actuator_steps = scene.settings.mesh_at(int(level))
+            part_lens = np.empty((len(rows), m, steps), LENS_ROW_DTYPE)
+            part_actuator = np.empty((len(rows), m, actuator_steps + 1), ACTUATOR_ROW_DTYPE)
+            codes[rows] = profile_batch(
+                designs[rows],
+                np.ascontiguousarray(voltages[rows]),
+                equilibria[rows],
+                unknowns[rows],
+                level_settings(level),
+                part_lens,
+                part_actuator,
+            )
+            for k, i in enumerate(rows):
+                lens[i], actuator[i] = part_lens[k], part_actuator[k]
         for profile, profile_columns, output in (
             (lens, LENS_COLUMNS, "lens_profiles"),
             (actuator, ACTUATOR_COLUMNS, "actuator_profiles"),
         ):
+            dtype = LENS_ROW_DTYPE if output == "lens_profiles" else ACTUATOR_ROW_DTYPE
             blocks, counts_per_point, point_index, point_voltage, point_status = [], [], [], [], []
             for i in range(n):
                 for j in range(m):
                     solved = codes[i, j] == status_codes.CONVERGED
-                    block = profile[i, j] if solved else nan_records(1, profile.dtype)
+                    block = profile[i][j] if solved else nan_records(1, dtype)
                     name = names[i][j]
                     if not solved and name in _SOLVED_NAMES:  # solved state, but its profile failed
                         name = status_codes.name(codes[i, j])
