@@ -116,11 +116,15 @@ def test_one_classifier_honours_the_tension_reading():
 
 def test_near_hang_equilibrium_ends_within_the_work_budget():
     """Regression (issue 12): counted work, not wall clock. The continuation creeps towards
-    the limit point at phi ~ 0.338; it now stops at MAX_CONTINUATION_STEPS with work_limit."""
-    state = delens.equilibrium(NEAR_HANG, 0.3719)
+    the limit point at phi ~ 0.338; it now stops at MAX_CONTINUATION_STEPS with work_limit.
+    Refined to the target, the finer meshes are tried too (a numerical failure) and end with
+    the instability the shots meet past the limit point."""
+    state = delens.equilibrium(NEAR_HANG, 0.3719, settings=delens.Settings(rtol=None))
     assert state.status == "work_limit"
     assert state.newton_iterations <= NEWTON_BUDGET
     assert math.isnan(state.rho_over_a)
+    refined = delens.equilibrium(NEAR_HANG, 0.3719)
+    assert refined.status == "electromechanical_instability" and math.isnan(refined.rho_over_a)
     curve = delens.characteristic_curve(NEAR_HANG, np.linspace(0.0, 0.3719 * 1.1, 12))
     assert curve[0].status == "converged" and curve[-1].status not in ("converged", "loss_of_tension", "electrical_breakdown")
     assert all(s.newton_iterations <= NEWTON_BUDGET for s in curve)
