@@ -326,3 +326,30 @@ def test_a_state_that_fails_on_the_coarse_meshes_is_retried_on_finer_ones():
     state = delens.equilibrium(design, 0.3)
     assert state.status == "converged" and state.actuator_steps > 512
     assert state.estimated_error <= delens.Settings().rtol
+
+
+def test_an_infinite_breakdown_field_means_no_breakdown():
+    """``breakdown_field=inf`` is accepted (no electrical breakdown); NaN, 0 and -inf are not."""
+    for bad in (math.nan, 0.0, -math.inf):
+        with pytest.raises(ValueError, match="breakdown_field"):
+            delens.Design(4.0, 0.16, 2.76, breakdown_field=bad)
+    base = delens.failure_limit(delens.Design(4.0, 0.16, 2.76))
+    none = delens.failure_limit(delens.Design(4.0, 0.16, 2.76, breakdown_field=math.inf))
+    assert base.mode == none.mode == "LT" and none.voltage == base.voltage  # LT comes first anyway
+    assert math.isnan(none.eb_voltage)
+
+
+def test_a_scene_can_ignore_loss_of_tension(tmp_path):
+    """tension_loss = "ignored" in a scene's [failure] table: the rows equal the API's."""
+    from delens.sweep import read_output, run_scene
+
+    scene = {
+        "scene": {"name": "wrinkle"},
+        "grid": {"prestretch": [4.0], "volume": [0.16], "size": [2.76], "jlim": [math.inf]},
+        "failure": {"tension_loss": "ignored"},
+        "outputs": {"table": True},
+    }
+    table = read_output(run_scene(scene, tmp_path / "wrinkle.parquet", progress=False)["table"])
+    expected = delens.failure_limit(delens.Design(4.0, 0.16, 2.76, jlim=math.inf), tension_loss="ignored")
+    assert table["mode"].iloc[0] == expected.mode == "EB"
+    assert table.voltage.iloc[0] == expected.voltage

@@ -56,6 +56,14 @@ def test_neo_hookean_base_case_fails_by_emi_where_lt_and_eb_are_off():
     eb = delens.failure_limit(breakdown, tension_loss="ignored")
     assert eb.status == "converged" and eb.mode == "EB" and eb.radius == 2.76
     assert 0.245 < eb.voltage < 0.25
+    # The scipy baseline (adaptive steps, LT ignored too) finds the same breakdown, and its
+    # continuation stops at phi = 0.249999, on the runaway towards B/b.
+    from delens.reference.scipy_baseline import failure_limit as baseline
+
+    independent = baseline(breakdown, tension_loss="ignored", rtol=1e-8)
+    assert independent.status == "converged" and independent.mode == "EB"
+    assert independent.voltage == pytest.approx(eb.voltage, rel=1e-8)
+    assert independent.rho_min_over_a == pytest.approx(eb.rho_min_over_a, rel=1e-7)
     lt = delens.failure_limit(off, settings=FIXED)  # loss of tension on: LT first, as above
     assert lt.mode == "LT" and lt.voltage == pytest.approx(0.2043, abs=1e-4)
 

@@ -640,14 +640,14 @@ def failure_limit(
     """Voltage of the first failure, loss of tension (LT) or electrical breakdown (EB).
 
     LT: ``min s2 = 0`` over the actuator (``tension_loss="anywhere"``) or at the frame only
-    (``"outer_edge"``). EB: ``max phi l1 l2 = breakdown_field``. Both thresholds are bracketed
+    (``"outer_edge"``); ``"ignored"``: never. EB: ``max phi l1 l2 = breakdown_field``. Both thresholds are bracketed
     by continuation in ``phi`` and solved with ``brentq``. By default the continuation stops at
     the first failure (the other threshold is then NaN), like ``delens.failure_limit``;
     ``find_both=True`` goes on past it (flat, compressed membrane, as in the paper's figures)
     to find the second, up to ``phi_max`` (the counterpart of ``both_modes=True``).
     """
-    if tension_loss not in ("anywhere", "outer_edge"):
-        raise ValueError(f"tension_loss must be 'anywhere' or 'outer_edge', got {tension_loss!r}")
+    if tension_loss not in ("anywhere", "outer_edge", "ignored"):
+        raise ValueError(f"tension_loss must be 'anywhere', 'outer_edge' or 'ignored', got {tension_loss!r}")
     t0 = time.perf_counter()
     prob = _Problem(design, rtol)
     edge = tension_loss == "outer_edge"
@@ -679,7 +679,10 @@ def failure_limit(
         return done(status, "rest state not found")
     rho0 = prob.rho_over_a(rest)
     path = [rest]
-    g_lt = lambda s: prob.min_hoop(s, edge)[0]  # noqa: E731
+    if tension_loss == "ignored":  # LT never fails the design: a constant positive margin
+        g_lt = lambda s: 1.0  # noqa: E731
+    else:
+        g_lt = lambda s: prob.min_hoop(s, edge)[0]  # noqa: E731
     g_eb = lambda s: prob.max_field(s)[0] - eb  # noqa: E731
     if g_lt(rest) <= 0.0:
         return done("loss_of_tension_at_rest", rho0_over_a=rho0, lt_voltage=0.0)
