@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 
 from delens.design import prestretch_invariant
 from delens.studies import census
@@ -45,3 +46,11 @@ def test_small_census_runs_and_reuses_its_baseline(tmp_path):
     again = census.run_census(6, seed=3, baseline_sample=2, baseline_rtol=1e-8, baseline_timeout=None, workers=1, out=out)
     pairs = zip(again.baseline_seconds.fillna(-1.0), frame.baseline_seconds.fillna(-1.0))
     assert all(math.isclose(x, y) for x, y in pairs)  # reused, not re-run
+
+
+def test_delens_rows_do_not_depend_on_the_number_of_threads():
+    designs = census.draw_designs(40, seed=5)
+    designs = designs[designs.volume < 0.5].head(8)
+    one = census.solve_delens(designs, workers=1).drop(columns="delens_seconds")
+    two = census.solve_delens(designs, workers=2, bar=True).drop(columns="delens_seconds")
+    pd.testing.assert_frame_equal(one, two)

@@ -107,7 +107,12 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--census-rtol", type=float, default=1e-10, help="with --census: baseline relative tolerance (default %(default)s)"
     )
-    parser.add_argument("--workers", type=int, default=2, help="with --census: parallel baseline processes (default %(default)s)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="with --census: delens threads and parallel baseline processes (default %(default)s)",
+    )
     parser.add_argument(
         "--compare",
         default="20/12,20/24",
@@ -197,6 +202,7 @@ def run_census(args) -> int:
         workers=args.workers,
         out=out / "census.parquet",
         progress=progress,
+        bar=True,
     )
     table = census.census_tables(frame)
     (out / "census.md").write_text(table + "\n")

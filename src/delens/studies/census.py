@@ -97,30 +97,39 @@ def _design(row) -> Design:
     )
 
 
-def solve_delens(designs: pd.DataFrame, *, tension_loss: str = "anywhere", settings=None) -> pd.DataFrame:
-    """delens on every design: status, mode, the compared quantities, work counts, search path."""
+def solve_delens(
+    designs: pd.DataFrame, *, tension_loss: str = "anywhere", settings=None, workers: int = 1, bar: bool = False
+) -> pd.DataFrame:
+    """delens on every design: status, mode, the compared quantities, work counts, search path.
+    ``workers`` threads (the kernels release the GIL; rows stay in design order); ``bar``: a
+    progress bar. ``delens_seconds`` is each design's own wall time."""
     from delens.solver import failure_limit
 
-    rows = []
-    for row in designs.itertuples():
+    def solve(row):
         wall = time.perf_counter()
         result = failure_limit(_design(row), tension_loss=tension_loss, settings=settings)
-        rows.append(
-            dict(
-                design=int(row.design),
-                delens_status=result.status,
-                delens_mode=result.mode,
-                delens_voltage=result.voltage,
-                delens_radius=result.radius,
-                delens_rho0_over_a=result.rho0_over_a,
-                delens_rho_min_over_a=result.rho_min_over_a,
-                delens_continuation_end=result.continuation_end,
-                delens_search=getattr(result, "search", "continuation"),
-                delens_newton_iterations=result.newton_iterations,
-                delens_lens_shots=result.lens_shots,
-                delens_seconds=time.perf_counter() - wall,
-            )
+        return dict(
+            design=int(row.design),
+            delens_status=result.status,
+            delens_mode=result.mode,
+            delens_voltage=result.voltage,
+            delens_radius=result.radius,
+            delens_rho0_over_a=result.rho0_over_a,
+            delens_rho_min_over_a=result.rho_min_over_a,
+            delens_continuation_end=result.continuation_end,
+            delens_search=getattr(result, "search", "continuation"),
+            delens_newton_iterations=result.newton_iterations,
+            delens_lens_shots=result.lens_shots,
+            delens_seconds=time.perf_counter() - wall,
         )
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        results = pool.map(solve, designs.itertuples())
+        if bar:
+            from delens.progress import tqdm
+
+            results = tqdm(results, total=len(designs), desc="delens", unit="design")
+        rows = list(results)
     return pd.DataFrame(rows)
 
 
@@ -167,19 +176,21 @@ def run_census(
     out: str | Path | None = DEFAULT_PATH,
     reuse_baseline: bool = True,
     progress=None,
+    bar: bool = False,
 ) -> pd.DataFrame:
     """Run the census (or load what can be reused) and write it to ``out`` (Parquet).
 
     Baseline rows already in ``out`` for the same design, tension reading and ``baseline_rtol``
     are reused (the baseline does not change when delens does), so re-running the census after
-    a change of delens costs only the new baseline runs.
+    a change of delens costs only the new baseline runs. delens runs on ``workers`` threads
+    (``bar``: with a progress bar), the baseline in ``workers`` processes.
     """
     if baseline_sample < 0:
         raise ValueError(f"baseline_sample must be >= 0, got {baseline_sample}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     designs = draw_designs(count, seed)
-    solved = solve_delens(designs, tension_loss=tension_loss)
+    solved = solve_delens(designs, tension_loss=tension_loss, workers=workers, bar=bar)
     frame = designs.merge(solved, on="design")
     rng = np.random.default_rng(seed + 1)
     no_result = frame.delens_status != "converged"
