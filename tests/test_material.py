@@ -59,3 +59,56 @@ def test_true_stress_is_gent_minus_field_squared():
 def test_gent_limit_is_flagged():
     assert gent_stresses(8.0, 8.0, 1 / 120)[5] < 0.0
     assert math.isinf(gent_energy(8.0, 8.0, 1 / 120))
+
+
+def test_kernel_material_is_a_tuple_of_floats():
+    """The kernels take the material as a value (a tuple), not a reference-counted array: every
+    RHS evaluation passes it on (issue 21's Gent-path regression was the array's reference count)."""
+    import delens
+    from delens import materials
+    from delens._core.material import MATERIAL_PARAMETERS
+
+    for material in (delens.Design(4.0, 0.16, 2.76).kernel_material, materials.VHB4910_ARRUDA_BOYCE.kernel_parameters()):
+        assert isinstance(material.parameters, tuple) and len(material.parameters) == MATERIAL_PARAMETERS
+        assert all(type(p) is float for p in material.parameters)
+    assert delens.Design(4.0, 0.16, 2.76).kernel_material.parameters[0] == 1.0 / 120.0
+
+
+def test_material_parameters_pads_and_rejects_too_many():
+    from delens._core.codes import Model
+    from delens._core.material import MATERIAL_PARAMETERS, material_parameters
+
+    record = material_parameters(Model.MOONEY_RIVLIN, np.array([0.4, 0.1]))
+    assert record.model == int(Model.MOONEY_RIVLIN) and record.parameters == (0.4, 0.1) + (0.0,) * (MATERIAL_PARAMETERS - 2)
+    with pytest.raises(ValueError, match="at most 8 parameters, got 9"):
+        material_parameters(Model.OGDEN, [1.0] * 9)
+
+
+def test_record_material_reads_a_material_record():
+    """A MATERIAL_DTYPE record inside a kernel gives the record Python builds, and the same
+    stresses for every model."""
+    import numba
+
+    from delens import materials
+    from delens._core.material import membrane_stresses, record_material
+    from delens._core.records import MATERIAL_DTYPE
+
+    @numba.njit
+    def through_record(records, i, l1, l2):
+        material = record_material(records[i])
+        return material, membrane_stresses(l1, l2, material)
+
+    user = (
+        materials.Material("mr", "mooney_rivlin", {"c1_pa": 120e3, "c2_pa": 10e3}, relative_permittivity=2.8),
+        materials.Material(
+            "o", "ogden", {"mu_1_pa": 1e5, "alpha_1": 2.0, "mu_2_pa": 1e3, "alpha_2": -2.0}, relative_permittivity=3
+        ),
+    )
+    kernel_materials = [m.kernel_parameters() for m in (*materials.LIBRARY.values(), *user)]
+    records = np.zeros(len(kernel_materials), MATERIAL_DTYPE)
+    for i, material in enumerate(kernel_materials):
+        records[i] = material
+    for i, material in enumerate(kernel_materials):
+        again, stresses = through_record(records, i, 1.7, 1.3)
+        assert tuple(again) == tuple(material)
+        assert stresses == membrane_stresses(1.7, 1.3, material)

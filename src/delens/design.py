@@ -11,10 +11,8 @@ import numbers
 from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
-import numpy as np
-
 from delens._core.codes import Model
-from delens._core.material import MATERIAL_PARAMETERS, MaterialParameters, membrane_stresses
+from delens._core.material import MaterialParameters, material_parameters, membrane_stresses
 
 #: Breakdown strength of the paper, 200 MV/m, over its fitted sqrt(mu/eps) = 2.84e7 V/m.
 DEFAULT_BREAKDOWN_FIELD = 200e6 / 2.84e7
@@ -150,9 +148,7 @@ class Design:
     def kernel_material(self) -> MaterialParameters:
         """The membrane as the kernels take it (model code, parameter array over ``mu``)."""
         if self.material is None:
-            parameters = np.zeros(MATERIAL_PARAMETERS)
-            parameters[0] = self.inverse_jlim
-            return MaterialParameters(int(Model.GENT), parameters)
+            return material_parameters(Model.GENT, (self.inverse_jlim,))
         return self.material.kernel_parameters()
 
     @property

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delens._core.codes import Model, Status, Tension
-from delens._core.material import MATERIAL_PARAMETERS, MaterialParameters, membrane_stresses
+from delens._core.material import MaterialParameters, material_parameters, membrane_stresses
 from delens._core.viscous_shots import (
     CREEP_DTYPE,
     FAILURE_DTYPE,
@@ -63,9 +63,7 @@ def _branches_array(branches) -> np.ndarray:
 
 def design_material(design: Design) -> MaterialParameters:
     """The kernels' material record of a design's Gent network (``1/J_lim``; 0 neo-Hookean)."""
-    parameters = np.zeros(MATERIAL_PARAMETERS)
-    parameters[0] = design.inverse_jlim
-    return MaterialParameters(int(Model.GENT), parameters)
+    return material_parameters(Model.GENT, (design.inverse_jlim,))
 
 
 def _rest_unknowns(design: Design, settings: Settings) -> np.ndarray:

@@ -192,7 +192,7 @@ class Material:
     def kernel_parameters(self) -> kernels.MaterialParameters:
         """The model code and the parameter array the kernels take (moduli over ``mu``)."""
         model = MODELS[self.model]
-        return kernels.MaterialParameters(int(model.code), _parameters(self.model, dict(self.constants))[1])
+        return kernels.material_parameters(model.code, _parameters(self.model, dict(self.constants))[1])
 
     def with_breakdown(self, breakdown_field_v_per_m: float, source: str) -> Material:
         """This material with a breakdown field (and its source)."""

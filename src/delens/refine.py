@@ -235,13 +235,13 @@ def _ramp_batch(designs, valid, blocks, tension_reading, both_modes, settings, o
     """:func:`delens._core.failure.failure_kernel` (the voltage ramp) on each design, cold (the
     failure batches' arguments; ``blocks`` unused)."""
     from delens._core.failure import clear_failure, failure_kernel
-    from delens._core.material import MaterialParameters
+    from delens._core.material import material_parameters
     from delens._core.records import DesignParameters
 
     for i in range(designs.shape[0]):
         if valid[i]:
             record = designs[i]
-            material = MaterialParameters(int(record["material"]["model"]), np.array(record["material"]["parameters"]))
+            material = material_parameters(record["material"]["model"], record["material"]["parameters"])
             design = DesignParameters(*(float(record[name]) for name in DesignParameters._fields[:-1]), material)
             failure_kernel(design, tension_reading, both_modes, settings, out[i])
         else:

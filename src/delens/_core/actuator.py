@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 
 from delens._core.codes import Status
-from delens._core.material import jit, locking_status, material_actuator_stresses
+from delens._core.material import jit, jit_inline, locking_status, material_actuator_stresses
 
 ACTUATOR_STATE = 2
 
 
-@jit
+@jit_inline
 def actuator_rhs(radius, y, voltage, material, dy):
     """Eqs (19) and (20) at ``R = radius`` and voltage ``phi``.
 

@@ -30,7 +30,7 @@ from delens._core.codes import Status
 from delens._core.continuation import clear_equilibrium, curve_kernel
 from delens._core.direct import clear_warm_start, failure_search_from
 from delens._core.failure import clear_failure
-from delens._core.material import MaterialParameters, jit
+from delens._core.material import jit, record_material
 from delens._core.newton import make_workspace
 from delens._core.profiles import profile_kernel
 from delens._core.records import WARM_START_DTYPE, DesignParameters
@@ -60,7 +60,7 @@ def design_parameters(record):
         record.size,
         record.inverse_jlim,
         record.breakdown_field,
-        MaterialParameters(record.material.model, record.material.parameters),
+        record_material(record.material),
     )
 
 

@@ -11,12 +11,12 @@ from __future__ import annotations
 import math
 
 from delens._core.codes import Status
-from delens._core.material import jit, locking_status, membrane_stresses
+from delens._core.material import jit, jit_inline, locking_status, membrane_stresses
 
 LENS_STATE = 5
 
 
-@jit
+@jit_inline
 def lens_rhs(radius, y, pressure, material, dy):
     """Right-hand side of the lens ODEs at material radius ``R = radius`` (> 0).
 

@@ -32,6 +32,11 @@ from delens._core.langevin import inverse_langevin, langevin_slope, log_sinhc
 #: division by zero gives inf/NaN (then a ``non_finite`` status) instead of raising
 #: ZeroDivisionError out of compiled code (extreme designs, e.g. B/A = 1e20).
 jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+#: The same, inlined by numba into every caller (before LLVM sees it), for the few small kernels
+#: on the RHS's path (the stress dispatch, the RHS themselves): a call LLVM does not inline keeps
+#: the caller's array arguments' reference counts around it (an atomic increment and decrement
+#: each, per RHS evaluation) and keeps the caller from being inlined in turn (docs/speed.md).
+jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", inline="always")
 
 
 @jit
@@ -113,13 +118,33 @@ def actuator_energy(l1, l2, phi, inverse_jlim):
 # state, a NaN or -inf ``q`` a non-finite one (as for Gent).
 
 #: Length of a material's parameter array (Ogden's three terms take 7).
-MATERIAL_PARAMETERS = 8
+MATERIAL_PARAMETERS = 8  # record_material spells the eight out
 #: Most Ogden terms.
 MAX_OGDEN_TERMS = 3
 
-#: A material as the kernels take it: the model code and its parameter array (dimensionless,
-#: moduli over ``mu``; :data:`delens.materials.MODELS` says what each entry is).
+#: A material as the kernels take it: the model code and its parameters (dimensionless, moduli
+#: over ``mu``; :data:`delens.materials.MODELS` says what each entry is), a tuple of
+#: :data:`MATERIAL_PARAMETERS` floats. A tuple, not an array: an array carries a reference count,
+#: which every call the record passes through (each RHS evaluation, each stage) would raise and
+#: lower by atomic operations (issue 21: 2.5x the Gent path's time). Build one with
+#: :func:`material_parameters` (Python) or :func:`record_material` (a ``MATERIAL_DTYPE`` record).
 MaterialParameters = namedtuple("MaterialParameters", ("model", "parameters"))
+
+
+def material_parameters(model, parameters) -> MaterialParameters:
+    """The kernels' :class:`MaterialParameters` of a model code and up to
+    :data:`MATERIAL_PARAMETERS` parameters (the rest zero), from Python."""
+    values = tuple(float(p) for p in parameters)
+    if len(values) > MATERIAL_PARAMETERS:
+        raise ValueError(f"a material takes at most {MATERIAL_PARAMETERS} parameters, got {len(values)}")
+    return MaterialParameters(int(model), values + (0.0,) * (MATERIAL_PARAMETERS - len(values)))
+
+
+@jit
+def record_material(record):
+    """The :class:`MaterialParameters` of a ``MATERIAL_DTYPE`` record (inside a kernel)."""
+    p = record.parameters
+    return MaterialParameters(record.model, (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]))
 
 
 @jit
@@ -245,14 +270,23 @@ def ogden_stresses(l1, l2, parameters):
     return s1, s2, ds1_dl1, ds1_dl2, ds2_dl2, q
 
 
-@jit
+@jit_inline
 def membrane_stresses(l1, l2, material):
     """The one dispatch point: the stresses of ``material`` (a :class:`MaterialParameters`),
-    ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)`` as :func:`gent_stresses` returns them."""
+    ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)`` as :func:`gent_stresses` returns them.
+
+    Inlined into its callers (:data:`jit_inline`), Gent first and the other models behind one
+    call (:func:`other_model_stresses`), so that the Gent path of an RHS is straight-line code."""
+    if material.model == Model.GENT:
+        return gent_stresses(l1, l2, material.parameters[0])
+    return other_model_stresses(l1, l2, material)
+
+
+@jit
+def other_model_stresses(l1, l2, material):
+    """:func:`membrane_stresses` of the models other than Gent (a new model: one branch here)."""
     model = material.model
     parameters = material.parameters
-    if model == Model.GENT:
-        return gent_stresses(l1, l2, parameters[0])
     if model == Model.MOONEY_RIVLIN:
         return mooney_rivlin_stresses(l1, l2, parameters)
     if model == Model.ARRUDA_BOYCE:
@@ -293,7 +327,7 @@ def membrane_energy(l1, l2, material):
     return math.nan
 
 
-@jit
+@jit_inline
 def material_actuator_stresses(l1, l2, phi, material):
     """:func:`actuator_stresses` for any model: its stresses minus the Maxwell terms (eq 11)."""
     s1, s2, s11, s12, s22, q = membrane_stresses(l1, l2, material)

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from delens._core.codes import OpticsStatus, Ray, Surface
-from delens._core.material import MaterialParameters
+from delens._core.material import record_material
 from delens.optics.compiled import jit
 from delens.optics.image import derivative_maxima, otf
 from delens.optics.paraxial import seidel_spherical, thick_lens
@@ -500,7 +500,7 @@ def table_kernel(
             unknowns_kernel(
                 unknowns[i, 2 * state],
                 unknowns[i, 2 * state + 1],
-                MaterialParameters(materials[i].model, materials[i].parameters),
+                record_material(materials[i]),
                 steps,
                 grading,
                 lens_radius_mm / prestretch[i],
