@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import delens
+from delens import materials
 from delens.lens_creep import CREEP_SETTINGS, creep, creep_history, hold_limited_voltage, ramp_failure_voltage
 from delens.solver import Settings
 from delens.viscoelastic import WANG_2016_VHB4910, WANG_2016_VHB4910_EQUILIBRIUM_PA
@@ -24,23 +25,49 @@ def elastic_state(voltage, settings=CREEP_SETTINGS):
     return delens.equilibrium(DESIGN, voltage, settings=settings)
 
 
-def test_zero_branch_moduli_equal_the_elastic_solve():
-    program = VoltageProgram.table((0.0, 0.0, 5.0, 5.0, 10.0), (0.0, 0.12, 0.2, 0.1, 0.1))
-    frame = creep(DESIGN, program, ELASTIC, steps=4)
+#: One material of each model of the core's dispatch (``delens._core.material.membrane_stresses``).
+MODEL_MATERIALS = {
+    "gent": None,  # the paper's Gent network (J_lim 120) through the design's jlim
+    "mooney_rivlin": materials.Material("mr", "mooney_rivlin", {"c1_pa": 12e3, "c2_pa": 4e3}, 4.8),
+    "arruda_boyce": materials.VHB4910_ARRUDA_BOYCE,
+    "ogden": materials.Material("og", "ogden", {"mu_1_pa": 20e3, "alpha_1": 1.3, "mu_2_pa": 0.05e3, "alpha_2": 5.0}, 4.8),
+}
+
+
+def model_design(model):
+    material = MODEL_MATERIALS[model]
+    return DESIGN if material is None else delens.Design(prestretch=4.0, volume=0.16, size=2.76, material=material)
+
+
+@pytest.mark.parametrize("model", sorted(MODEL_MATERIALS))
+def test_zero_branch_moduli_equal_the_elastic_solve(model):
+    """With every branch modulus 0 the creep solve is the elastic solve of the design's material
+    (any model: the equilibrium network goes through the elastic solver's dispatch) at each
+    voltage, to 1e-12."""
+    design = model_design(model)
+    failure = delens.failure_limit(design, settings=CREEP_SETTINGS).voltage  # stay below it
+    program = VoltageProgram.table((0.0, 0.0, 5.0, 5.0, 10.0), tuple(failure * f for f in (0.0, 0.5, 0.85, 0.4, 0.4)))
+    frame = creep(design, program, ELASTIC, steps=4)
     assert (frame.status == "converged").all()
+    prestress = _prestress(design)
     for row in frame.itertuples():
-        state = elastic_state(row.voltage)
+        state = delens.equilibrium(design, row.voltage, settings=CREEP_SETTINGS)
+        assert state.status == "converged"
         assert row.rho_over_a == pytest.approx(state.rho_over_a, rel=1e-12)
         assert row.lens_radius_over_a == pytest.approx(state.lens_radius_over_a, rel=1e-12)
         assert row.apex_stretch == pytest.approx(state.apex_stretch, rel=1e-12)
         assert row.frame_stretch == pytest.approx(state.frame_stretch, rel=1e-12)
-        assert row.lt_margin * _prestress() == pytest.approx(state.min_hoop_stress, rel=1e-9, abs=1e-9)
+        assert row.lt_margin * prestress == pytest.approx(state.min_hoop_stress, rel=1e-9, abs=1e-9)
+    # the models differ: the test is not of one network four times
+    if model != "gent":
+        gent = creep(DESIGN, program, ELASTIC, steps=4)
+        assert abs(frame.rho_over_a.iloc[6] / gent.rho_over_a.iloc[6] - 1.0) > 1e-3
 
 
-def _prestress():
-    from delens._core.material import gent_stresses
+def _prestress(design=DESIGN):
+    from delens._core.material import membrane_stresses
 
-    return gent_stresses(DESIGN.prestretch, DESIGN.prestretch, DESIGN.inverse_jlim)[0]
+    return membrane_stresses(design.prestretch, design.prestretch, design.kernel_material)[0]
 
 
 @pytest.mark.parametrize("voltage", [0.1, 0.2])
@@ -145,17 +172,16 @@ def test_an_arruda_boyce_device_creeps_to_its_equilibrium_network():
     """The material record reaches the creep kernels: VHB 4910's Arruda-Boyce network with
     Wang et al.'s branches, on the paper's geometry; a long hold ends where the same solve with
     the branches' moduli 0 is, and the network is not the Gent one."""
-    from delens import materials
     from delens.device import Device
     from delens.device_creep import device_branches, device_design
 
     material = materials.VHB4910_ARRUDA_BOYCE
     design = device_design(Device.paper(), material)
+    assert design.material is material and design.model == "arruda_boyce"
     branches = device_branches(material)
-    record = material.kernel_parameters()
-    viscous = creep(design, VoltageProgram.step(0.15, 3000.0), branches, steps=60, first_step=1e-3, material=record)
-    elastic = creep(design, VoltageProgram.step(0.15, 3000.0), branches * [0.0, 1.0], steps=2, material=record)
-    assert viscous.rho_over_a.iloc[-1] == pytest.approx(elastic.rho_over_a.iloc[-1], rel=1e-9)
-    assert abs(viscous.rho_over_a.iloc[1] / elastic.rho_over_a.iloc[-1] - 1.0) > 0.05
-    gent = creep(design, VoltageProgram.step(0.15, 3000.0), branches * [0.0, 1.0], steps=2)
-    assert abs(gent.rho_over_a.iloc[-1] / elastic.rho_over_a.iloc[-1] - 1.0) > 1e-3
+    viscous = creep(design, VoltageProgram.step(0.15, 3000.0), branches, steps=60, first_step=1e-3)
+    elastic = delens.equilibrium(design, 0.15, settings=CREEP_SETTINGS)
+    assert viscous.rho_over_a.iloc[-1] == pytest.approx(elastic.rho_over_a, rel=1e-9)
+    assert abs(viscous.rho_over_a.iloc[1] / elastic.rho_over_a - 1.0) > 0.05
+    gent = delens.equilibrium(device_design(Device.paper()), 0.15, settings=CREEP_SETTINGS)
+    assert abs(gent.rho_over_a / elastic.rho_over_a - 1.0) > 1e-3

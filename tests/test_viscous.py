@@ -25,12 +25,19 @@ from delens._core.viscous import (
 )
 from delens._core.viscous_point import point_stresses
 from delens.reference.viscous_point import nominal_stresses, point_history
-from delens.viscoelastic import WANG_2016_VHB4910, WANG_2016_VHB4910_EQUILIBRIUM_PA, ViscousBranches, membrane_point_creep
+from delens.viscoelastic import (
+    WANG_2016_VHB4910,
+    WANG_2016_VHB4910_EQUILIBRIUM_PA,
+    ViscousBranches,
+    membrane_point_creep,
+    point_material,
+)
 from delens.voltage_program import VoltageProgram
 
 BRANCHES = WANG_2016_VHB4910.array(WANG_2016_VHB4910_EQUILIBRIUM_PA)  # moduli over G_eq, times in s
 JLIM = 120.0
 PRESTRETCH = 3.0
+GENT = point_material(jlim=JLIM)
 
 
 def some_state(seed=0):
@@ -60,7 +67,7 @@ def test_zero_branch_moduli_give_the_elastic_stresses_exactly():
     state = some_state()
     for l1, l2, phi in [(3.0, 3.0, 0.0), (3.4, 2.9, 0.2), (1.2, 5.0, 0.05)]:
         assert branch_stresses(l1, l2, state, zero) == (0.0, 0.0, 0.0, 0.0, 0.0)
-        assert point_stresses(l1, l2, phi, 1.0 / JLIM, state, zero) == actuator_stresses(l1, l2, phi, 1.0 / JLIM)
+        assert point_stresses(l1, l2, phi, GENT, state, zero) == actuator_stresses(l1, l2, phi, 1.0 / JLIM)
 
 
 @pytest.mark.parametrize("l1, l2", [(3.0, 3.0), (3.7, 2.2), (1.1, 4.5)])
@@ -81,7 +88,7 @@ def test_branch_stresses_are_the_energy_derivatives(l1, l2):
     assert fd(lambda x, y: branch_stresses(x, y, state, BRANCHES)[1], 0) == pytest.approx(s12, rel=1e-8, abs=1e-8)
     assert fd(lambda x, y: branch_stresses(x, y, state, BRANCHES)[1], 1) == pytest.approx(s22, rel=1e-8, abs=1e-8)
     # and the 3-D Cauchy form of the reference module gives the same membrane stresses
-    total = point_stresses(l1, l2, 0.13, 1.0 / JLIM, state, BRANCHES)
+    total = point_stresses(l1, l2, 0.13, GENT, state, BRANCHES)
     assert nominal_stresses(l1, l2, 0.13, JLIM, state, BRANCHES[:, 0]) == pytest.approx(total[:2], rel=1e-13)
 
 
@@ -259,6 +266,35 @@ def test_zero_branch_moduli_point_is_the_elastic_point():
     ours = membrane_point_creep(t, v, elastic, PRESTRETCH, jlim=JLIM)
     reference = [elastic_point_stretch(phi) for phi in v]
     assert np.allclose(ours.l1.to_numpy(), reference, rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("model", ["gent", "mooney_rivlin", "arruda_boyce", "ogden"])
+def test_zero_branch_moduli_point_is_the_elastic_point_of_each_model(model):
+    """The point's equilibrium network is the material record's (the elastic solver's dispatch):
+    with the branch moduli 0 its history is, at each voltage, the root of the elastic balance
+    ``s1(l, l) - phi^2 l^3 = s1(prestretch)`` of the model (brentq on the material's own stresses)."""
+    from delens import materials
+    from delens._core.material import material_actuator_stresses, membrane_stresses
+
+    material = {
+        "gent": materials.PAPER_VHB,
+        "mooney_rivlin": materials.Material("mr", "mooney_rivlin", {"c1_pa": 12e3, "c2_pa": 4e3}, 4.8),
+        "arruda_boyce": materials.VHB4910_ARRUDA_BOYCE,
+        "ogden": materials.Material("og", "ogden", {"mu_1_pa": 20e3, "alpha_1": 1.6, "mu_2_pa": -0.2e3, "alpha_2": -2.0}, 4.8),
+    }[model]
+    record = material.kernel_parameters()
+    elastic = WANG_2016_VHB4910.scaled(0.0).array(WANG_2016_VHB4910_EQUILIBRIUM_PA)
+    t, v = VoltageProgram.table((0.0, 5.0, 5.0, 10.0), (0.0, 0.12, 0.05, 0.05)).grid(steps=6)
+    ours = membrane_point_creep(t, v, elastic, PRESTRETCH, material=material)
+    load = membrane_stresses.py_func(PRESTRETCH, PRESTRETCH, record)[0]
+
+    def balance(x, phi):
+        return material_actuator_stresses.py_func(x, x, phi, record)[0] - load
+
+    reference = [brentq(balance, 2.5, 4.5, args=(phi,), xtol=1e-15, rtol=1e-15) for phi in v]
+    assert (ours.status == "converged").all()
+    assert np.allclose(ours.l1.to_numpy(), reference, rtol=1e-12, atol=0.0)
+    assert ours.l1.iloc[-1] > PRESTRETCH * 1.001  # the voltage moved it
 
 
 def test_an_unstable_point_snaps_and_says_so():

@@ -12,6 +12,7 @@ the relaxed and instantaneous failure voltages.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -28,18 +29,10 @@ BRANCHES_OF = {"vhb4910_arruda_boyce": WANG_2016_VHB4910}
 
 
 def device_design(device: Device, material: Material | None = None) -> Design:
-    """The dimensionless design of the device's geometry in ``material`` (default the device's),
-    of any model (the equilibrium network reaches the kernels through the material record, not
-    the design; ``Device`` itself takes Gent materials only)."""
-    material = device.material if material is None else material
-    jlim = material.jlim if material.model in ("gent", "neo_hookean") else math.inf
-    return Design(
-        prestretch=device.prestretch,
-        volume=device.liquid_volume_ul / device.lens_radius_mm**3,
-        size=device.frame_radius_mm / device.lens_radius_mm,
-        jlim=jlim,
-        breakdown_field=material.dimensionless_breakdown_field,
-    )
+    """The dimensionless design of the device's geometry in ``material`` (default the device's):
+    :meth:`delens.device.Device.design`, whose ``Design.material`` carries a model other than
+    Gent to the kernels (the creep's equilibrium network)."""
+    return device.design() if material is None else replace(device, material=material).design()
 
 
 def device_branches(material: Material, branches: ViscousBranches | None = None) -> np.ndarray:
@@ -80,7 +73,6 @@ def device_creep(
         device_branches(material, branches),
         steps=steps,
         first_step=first_step,
-        material=material.kernel_parameters(),
     )
     a = device.lens_radius_mm
     reference = device.reference_lens_radius_mm
@@ -112,15 +104,14 @@ def device_hold_limits(
     scale = kv_per_voltage(device, material)
     design = device_design(device, material)
     array = device_branches(material, branches)
-    record = material.kernel_parameters()
     elastic = array.copy()
     elastic[:, 0] = 0.0
     upper = 2.0 if upper_kv is None else upper_kv / scale
-    relaxed = ramp_failure_voltage(design, 1.0, elastic, upper=upper, steps=400, material=record)
-    instantaneous = ramp_failure_voltage(design, 1e3 / min(array[:, 1]), array, upper=upper, steps=400, material=record)
+    relaxed = ramp_failure_voltage(design, 1.0, elastic, upper=upper, steps=400)
+    instantaneous = ramp_failure_voltage(design, 1e3 / min(array[:, 1]), array, upper=upper, steps=400)
     rows = []
     for hold in holds:
-        limit = hold_limited_voltage(design, float(hold), array, upper=upper, steps=steps, material=record)
+        limit = hold_limited_voltage(design, float(hold), array, upper=upper, steps=steps)
         rows.append(
             {
                 "hold_s": float(hold),

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from delens._core.codes import Model, Status, Tension
-from delens._core.material import MATERIAL_PARAMETERS, MaterialParameters, membrane_stresses
+from delens._core.codes import Status, Tension
+from delens._core.material import membrane_stresses
 from delens._core.viscous_shots import (
     CREEP_DTYPE,
     FAILURE_DTYPE,
@@ -61,13 +61,6 @@ def _branches_array(branches) -> np.ndarray:
     return array
 
 
-def design_material(design: Design) -> MaterialParameters:
-    """The kernels' material record of a design's Gent network (``1/J_lim``; 0 neo-Hookean)."""
-    parameters = np.zeros(MATERIAL_PARAMETERS)
-    parameters[0] = design.inverse_jlim
-    return MaterialParameters(int(Model.GENT), parameters)
-
-
 def _rest_unknowns(design: Design, settings: Settings) -> np.ndarray:
     rest = rest_state(design, settings=settings)
     if rest.status != "converged":
@@ -85,10 +78,10 @@ def creep_history(
     tension_loss: str = "anywhere",
     stop_at_failure: bool = False,
     rest_unknowns: np.ndarray | None = None,
-    material: MaterialParameters | None = None,
 ):
-    """The kernel over explicit time nodes: ``(records, failure record)``. ``material``: the
-    equilibrium network (default: the design's Gent limit)."""
+    """The kernel over explicit time nodes: ``(records, failure record)``. The equilibrium
+    network is the design's material (:attr:`delens.Design.kernel_material`: the paper's Gent
+    model, or ``Design.material`` of any model)."""
     settings = CREEP_SETTINGS if settings is None else settings
     if tension_loss not in TENSION_READINGS:
         raise ValueError(f"tension_loss must be one of {sorted(TENSION_READINGS)}, got {tension_loss!r}")
@@ -96,13 +89,11 @@ def creep_history(
     voltages = np.ascontiguousarray(voltages, dtype=np.float64)
     if times.ndim != 1 or times.shape != voltages.shape or len(times) == 0 or np.any(np.diff(times) < 0.0):
         raise ValueError("times must be a non-decreasing 1-d array with one voltage each")
-    material = design_material(design) if material is None else material
     x = _rest_unknowns(design, settings) if rest_unknowns is None else np.array(rest_unknowns, dtype=np.float64)
     out = np.zeros(len(times), CREEP_DTYPE)
     failure = np.zeros(1, FAILURE_DTYPE)
     creep_kernel(
         design_parameters(design),
-        material,
         _branches_array(branches),
         settings.kernel_settings(),
         times,
@@ -137,7 +128,6 @@ def creep(
     settings: Settings | None = None,
     tension_loss: str = "anywhere",
     stop_at_failure: bool = False,
-    material: MaterialParameters | None = None,
 ):
     """The design over ``program``: a DataFrame over its time nodes (``program.grid(steps,
     first_step)``; a jump gives two rows at its time, before and after).
@@ -164,9 +154,8 @@ def creep(
         settings=settings,
         tension_loss=tension_loss,
         stop_at_failure=stop_at_failure,
-        material=material,
     )
-    prestress = _prestress(design, material)
+    prestress = _prestress(design)
     lt = out["frame_hoop_stress"] if tension_loss == "outer_edge" else out["min_hoop_stress"]
     lt_margin = lt / prestress if tension_loss != "ignored" else np.full(len(out), np.inf)
     eb_margin = 1.0 - out["max_field"] / design.breakdown_field
@@ -203,9 +192,8 @@ def creep(
     return frame
 
 
-def _prestress(design: Design, material: MaterialParameters | None = None) -> float:
-    material = design_material(design) if material is None else material
-    return float(membrane_stresses(design.prestretch, design.prestretch, material)[0])
+def _prestress(design: Design) -> float:
+    return float(membrane_stresses(design.prestretch, design.prestretch, design.kernel_material)[0])
 
 
 @dataclass(frozen=True)
@@ -222,16 +210,16 @@ class HoldLimit:
     curves: int
 
 
-def _hold_margin(design, voltage, hold, branches, steps, first_step, settings, tension_loss, x_rest, material):
+def _hold_margin(design, voltage, hold, branches, steps, first_step, settings, tension_loss, x_rest):
     """The least failure margin over the nodes of a step to ``voltage`` held ``hold`` (NaN where
     a node has no state), the history, and its first failure."""
     times, voltages = VoltageProgram.step(voltage, hold).grid(steps=steps, first_step=first_step)
     out, failure = creep_history(
-        design, times, voltages, branches, settings=settings, tension_loss=tension_loss, rest_unknowns=x_rest, material=material
+        design, times, voltages, branches, settings=settings, tension_loss=tension_loss, rest_unknowns=x_rest
     )
     if np.any(out["status"] != Status.CONVERGED):
         return math.nan, out, failure
-    prestress = _prestress(design, material)
+    prestress = _prestress(design)
     if tension_loss == "ignored":
         lt = np.full(len(out), np.inf)
     else:
@@ -251,7 +239,6 @@ def hold_limited_voltage(
     first_step: float | None = None,
     settings: Settings | None = None,
     tension_loss: str = "anywhere",
-    material: MaterialParameters | None = None,
 ) -> HoldLimit:
     """The largest phi whose step, held for ``hold``, fails neither by LT nor EB at any time node
     (nor ends the quasi-static branch): the root in (0, ``upper``) of the least margin over the
@@ -265,7 +252,7 @@ def hold_limited_voltage(
     x_rest = _rest_unknowns(design, settings)
 
     def evaluate(voltage):
-        return _hold_margin(design, voltage, hold, branches, steps, first_step, settings, tension_loss, x_rest, material)
+        return _hold_margin(design, voltage, hold, branches, steps, first_step, settings, tension_loss, x_rest)
 
     a, (fa, a_out, _) = 0.0, evaluate(0.0)
     b = float(upper)
@@ -312,14 +299,13 @@ def ramp_failure_voltage(
     steps: int = 200,
     settings: Settings | None = None,
     tension_loss: str = "anywhere",
-    material: MaterialParameters | None = None,
 ) -> CreepFailure:
     """The first failure under a ramp from 0 at ``rate`` (phi per time unit) up to ``upper``,
     located within its time step (``steps`` uniform steps over the ramp)."""
     program = VoltageProgram.ramp(rate, upper)
     times, voltages = program.grid(steps=steps)
     out, failure = creep_history(
-        design, times, voltages, branches, settings=settings, tension_loss=tension_loss, stop_at_failure=True, material=material
+        design, times, voltages, branches, settings=settings, tension_loss=tension_loss, stop_at_failure=True
     )
     return _failure(design, failure)
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from delens._core.codes import Status
-from delens._core.material import gent_stresses
+from delens._core.codes import Model, Status
+from delens._core.material import MATERIAL_PARAMETERS, MaterialParameters, membrane_stresses
 from delens._core.viscous import branch_energy, dissipation_rate
 from delens._core.viscous_point import point_creep, point_stresses
 
@@ -72,6 +72,20 @@ WANG_2016_VHB4910 = ViscousBranches(
 WANG_2016_VHB4910_EQUILIBRIUM_PA = 15.36e3
 
 
+def point_material(material=None, jlim: float = math.inf) -> MaterialParameters:
+    """The kernels' material record: ``material`` (a :class:`delens.materials.Material` or a
+    record as it is), else Gent with ``jlim`` (``inf``: neo-Hookean)."""
+    if isinstance(material, MaterialParameters):
+        return material
+    if material is not None:
+        return material.kernel_parameters()
+    if not (jlim > 0.0):
+        raise ValueError(f"jlim must be in (0, inf], got {jlim}")
+    parameters = np.zeros(MATERIAL_PARAMETERS)
+    parameters[0] = 0.0 if math.isinf(jlim) else 1.0 / jlim
+    return MaterialParameters(int(Model.GENT), parameters)
+
+
 def membrane_point_creep(
     times,
     voltages,
@@ -81,11 +95,14 @@ def membrane_point_creep(
     jlim: float = math.inf,
     tolerance: float = 1e-14,
     max_iterations: int = 200,
+    material=None,
 ):
     """A homogeneous actuator point, relaxed at ``prestretch``, over the program ``(times, voltages)``.
 
     ``branches`` is the kernels' ``(n, 2)`` array (moduli over mu, times in the program's
-    unit); the equilibrium network is Gent with ``jlim`` (``inf``: neo-Hookean).
+    unit); the equilibrium network is ``material`` (a :class:`delens.materials.Material` of any
+    model, or the kernels' :class:`delens._core.material.MaterialParameters`), by default Gent
+    with ``jlim`` (``inf``: neo-Hookean).
     ``hoop_stretch=None``: equibiaxial under the dead load of the prestretch; else ``l2`` is
     held there and the load acts radially. Returns a DataFrame: ``t``, ``voltage``, ``l1``,
     ``l2``, ``s2`` (hoop stress with the Maxwell term), ``field`` (``phi l1 l2``),
@@ -104,22 +121,20 @@ def membrane_point_creep(
         raise ValueError(f"prestretch must be a finite number > 0 (got {prestretch})")
     if hoop_stretch is not None and not (hoop_stretch > 0.0 and math.isfinite(hoop_stretch)):
         raise ValueError(f"hoop_stretch must be a finite number > 0 or None (got {hoop_stretch})")
-    inverse_jlim = 0.0 if math.isinf(jlim) else 1.0 / jlim
+    record = point_material(material, jlim)
     hoop = -1.0 if hoop_stretch is None else float(hoop_stretch)
     n = len(times)
     stretch = np.empty(n)
     state = np.empty((n, branches.shape[0], 3))
     codes = np.empty(n, dtype=np.int64)
-    point_creep(
-        times, voltages, float(prestretch), hoop, inverse_jlim, branches, tolerance, max_iterations, stretch, state, codes
-    )
+    point_creep(times, voltages, float(prestretch), hoop, record, branches, tolerance, max_iterations, stretch, state, codes)
     l2 = stretch if hoop_stretch is None else np.where(np.isfinite(stretch), hoop_stretch, np.nan)
     s2 = np.full(n, np.nan)
     energy = np.full(n, np.nan)
     dissipation = np.full(n, np.nan)
     for i in range(n):
         if codes[i] == Status.CONVERGED:
-            s2[i] = point_stresses(stretch[i], l2[i], voltages[i], inverse_jlim, state[i], branches)[1]
+            s2[i] = point_stresses(stretch[i], l2[i], voltages[i], record, state[i], branches)[1]
             energy[i] = branch_energy(stretch[i], l2[i], state[i], branches)
             dissipation[i] = dissipation_rate(stretch[i], l2[i], state[i], branches)
     columns = {
@@ -137,5 +152,5 @@ def membrane_point_creep(
         for i in range(3):
             columns[f"a{k + 1}{i + 1}"] = state[:, k, i]
     frame = pd.DataFrame(columns)
-    frame.attrs["load"] = float(gent_stresses(prestretch, prestretch if hoop_stretch is None else hoop_stretch, inverse_jlim)[0])
+    frame.attrs["load"] = float(membrane_stresses(prestretch, prestretch if hoop_stretch is None else hoop_stretch, record)[0])
     return frame

@@ -12,50 +12,49 @@ prestretch, then driven by a voltage program. Two kinematics:
 
 At each time the quasi-static balance ``s1(l1, l2; A) - phi^2 l1 l2^2 = load`` is solved by
 Newton for ``l1`` with the internal variables at :func:`delens._core.viscous.history_state`,
-then the update is completed. The equilibrium network is Gent (eq 16) with ``inverse_jlim``.
+then the update is completed. The equilibrium network is any model of the material record
+(:func:`delens._core.material.membrane_stresses`, the elastic solver's one dispatch point).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from delens._core.codes import Status
-from delens._core.material import gent_stresses, jit
+from delens._core.material import jit, locking_status, material_actuator_stresses, membrane_stresses
 from delens._core.viscous import branch_stresses, complete_state, history_state, relaxed_state
 
 
 @jit
-def point_stresses(l1, l2, voltage, inverse_jlim, state, branches):
-    """Total nominal stresses of the point: equilibrium + branches - Maxwell (eq 11).
+def point_stresses(l1, l2, voltage, material, state, branches):
+    """Total nominal stresses of the point: the equilibrium network (``material``, a
+    :class:`delens._core.material.MaterialParameters`) less the Maxwell terms (eq 11), plus the
+    branches at ``state``.
 
-    Returns ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)``, ``q`` the Gent factor.
+    Returns ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)``, ``q`` the model's locking margin.
     """
-    s1, s2, s11, s12, s22, q = gent_stresses(l1, l2, inverse_jlim)
+    s1, s2, s11, s12, s22, q = material_actuator_stresses(l1, l2, voltage, material)
     b1, b2, b11, b12, b22 = branch_stresses(l1, l2, state, branches)
-    phi2 = voltage * voltage
-    s1 += b1 - phi2 * l1 * l2 * l2
-    s2 += b2 - phi2 * l1 * l1 * l2
-    s11 += b11 - phi2 * l2 * l2
-    s12 += b12 - 2.0 * phi2 * l1 * l2
-    s22 += b22 - phi2 * l1 * l1
-    return s1, s2, s11, s12, s22, q
+    return s1 + b1, s2 + b2, s11 + b11, s12 + b12, s22 + b22, q
 
 
 @jit
-def solve_point(l1_guess, hoop_stretch, voltage, load, inverse_jlim, state, branches, tolerance, max_iterations):
+def solve_point(l1_guess, hoop_stretch, voltage, load, material, state, branches, tolerance, max_iterations):
     """Newton on the radial balance; returns ``(status, l1)``.
 
     ``ELECTROMECHANICAL_INSTABILITY`` where the balance's slope is not positive (the stable
-    branch has folded: the point snaps through), ``GENT_LIMIT`` where every damped step
-    leaves the Gent limit, ``NO_CONVERGENCE`` after ``max_iterations``.
+    branch has folded: the point snaps through), the model's locking status (``GENT_LIMIT``,
+    ``LOCKING_STRETCH``) where the state is locked, ``NO_CONVERGENCE`` after ``max_iterations``.
     """
     equibiaxial = hoop_stretch <= 0.0
     l1 = l1_guess
     for _ in range(max_iterations):
         l2 = l1 if equibiaxial else hoop_stretch
-        s1, s2, s11, s12, s22, q = point_stresses(l1, l2, voltage, inverse_jlim, state, branches)
+        s1, s2, s11, s12, s22, q = point_stresses(l1, l2, voltage, material, state, branches)
         if not (q > 0.0):
-            return Status.GENT_LIMIT, l1
+            return (locking_status(material) if q > -math.inf else Status.NON_FINITE), l1
         residual = s1 - load
         slope = s11 + s12 if equibiaxial else s11
         if not (slope > 0.0):
@@ -69,9 +68,9 @@ def solve_point(l1_guess, hoop_stretch, voltage, load, inverse_jlim, state, bran
         elif step < -limit:
             step = -limit
         trial = l1 + step
-        for _ in range(60):  # stay inside the Gent limit
+        for _ in range(60):  # stay inside the locking limit
             l2t = trial if equibiaxial else hoop_stretch
-            if gent_stresses(trial, l2t, inverse_jlim)[5] > 0.0 and trial > 0.0:
+            if trial > 0.0 and membrane_stresses(trial, l2t, material)[5] > 0.0:
                 break
             step *= 0.5
             trial = l1 + step
@@ -85,7 +84,7 @@ def point_creep(
     voltages,
     rest_stretch,
     hoop_stretch,
-    inverse_jlim,
+    material,
     branches,
     tolerance,
     max_iterations,
@@ -107,15 +106,13 @@ def point_creep(
     l1 = rest_stretch
     l2 = rest_stretch if hoop_stretch <= 0.0 else hoop_stretch
     relaxed_state(l1, l2, branches, state)
-    load = gent_stresses(l1, l2, inverse_jlim)[0]
+    load = membrane_stresses(l1, l2, material)[0]
     previous_time = times[0]
     for n in range(times.shape[0]):
         dt = times[n] - previous_time
         previous_time = times[n]
         history_state(state, l1, l2, dt, branches, history)
-        code, l1_new = solve_point(
-            l1, hoop_stretch, voltages[n], load, inverse_jlim, history, branches, tolerance, max_iterations
-        )
+        code, l1_new = solve_point(l1, hoop_stretch, voltages[n], load, material, history, branches, tolerance, max_iterations)
         if code != Status.CONVERGED:
             for m in range(n, times.shape[0]):
                 status_out[m] = code

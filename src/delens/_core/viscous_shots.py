@@ -15,7 +15,8 @@ and their R-derivatives at every stage point from the integrator's own continuou
 (Dormand-Prince's 4th-order dense output of the step), and the internal variables are
 completed (:func:`delens._core.viscous.complete_state`, and the same for their R-derivatives).
 
-The equilibrium network is Gent (``material``) until the material record reaches the core.
+The equilibrium network is the design's material record (``design.material``, any model of
+:func:`delens._core.material.membrane_stresses`, the elastic solver's one dispatch point).
 """
 
 from __future__ import annotations
@@ -730,7 +731,7 @@ def time_step(
 
 
 @jit
-def creep_kernel(design, material, branches, settings, times, voltages, tension_reading, stop_at_failure, x, out, failure):
+def creep_kernel(design, branches, settings, times, voltages, tension_reading, stop_at_failure, x, out, failure):
     """The history of a design over the program ``(times, voltages)`` (piecewise linear
     between the nodes; a repeated time is a jump over a vanishing step).
 
@@ -742,8 +743,9 @@ def creep_kernel(design, material, branches, settings, times, voltages, tension_
     records carry its status. The first failure (LT per ``tension_reading``, EB, or the end of
     the quasi-static branch) is located inside its time step by bisection on the step and
     written to ``failure[0]``; with ``stop_at_failure`` the history ends there. Returns the
-    number of solved times.
+    number of solved times. The equilibrium network of both membranes is ``design.material``.
     """
+    material = design.material
     n_branches = branches.shape[0]
     n_times = times.shape[0]
     lens = make_membrane(lens_rk_steps(settings.steps), n_branches)
