@@ -60,7 +60,7 @@ def test_results_carry_the_documented_fields():
     rest = delens.rest_state(BASE)
     for name in ("rho_over_a", "lens_radius_over_a", "pressure", "apex_stretch", "status"):
         assert hasattr(rest, name)
-    assert rest.status == "converged" and rest.error_estimate > 0.0
+    assert rest.status == "converged" and rest.embedded_error > 0.0
     state = delens.equilibrium(BASE, 0.2, profiles=True)
     assert state.status == "converged"
     assert set(state.lens_profile) == {"R", "l1", "l2", "theta", "r", "z", "s1", "s2"}
@@ -222,3 +222,22 @@ def test_to_series_keeps_numbers_numeric_and_to_frame_keeps_dtypes():
     assert table["voltage"].dtype == np.float64 and table["newton_iterations"].dtype == np.int64
     state = delens.rest_state(delens.Design(4.0, 0.16, 2.76))
     assert state.to_frame()["rho_over_a"].dtype == np.float64 and state.to_frame().shape[0] == 1
+
+
+def test_one_name_for_the_error_estimate_in_results_and_columns():
+    """Issue 20, item 13: the accuracy estimate is ``estimated_error`` everywhere; the raw embedded
+    RK estimate is ``embedded_error``; ``error_estimate`` (the old second name) is nowhere."""
+    import dataclasses
+
+    from delens.optics.result import OpticalPerformance
+    from delens.solver import FailureLimit, State
+    from delens.sweep.schema import schema
+
+    names = [f.name for cls in (State, FailureLimit, OpticalPerformance) for f in dataclasses.fields(cls)]
+    for output in ("table", "curves", "lens_profiles", "actuator_profiles"):
+        names += schema(output, optics=True).names
+    assert "error_estimate" not in names
+    assert {"estimated_error", "embedded_error"} <= set(names)
+    for cls in (State, FailureLimit):
+        fields = {f.name for f in dataclasses.fields(cls)}
+        assert {"estimated_error", "embedded_error"} <= fields, cls.__name__

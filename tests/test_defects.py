@@ -217,7 +217,7 @@ OUT_OF_REACH = delens.Design(4.0, 1.0, 1000.0)
 
 def test_a_state_is_refined_to_the_target_never_falsely_converged():
     fine = delens.rest_state(UNRESOLVED, settings=delens.Settings(steps=320, actuator_steps=6400))
-    assert fine.status == "converged" and fine.error_estimate < 1e-9
+    assert fine.status == "converged" and fine.embedded_error < 1e-9
     # fixed steps (rtol=None, and every state before): "converged", but 6.7e-3 off
     fixed = delens.rest_state(UNRESOLVED, settings=delens.Settings(rtol=None))
     assert fixed.status == "converged" and fixed.steps == 20 and fixed.actuator_steps == 32
@@ -232,7 +232,7 @@ def test_a_state_is_refined_to_the_target_never_falsely_converged():
 @pytest.mark.slow
 def test_a_state_out_of_reach_of_the_ladder_is_inaccurate():
     fixed = delens.rest_state(OUT_OF_REACH, settings=delens.Settings(rtol=None))
-    assert fixed.status == "converged" and fixed.error_estimate > 0.1  # the old false "converged"
+    assert fixed.status == "converged" and fixed.embedded_error > 0.1  # the old false "converged"
     capped = delens.Settings(max_refinement=8)
     state = delens.rest_state(OUT_OF_REACH, settings=capped)
     # 8x (160/2048) converges short of the target: with the cap there, inaccurate, numbers kept.

@@ -38,7 +38,7 @@ TABLE_FIELDS = [
     "lt_radius",
     "eb_voltage",
     "eb_radius",
-    "error_estimate",
+    "embedded_error",
     "newton_iterations",
     "lens_shots",
     "actuator_shots",
@@ -62,7 +62,7 @@ FLOATS = [
     "lt_radius",
     "eb_voltage",
     "eb_radius",
-    "error_estimate",
+    "embedded_error",
 ]
 INTS = [
     "i_prestretch",
@@ -135,7 +135,7 @@ def test_rows_have_statuses_and_documented_nans(tmp_path):
     assert bad.voltage.isna().all() and (bad.newton_iterations == 0).all()
     solved = frame[frame.status == "converged"]
     assert len(solved) > 0
-    for column in ("voltage", "radius", "rho0_over_a", "rho_min_over_a", "rho_min_over_rho0", "error_estimate"):
+    for column in ("voltage", "radius", "rho0_over_a", "rho_min_over_a", "rho_min_over_rho0", "embedded_error"):
         assert solved[column].notna().all(), column
     # both_modes: each converged row has its first mode's voltage, equal to the failure voltage
     lt = solved[solved["mode"] == "LT"]

@@ -40,7 +40,7 @@ COLUMNS = (
     "lens_shots",
     "actuator_shots",
     "continuation_steps",
-    "error_estimate",
+    "embedded_error",
     "continuation_end",
     "continuation_end_voltage",
     "steps",
@@ -105,7 +105,7 @@ def failure_columns(records, prestretch, settings=None, factor=None, estimate=No
     for name in ("newton_iterations", "lens_shots", "actuator_shots", "continuation_steps"):
         columns[name] = out[name].astype(np.int32)
     columns.update(
-        error_estimate=np.array(out["error_estimate"]),
+        embedded_error=np.array(out["embedded_error"]),
         continuation_end=np.array([Status.text_of(c) for c in out["end_status"]], dtype=object),
         continuation_end_voltage=np.array(out["end_voltage"]),
         steps=steps,

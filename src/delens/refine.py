@@ -280,7 +280,7 @@ def failure_batch_to_target(
             converged=np.asarray(part["status"]) == 0,
             mode=np.array(part["mode"]),
             quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
-            embedded=np.array(part["error_estimate"]),
+            embedded=np.array(part["embedded_error"]),
             numerical=numerical_failure(part["status"]),
             reach=np.array(part["end_voltage"]),
         )

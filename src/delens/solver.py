@@ -223,7 +223,7 @@ class State(ResultMixin):
     min_stiffness: float
     max_gent_ratio: float
     newton_iterations: int
-    error_estimate: float
+    embedded_error: float
     lens_profile: dict | None = field(default=None, repr=False)
     actuator_profile: dict | None = field(default=None, repr=False)
     tension_loss: str = "anywhere"
@@ -254,7 +254,7 @@ class FailureLimit(ResultMixin):
     when the accuracy target ``Settings.rtol`` was not met by ``max_refinement`` (numbers at the
     finest mesh, ``estimated_error`` says how far). ``steps``/``actuator_steps`` are the mesh
     the result was solved at; ``estimated_error`` the estimated worst relative error of
-    rho0/a, phi_fail and rho_min/a (:mod:`delens.refine`); ``error_estimate`` the raw embedded
+    rho0/a, phi_fail and rho_min/a (:mod:`delens.refine`); ``embedded_error`` the raw embedded
     Dormand-Prince estimate of the final solve.
     ``search`` names the path that solved it: "direct" (the bordered Newton solve of the failure
     point, :mod:`delens._core.direct`), "ramp" (voltage continuation and failure roots: the
@@ -285,7 +285,7 @@ class FailureLimit(ResultMixin):
     lens_shots: int
     actuator_shots: int
     continuation_steps: int
-    error_estimate: float
+    embedded_error: float
     continuation_end: str
     continuation_end_voltage: float
     steps: int = 0
@@ -345,7 +345,7 @@ def _solve_states(run, settings: Settings):
             converged=np.array([bool(solved.any())]),
             mode=np.array([hash(solved.tobytes())]),
             quantities=_state_quantities(out),
-            embedded=np.array([float(np.max(out["error_estimate"][solved])) if solved.any() else math.nan]),
+            embedded=np.array([float(np.max(out["embedded_error"][solved])) if solved.any() else math.nan]),
             numerical=np.array([bool(refine.numerical_failure(out["status"]).any())]),
             reach=np.array([math.nan]),  # a numerical failure goes on to 4x (refine._progressing)
         )
@@ -404,7 +404,7 @@ def _state(
         min_stiffness=float(out["min_stiffness"]),
         max_gent_ratio=float(out["max_gent_ratio"]),
         newton_iterations=int(out["newton_iterations"]),
-        error_estimate=float(out["error_estimate"]),
+        embedded_error=float(out["embedded_error"]),
         lens_profile=lens_profile,
         actuator_profile=actuator_profile,
         tension_loss=tension_loss,

@@ -350,5 +350,5 @@ def newton_bordered(z, condition, w, c, tension_reading, design, settings, work,
             return code
     if not converged:
         return Status.NO_CONVERGENCE
-    counters[0].error_estimate = lens_out[3] + act_out[2]
+    counters[0].embedded_error = lens_out[3] + act_out[2]
     return Status.CONVERGED

@@ -240,7 +240,7 @@ def clear_equilibrium(out):
     out.lens_shots = 0
     out.actuator_shots = 0
     out.continuation_steps = 0
-    out.error_estimate = math.nan
+    out.embedded_error = math.nan
     out.determinant = math.nan
     out.min_hoop_stress = math.nan
     out.min_hoop_stress_radius = math.nan
@@ -274,7 +274,7 @@ def _fill_equilibrium(code, x, voltage, design, settings, work, taken, out):
     out.frame_stretch = x[2]
     out.rho = apex_radius_of_curvature(x[0], x[1], design.material)
     out.lens_radius = lens_edge(x, design, settings, work)
-    out.error_estimate = counters[0].error_estimate
+    out.embedded_error = counters[0].embedded_error
     out.determinant = counters[0].determinant
     out.min_hoop_stress = scan[0].min_hoop_stress
     out.min_hoop_stress_radius = scan[0].min_hoop_stress_radius

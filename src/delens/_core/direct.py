@@ -359,7 +359,7 @@ def direct_failure(design, tension_reading, settings, work, out, start, warm_sol
         out.eb_voltage = z[3]
         out.eb_radius = radius
     out.continuation_steps = 0
-    out.error_estimate = counters[0].error_estimate
+    out.embedded_error = counters[0].embedded_error
     out.rest_status = Status.CONVERGED
     out.end_status = Status.CONVERGED
     out.end_voltage = point[3]

@@ -112,7 +112,7 @@ def clear_failure(out):
     out.lens_shots = 0
     out.actuator_shots = 0
     out.continuation_steps = 0
-    out.error_estimate = math.nan
+    out.embedded_error = math.nan
     out.rest_status = Status.NOT_STARTED
     out.end_status = Status.NOT_STARTED
     out.end_voltage = math.nan
@@ -326,7 +326,7 @@ def ramp_search(design, tension_reading, both_modes, settings, work, out):
         else:
             # The limit voltage is exact; the state is the last one followed (below the limit).
             newton(x, voltage, design, settings, work)
-        out.error_estimate = counters[0].error_estimate
+        out.embedded_error = counters[0].embedded_error
         return
     if not (found[0] or found[1]):
         out.status = final_code
@@ -340,4 +340,4 @@ def ramp_search(design, tension_reading, both_modes, settings, work, out):
     _store_failure_state(x, design, out)
     out.lens_radius = lens_edge(x, design, settings, work)
     newton(x, found_voltage[first], design, settings, work)
-    out.error_estimate = counters[0].error_estimate
+    out.embedded_error = counters[0].embedded_error

@@ -59,7 +59,7 @@ def clear_counters(work):
     counters[0].lens_shots = 0
     counters[0].actuator_shots = 0
     counters[0].determinant = 0.0
-    counters[0].error_estimate = 0.0
+    counters[0].embedded_error = 0.0
 
 
 @jit
@@ -205,7 +205,7 @@ def newton(x, voltage, design, settings, work):
     norm = _residual(lens_radius, lens_force, volume, actuator_radius, actuator_force, design, prestress, residual)
     for iteration in range(max_iterations + 1):
         if norm <= tolerance:
-            counters[0].error_estimate = lens_error + actuator_error
+            counters[0].embedded_error = lens_error + actuator_error
             return Status.CONVERGED
         if iteration == max_iterations:
             break
@@ -266,7 +266,7 @@ def newton(x, voltage, design, settings, work):
             # At the roundoff floor of the shots: the step no longer changes x (near a singular
             # Jacobian the residual's floor can lie above ``tolerance``; census design 476:
             # 8.6e-12 at ds1/dl1 ~ 1e-4).
-            counters[0].error_estimate = lens_error + actuator_error
+            counters[0].embedded_error = lens_error + actuator_error
             return Status.CONVERGED
         if not stepped:
             return code

@@ -63,7 +63,7 @@ COUNTERS_DTYPE = np.dtype(
         ("lens_shots", np.int64),
         ("actuator_shots", np.int64),
         ("determinant", np.float64),
-        ("error_estimate", np.float64),
+        ("embedded_error", np.float64),
     ]
 )
 
@@ -97,7 +97,7 @@ EQUILIBRIUM_DTYPE = np.dtype(
         ("lens_shots", np.int64),
         ("actuator_shots", np.int64),
         ("continuation_steps", np.int64),
-        ("error_estimate", np.float64),
+        ("embedded_error", np.float64),
         ("determinant", np.float64),
     ]
     + [(name, np.float64) for name in SCAN_FIELDS]
@@ -135,7 +135,7 @@ FAILURE_DTYPE = np.dtype(
         ("lens_shots", np.int64),
         ("actuator_shots", np.int64),
         ("continuation_steps", np.int64),
-        ("error_estimate", np.float64),
+        ("embedded_error", np.float64),
         ("rest_status", np.int64),
         ("end_status", np.int64),
         ("end_voltage", np.float64),

@@ -94,7 +94,7 @@ CREEP_DTYPE = np.dtype(
         ("min_stiffness", np.float64),
         ("newton_iterations", np.int64),
         ("lens_shots", np.int64),
-        ("error_estimate", np.float64),
+        ("embedded_error", np.float64),
     ]
 )
 
@@ -725,7 +725,7 @@ def time_step(
     record.voltage = voltage_to
     record.rho = apex_rho(x, design, material, branches, lens)
     scan(x, voltage_to, design, material, branches, actuator, record)
-    record.error_estimate = error
+    record.embedded_error = error
     return Status.CONVERGED
 
 

@@ -72,7 +72,7 @@ def solve_level(row, level: int, tension_loss: str = "anywhere") -> dict:
         rho0_over_a=result.rho0_over_a,
         voltage=result.voltage,
         rho_min_over_a=result.rho_min_over_a,
-        error_estimate=result.error_estimate,
+        embedded_error=result.embedded_error,
         lens_shots=result.lens_shots,
         actuator_shots=result.actuator_shots,
         newton_iterations=result.newton_iterations,
@@ -90,11 +90,11 @@ def _accepted(rows, target: float) -> bool:
     last = rows[-1]
     if last["status"] != "converged":
         return False
-    if last["error_estimate"] <= target:
+    if last["embedded_error"] <= target:
         return True
     if len(rows) > 1 and rows[-2]["status"] == "converged" and rows[-2]["mode"] == last["mode"]:
         diff = max(abs(rows[-2][q] - last[q]) / abs(last[q]) if last[q] != 0 else 0.0 for q in QUANTITIES)
-        return 4.0 * diff <= target and last["error_estimate"] <= 10.0 * target
+        return 4.0 * diff <= target and last["embedded_error"] <= 10.0 * target
     return False
 
 
@@ -250,8 +250,8 @@ def replay(
             spent += row.work
             estimate = math.inf
             if row.status == "converged":
-                estimate = safety * row.error_estimate
-                gated = row.error_estimate <= difference_gate * target
+                estimate = safety * row.embedded_error
+                gated = row.embedded_error <= difference_gate * target
                 if gated and previous is not None and previous.status == "converged" and previous["mode"] == row["mode"]:
                     estimate = min(estimate, difference_factor * previous.difference)
             if estimate <= target:
@@ -356,7 +356,7 @@ def read_census(path: str = CENSUS_PATH) -> pd.DataFrame:
 
 
 def estimator_table(table: pd.DataFrame) -> pd.DataFrame:
-    """Ratios true error / estimate per level: embedded (``error/error_estimate``), the level
+    """Ratios true error / estimate per level: embedded (``error/embedded_error``), the level
     difference as the coarse level's estimate (``error/difference``) and as the fine level's
     (``fine_error/difference``). Rows with a true error above 1e-13 (the roundoff floor) only."""
     t = table[(table["status"] == "converged") & np.isfinite(table["error"]) & (table["error"] > 1e-13)].copy()
@@ -366,7 +366,7 @@ def estimator_table(table: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for level, g in t.groupby("level"):
         for name, ratio in (
-            ("error / embedded", g["error"] / g["error_estimate"]),
+            ("error / embedded", g["error"] / g["embedded_error"]),
             ("error / difference", g["error"] / g["difference"]),
             ("fine error / difference", g["fine_error"] / g["difference"]),
         ):

@@ -37,7 +37,7 @@ TABLE_COLUMNS = (
     "eb_radius",
     "emi_voltage",
     "emi_radius",
-    "error_estimate",
+    "embedded_error",
     "estimated_error",
     "steps",
     "actuator_steps",
