@@ -54,7 +54,11 @@ _TABLE = [
         pa.float64(),
         "failure voltage phi = Phi/(H sqrt(mu/eps)); 0 if the rest state has lost tension; last stable voltage for EMI; NaN if the status is a solver failure",
     ),
-    ("radius", pa.float64(), "R/A where the failing condition is met (for EMI: where ds1/dl1 is least, as emi_radius); NaN for solver failures"),
+    (
+        "radius",
+        pa.float64(),
+        "R/A where the failing condition is met (for EMI: where ds1/dl1 is least, as emi_radius); NaN for solver failures",
+    ),
     (
         "rho0_over_a",
         pa.float64(),
