@@ -22,8 +22,8 @@ from delens._core.viscous import (
     history_state,
     relaxation_weights,
     relaxed_state,
+    viscous_stresses,
 )
-from delens._core.viscous_point import point_stresses
 from delens.reference.viscous_point import nominal_stresses, point_history
 from delens.viscoelastic import (
     WANG_2016_VHB4910,
@@ -67,7 +67,7 @@ def test_zero_branch_moduli_give_the_elastic_stresses_exactly():
     state = some_state()
     for l1, l2, phi in [(3.0, 3.0, 0.0), (3.4, 2.9, 0.2), (1.2, 5.0, 0.05)]:
         assert branch_stresses(l1, l2, state, zero) == (0.0, 0.0, 0.0, 0.0, 0.0)
-        assert point_stresses(l1, l2, phi, GENT, state, zero) == actuator_stresses(l1, l2, phi, 1.0 / JLIM)
+        assert viscous_stresses(l1, l2, phi, GENT, state, zero) == actuator_stresses(l1, l2, phi, 1.0 / JLIM)
 
 
 @pytest.mark.parametrize("l1, l2", [(3.0, 3.0), (3.7, 2.2), (1.1, 4.5)])
@@ -88,7 +88,7 @@ def test_branch_stresses_are_the_energy_derivatives(l1, l2):
     assert fd(lambda x, y: branch_stresses(x, y, state, BRANCHES)[1], 0) == pytest.approx(s12, rel=1e-8, abs=1e-8)
     assert fd(lambda x, y: branch_stresses(x, y, state, BRANCHES)[1], 1) == pytest.approx(s22, rel=1e-8, abs=1e-8)
     # and the 3-D Cauchy form of the reference module gives the same membrane stresses
-    total = point_stresses(l1, l2, 0.13, GENT, state, BRANCHES)
+    total = viscous_stresses(l1, l2, 0.13, GENT, state, BRANCHES)
     assert nominal_stresses(l1, l2, 0.13, JLIM, state, BRANCHES[:, 0]) == pytest.approx(total[:2], rel=1e-13)
 
 

@@ -15,8 +15,8 @@ import numpy as np
 
 from delens._core.codes import Model, Status
 from delens._core.material import MATERIAL_PARAMETERS, MaterialParameters, membrane_stresses
-from delens._core.viscous import branch_energy, dissipation_rate
-from delens._core.viscous_point import point_creep, point_stresses
+from delens._core.viscous import branch_energy, dissipation_rate, viscous_stresses
+from delens._core.viscous_point import point_creep
 
 
 @dataclass(frozen=True)
@@ -134,7 +134,7 @@ def membrane_point_creep(
     dissipation = np.full(n, np.nan)
     for i in range(n):
         if codes[i] == Status.CONVERGED:
-            s2[i] = point_stresses(stretch[i], l2[i], voltages[i], record, state[i], branches)[1]
+            s2[i] = viscous_stresses(stretch[i], l2[i], voltages[i], record, state[i], branches)[1]
             energy[i] = branch_energy(stretch[i], l2[i], state[i], branches)
             dissipation[i] = dissipation_rate(stretch[i], l2[i], state[i], branches)
     columns = {

@@ -31,9 +31,16 @@ def actuator_rhs(radius, y, voltage, material, dy):
         return locking_status(material) if q > -math.inf else Status.NON_FINITE
     if not (s11 > 0.0):
         return Status.ELECTROMECHANICAL_INSTABILITY
+    actuator_balance(radius, l1, l2, s1, s2, s11, s12, dy)
+    return Status.CONVERGED
+
+
+@jit
+def actuator_balance(radius, l1, l2, s1, s2, s11, s12, dy):
+    """Eqs (19), (20) at ``R = radius`` given the state's stresses with the Maxwell terms (any
+    material: :func:`actuator_rhs`'s, or the creep's, :mod:`delens._core.viscous_shots`)."""
     dy[0] = (s2 - s1 + s12 * (l2 - l1)) / (radius * s11)
     dy[1] = (l1 - l2) / radius
-    return Status.CONVERGED
 
 
 @jit

@@ -25,14 +25,24 @@ def lens_rhs(radius, y, pressure, material, dy):
     -inf Gent factor: a non-finite state or an overflowed invariant).
     """
     l1 = y[0]
-    r = y[1]
-    theta = y[2]
-    l2 = r / radius
+    l2 = y[1] / radius
     s1, s2, s11, s12, s22, q = membrane_stresses(l1, l2, material)
     if not (q > 0.0):
         return locking_status(material) if q > -math.inf else Status.NON_FINITE
     if not (l1 > 0.0 and l2 > 0.0):
         return Status.NON_FINITE
+    lens_balance(radius, y, pressure, l2, s1, s2, s11, s12, dy)
+    return Status.CONVERGED
+
+
+@jit
+def lens_balance(radius, y, pressure, l2, s1, s2, s11, s12, dy):
+    """Eqs (18), (1), (17), (2) and the volume at ``R = radius`` given the state's stresses
+    (any material: the elastic one of :func:`lens_rhs`, or the creep's with its internal
+    variables, :mod:`delens._core.viscous_shots`)."""
+    l1 = y[0]
+    r = y[1]
+    theta = y[2]
     sin_t = math.sin(theta)
     cos_t = math.cos(theta)
     dy[0] = (s2 * cos_t - s1 + s12 * (l2 - l1 * cos_t)) / (radius * s11)
@@ -40,7 +50,6 @@ def lens_rhs(radius, y, pressure, material, dy):
     dy[2] = -s2 * sin_t / (s1 * radius) + 2.0 * pressure * l1 * l2 / s1
     dy[3] = -l1 * sin_t
     dy[4] = math.pi * r * r * l1 * sin_t
-    return Status.CONVERGED
 
 
 @jit
@@ -56,8 +65,16 @@ def apex_series(radius, apex_stretch, pressure, material, y):
 
     and ``k3`` from the R^2 terms of eq (17). Errors are O(R^4) in l1 and O(R^5) in r, theta.
     """
+    s, _, alpha, beta, _, q = membrane_stresses(apex_stretch, apex_stretch, material)
+    apex_start(radius, apex_stretch, pressure, s, alpha, beta, y)
+    return q
+
+
+@jit
+def apex_start(radius, apex_stretch, pressure, s, alpha, beta, y):
+    """The series of :func:`apex_series` from the apex stresses ``s = s1(l0, l0)``,
+    ``alpha = ds1/dl1``, ``beta = ds1/dl2`` there (any material)."""
     l0 = apex_stretch
-    s, _, alpha, beta, _, q = membrane_stresses(l0, l0, material)
     k1 = pressure * l0 * l0 / s
     c2 = k1 * k1 * ((3.0 * beta - alpha) * l0 - 3.0 * s) / (16.0 * alpha)
     d2 = (c2 - 0.5 * l0 * k1 * k1) / 3.0
@@ -68,7 +85,6 @@ def apex_series(radius, apex_stretch, pressure, material, y):
     y[2] = radius * (k1 + k3 * r2)
     y[3] = -0.5 * l0 * k1 * r2
     y[4] = 0.25 * math.pi * l0**3 * k1 * r2 * r2
-    return q
 
 
 @jit

@@ -37,24 +37,22 @@ def rhs(system, radius, y, parameter, material, dy):
 
 
 @jit
-def rk_step(system, radius, h, y, parameter, material, k, y_stage, y_out):
-    """One Dormand-Prince step of size ``h`` from ``(radius, y)``; ``k[0]`` must hold f(R, y).
+def stage_state(stage, h, y, k, n, y_stage):
+    """The input of stage ``stage`` of a step of size ``h`` from ``y``: ``y + h sum_j a_ij k_j``
+    (first ``n`` entries) into ``y_stage``. Shared by every stage loop (:func:`rk_step`, the
+    creep's :func:`delens._core.viscous_shots.viscous_step`)."""
+    for i in range(n):
+        acc = 0.0
+        for j in range(stage):
+            acc += TABLEAU_A[stage, j] * k[j, i]
+        y_stage[i] = y[i] + h * acc
 
-    Writes the 5th-order solution to ``y_out`` and leaves ``f(R + h, y_out)`` in ``k[6]``
-    (first same as last). Returns ``(status, local error estimate)``, the estimate being the
-    max-norm of ``y5 - y4`` scaled by ``1 + |y|``.
-    """
-    n = state_size(system)
-    for stage in range(1, STAGES):
-        for i in range(n):
-            acc = 0.0
-            for j in range(stage):
-                acc += TABLEAU_A[stage, j] * k[j, i]
-            y_stage[i] = y[i] + h * acc
-        code = rhs(system, radius + NODES_C[stage] * h, y_stage, parameter, material, k[stage])
-        if code != Status.CONVERGED:
-            return code, math.inf
-    # The last stage of Dormand-Prince is evaluated at the 5th-order solution itself.
+
+@jit
+def step_result(h, n, k, y_stage, y_out):
+    """The end of a step whose stages ``k`` are done: the 5th-order solution (the last stage's
+    input, first same as last) into ``y_out`` and ``(status, local error estimate)``, the
+    max-norm of ``y5 - y4`` scaled by ``1 + |y|``."""
     error = 0.0
     for i in range(n):
         y_out[i] = y_stage[i]
@@ -67,6 +65,24 @@ def rk_step(system, radius, h, y, parameter, material, k, y_stage, y_out):
         if not math.isfinite(y_out[i]):
             return Status.NON_FINITE, math.inf
     return Status.CONVERGED, error
+
+
+@jit
+def rk_step(system, radius, h, y, parameter, material, k, y_stage, y_out):
+    """One Dormand-Prince step of size ``h`` from ``(radius, y)``; ``k[0]`` must hold f(R, y).
+
+    Writes the 5th-order solution to ``y_out`` and leaves ``f(R + h, y_out)`` in ``k[6]``
+    (first same as last). Returns ``(status, local error estimate)``, the estimate being the
+    max-norm of ``y5 - y4`` scaled by ``1 + |y|``.
+    """
+    n = state_size(system)
+    for stage in range(1, STAGES):
+        stage_state(stage, h, y, k, n, y_stage)
+        code = rhs(system, radius + NODES_C[stage] * h, y_stage, parameter, material, k[stage])
+        if code != Status.CONVERGED:
+            return code, math.inf
+    # The last stage of Dormand-Prince is evaluated at the 5th-order solution itself.
+    return step_result(h, n, k, y_stage, y_out)
 
 
 @jit

@@ -23,21 +23,8 @@ import math
 import numpy as np
 
 from delens._core.codes import Status
-from delens._core.material import jit, locking_status, material_actuator_stresses, membrane_stresses
-from delens._core.viscous import branch_stresses, complete_state, history_state, relaxed_state
-
-
-@jit
-def point_stresses(l1, l2, voltage, material, state, branches):
-    """Total nominal stresses of the point: the equilibrium network (``material``, a
-    :class:`delens._core.material.MaterialParameters`) less the Maxwell terms (eq 11), plus the
-    branches at ``state``.
-
-    Returns ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)``, ``q`` the model's locking margin.
-    """
-    s1, s2, s11, s12, s22, q = material_actuator_stresses(l1, l2, voltage, material)
-    b1, b2, b11, b12, b22 = branch_stresses(l1, l2, state, branches)
-    return s1 + b1, s2 + b2, s11 + b11, s12 + b12, s22 + b22, q
+from delens._core.material import jit, locking_status, membrane_stresses
+from delens._core.viscous import complete_state, history_state, relaxed_state, viscous_stresses
 
 
 @jit
@@ -52,7 +39,7 @@ def solve_point(l1_guess, hoop_stretch, voltage, load, material, state, branches
     l1 = l1_guess
     for _ in range(max_iterations):
         l2 = l1 if equibiaxial else hoop_stretch
-        s1, s2, s11, s12, s22, q = point_stresses(l1, l2, voltage, material, state, branches)
+        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, voltage, material, state, branches)
         if not (q > 0.0):
             return (locking_status(material) if q > -math.inf else Status.NON_FINITE), l1
         residual = s1 - load

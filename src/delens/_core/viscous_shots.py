@@ -26,12 +26,15 @@ from collections import namedtuple
 
 import numpy as np
 
+from delens._core import line_search
+from delens._core.actuator import actuator_balance
 from delens._core.codes import Status, System, Tension
-from delens._core.material import jit, membrane_stresses
+from delens._core.lens import apex_start, lens_balance
+from delens._core.material import jit, locking_status, membrane_stresses
 from delens._core.newton import _residual, _solve3
-from delens._core.rk45 import MAX_STATE, NODES_C, STAGES, TABLEAU_A, WEIGHTS_ERROR
+from delens._core.rk45 import MAX_STATE, NODES_C, STAGES, stage_state, state_size, step_result
 from delens._core.shots import lens_mesh
-from delens._core.viscous import branch_stresses, relaxation_weights
+from delens._core.viscous import branch_gradient, relaxation_weights, viscous_stresses
 
 #: Dormand-Prince's continuous extension (Shampine; the coefficients scipy's RK45 uses):
 #: ``y(R + theta h) = y + h sum_j k_j sum_m DENSE[j, m] theta^(m+1)``; at theta = 1 it is the
@@ -57,6 +60,15 @@ DENSE_AT_STAGES = np.array([[c * (row[0] + c * (row[1] + c * (row[2] + c * row[3
 #: and ``B_R`` of the time step being solved (``(points, branches, 3)`` each), and the stretches
 #: ``(l1, l2, dl1/dR, dl2/dR)`` at the last solved time (``(points, 4)``).
 Membrane = namedtuple("Membrane", ("state", "slope", "history", "history_slope", "stretch"))
+
+#: What a creep solve is of: the kernels' design (its ``material`` the equilibrium network),
+#: the ``(n, 2)`` branch array and the solver settings.
+CreepProblem = namedtuple("CreepProblem", ("design", "branches", "settings"))
+
+#: The work arrays of a creep solve, made once per history: both membranes' internal variables
+#: (:data:`Membrane`), the Dormand-Prince stages and state vectors, and the work counters
+#: ``counts`` (``[Newton iterations, lens shots]``).
+CreepWorkspace = namedtuple("CreepWorkspace", ("lens", "actuator", "k", "y_stage", "y", "y_start", "dy", "counts"))
 
 #: The first failure of a history: ``status`` LOSS_OF_TENSION, ELECTRICAL_BREAKDOWN,
 #: ELECTROMECHANICAL_INSTABILITY (the quasi-static branch ends: no state past ``time``),
@@ -119,186 +131,153 @@ def make_membrane(rk_steps, n_branches):
 
 
 @jit
-def viscous_stresses(l1, l2, material, branches, history):
-    """Equilibrium network (``material``) plus branch stresses at the history state: ``(s1, s2, s11, s12, s22, q)``."""
-    s1, s2, s11, s12, s22, q = membrane_stresses(l1, l2, material)
-    b1, b2, b11, b12, b22 = branch_stresses(l1, l2, history, branches)
-    return s1 + b1, s2 + b2, s11 + b11, s12 + b12, s22 + b22, q
-
-
-@jit
-def history_gradient(l1, l2, branches, history_slope):
-    """``(ds1/dB . B_R, ds2/dB . B_R)``: the stresses' change along R from the material's."""
-    c = 1.0 / (l1 * l1 * l2 * l2)
-    g1 = 0.0
-    g2 = 0.0
-    for k in range(branches.shape[0]):
-        g = branches[k, 0]
-        g1 += g * (history_slope[k, 0] * l1 - history_slope[k, 2] * c / l1)
-        g2 += g * (history_slope[k, 1] * l2 - history_slope[k, 2] * c / l2)
-    return g1, g2
+def make_workspace(settings, n_branches):
+    """A :data:`CreepWorkspace` for the mesh of ``settings`` and ``n_branches`` branches."""
+    return CreepWorkspace(
+        make_membrane(lens_rk_steps(settings.steps), n_branches),
+        make_membrane(settings.actuator_steps, n_branches),
+        np.zeros((STAGES, MAX_STATE)),
+        np.zeros(MAX_STATE),
+        np.zeros(MAX_STATE),
+        np.zeros(MAX_STATE),
+        np.zeros(MAX_STATE),
+        np.zeros(2, dtype=np.int64),
+    )
 
 
 @jit
 def viscous_rhs(system, radius, y, parameter, material, branches, history, history_slope, dy):
     """Eqs (17), (18), (1), (2) (lens, ``parameter`` P) or (19), (20) (actuator, phi) with the
-    viscous stresses at the material point's history state."""
+    viscous stresses at the material point's history state: the elastic balances
+    (:func:`delens._core.lens.lens_balance`, :func:`delens._core.actuator.actuator_balance`)
+    with ``- (ds1/dB . B_R) / s11`` added to ``dl1/dR``."""
     l1 = y[0]
     if system == System.LENS:
-        r = y[1]
-        theta = y[2]
-        l2 = r / radius
-        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, material, branches, history)
+        l2 = y[1] / radius
+        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, 0.0, material, history, branches)
     else:
         l2 = y[1]
-        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, material, branches, history)
-        phi2 = parameter * parameter
-        s1 -= phi2 * l1 * l2 * l2
-        s2 -= phi2 * l1 * l1 * l2
-        s11 -= phi2 * l2 * l2
-        s12 -= 2.0 * phi2 * l1 * l2
+        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, parameter, material, history, branches)
     if not (q > 0.0):
-        return Status.GENT_LIMIT if q > -math.inf else Status.NON_FINITE
+        return locking_status(material) if q > -math.inf else Status.NON_FINITE
     if not (l1 > 0.0 and l2 > 0.0):
         return Status.NON_FINITE
-    g1 = history_gradient(l1, l2, branches, history_slope)[0]
+    g1 = branch_gradient(l1, l2, branches, history_slope)[0]
     if system == System.LENS:
-        sin_t = math.sin(theta)
-        cos_t = math.cos(theta)
-        dy[0] = (s2 * cos_t - s1 + s12 * (l2 - l1 * cos_t)) / (radius * s11) - g1 / s11
-        dy[1] = l1 * cos_t
-        dy[2] = -s2 * sin_t / (s1 * radius) + 2.0 * parameter * l1 * l2 / s1
-        dy[3] = -l1 * sin_t
-        dy[4] = math.pi * r * r * l1 * sin_t
-        return Status.CONVERGED
-    if not (s11 > 0.0):
-        return Status.ELECTROMECHANICAL_INSTABILITY
-    dy[0] = (s2 - s1 + s12 * (l2 - l1)) / (radius * s11) - g1 / s11
-    dy[1] = (l1 - l2) / radius
+        lens_balance(radius, y, parameter, l2, s1, s2, s11, s12, dy)
+    else:
+        if not (s11 > 0.0):
+            return Status.ELECTROMECHANICAL_INSTABILITY
+        actuator_balance(radius, l1, l2, s1, s2, s11, s12, dy)
+    dy[0] -= g1 / s11
     return Status.CONVERGED
 
 
 @jit
-def state_size(system):
-    return 5 if system == System.LENS else 2
-
-
-@jit
-def viscous_step(system, radius, h, y, parameter, material, branches, membrane, first_point, k, y_stage, y_out):
-    """One Dormand-Prince step (as :func:`delens._core.rk45.rk_step`) whose stage ``i`` sees
-    the internal variables of point ``first_point + i``; ``k[0]`` must hold f at the start."""
+def viscous_step(system, radius, h, y, parameter, problem, membrane, first_point, work, y_out):
+    """One Dormand-Prince step (the stage loop of :func:`delens._core.rk45.rk_step`) whose stage
+    ``i`` sees the internal variables of point ``first_point + i``; ``work.k[0]`` must hold f
+    at the start."""
     n = state_size(system)
+    k = work.k
     for stage in range(1, STAGES):
-        for i in range(n):
-            acc = 0.0
-            for j in range(stage):
-                acc += TABLEAU_A[stage, j] * k[j, i]
-            y_stage[i] = y[i] + h * acc
+        stage_state(stage, h, y, k, n, work.y_stage)
         p = first_point + stage
         code = viscous_rhs(
             system,
             radius + NODES_C[stage] * h,
-            y_stage,
+            work.y_stage,
             parameter,
-            material,
-            branches,
+            problem.design.material,
+            problem.branches,
             membrane.history[p],
             membrane.history_slope[p],
             k[stage],
         )
         if code != Status.CONVERGED:
             return code, math.inf
-    error = 0.0
-    for i in range(n):
-        y_out[i] = y_stage[i]
-        e = 0.0
-        for j in range(STAGES):
-            e += WEIGHTS_ERROR[j] * k[j, i]
-        e = abs(h * e) / (1.0 + abs(y_out[i]))
-        if e > error:
-            error = e
-        if not math.isfinite(y_out[i]):
-            return Status.NON_FINITE, math.inf
-    return Status.CONVERGED, error
+    return step_result(h, n, k, work.y_stage, y_out)
 
 
 @jit
-def record_step(system, radius, h, y_start, parameter, material, branches, membrane, first_point, k, y_dense, dy):
-    """The stretches and their R-derivatives at the step's stage points, from the dense output
-    of the step just taken (``k`` its stages); written to ``membrane.stretch``."""
+def record_step(system, radius, h, parameter, problem, membrane, first_point, work):
+    """The stretches and their R-derivatives at the stage points of the step just taken from
+    ``work.y_start`` (``work.k`` its stages), from its dense output; into ``membrane.stretch``."""
     n = state_size(system)
+    k = work.k
+    y_dense = work.y_stage
     for stage in range(STAGES):
         theta = NODES_C[stage]
         for i in range(n):
             acc = 0.0
             for j in range(STAGES):
                 acc += DENSE_AT_STAGES[stage, j] * k[j, i]
-            y_dense[i] = y_start[i] + h * acc
+            y_dense[i] = work.y_start[i] + h * acc
         p = first_point + stage
         here = radius + theta * h
-        viscous_rhs(system, here, y_dense, parameter, material, branches, membrane.history[p], membrane.history_slope[p], dy)
+        viscous_rhs(
+            system,
+            here,
+            y_dense,
+            parameter,
+            problem.design.material,
+            problem.branches,
+            membrane.history[p],
+            membrane.history_slope[p],
+            work.dy,
+        )
         row = membrane.stretch[p]
         row[0] = y_dense[0]
         if system == System.LENS:
             l2 = y_dense[1] / here
             row[1] = l2
-            row[2] = dy[0]
-            row[3] = (dy[1] - l2) / here
+            row[2] = work.dy[0]
+            row[3] = (work.dy[1] - l2) / here
         else:
             row[1] = y_dense[1]
-            row[2] = dy[0]
-            row[3] = dy[1]
+            row[2] = work.dy[0]
+            row[3] = work.dy[1]
 
 
 @jit
-def viscous_apex_series(radius, apex_stretch, pressure, material, branches, history, y):
-    """The apex series of :func:`delens._core.lens.apex_series` for the material at the first
-    point's history state, taken as uniform near the apex (its R-variation, O(R^2), enters the
-    start at O(R^2) in l1: below 1e-7 at the default mesh's first node, R = 2.4e-4)."""
-    l0 = apex_stretch
-    s, _, alpha, beta, _, q = viscous_stresses(l0, l0, material, branches, history)
-    k1 = pressure * l0 * l0 / s
-    c2 = k1 * k1 * ((3.0 * beta - alpha) * l0 - 3.0 * s) / (16.0 * alpha)
-    d2 = (c2 - 0.5 * l0 * k1 * k1) / 3.0
-    k3 = 0.25 * k1 * (k1 * k1 / 6.0 - (beta - alpha) * (c2 - d2) / s + 2.0 * (c2 + d2) / l0 - 2.0 * (alpha * c2 + beta * d2) / s)
-    r2 = radius * radius
-    y[0] = l0 + c2 * r2
-    y[1] = radius * (l0 + d2 * r2)
-    y[2] = radius * (k1 + k3 * r2)
-    y[3] = -0.5 * l0 * k1 * r2
-    y[4] = 0.25 * math.pi * l0**3 * k1 * r2 * r2
-    return q
-
-
-@jit
-def viscous_lens_shot(apex_stretch, pressure, material, branches, steps, grading, membrane, record, k, y_stage, y, y_start, dy):
+def viscous_lens_shot(apex_stretch, pressure, problem, work, recording):
     """The lens from the apex to R = 1 (as :func:`delens._core.shots.lens_shot`), recording the
-    stage points' stretches if ``record``. Returns ``(status, summed local error estimate)``."""
-    graded, junction, h = lens_mesh(steps, grading)
-    radius = junction * (1.0 / graded) ** grading
-    q = viscous_apex_series(radius, apex_stretch, pressure, material, branches, membrane.history[0], y)
+    stage points' stretches if ``recording``; ``work.y`` ends as ``(l1, r, theta, z, V)``.
+    Returns ``(status, summed local error estimate)``.
+
+    The apex series (:func:`delens._core.lens.apex_start`) takes the first point's history state
+    as uniform near the apex (its R-variation, O(R^2), enters the start at O(R^2) in l1: below
+    1e-7 at the default mesh's first node, R = 2.4e-4)."""
+    material = problem.design.material
+    lens = work.lens
+    y = work.y
+    k = work.k
+    graded, junction, h = lens_mesh(problem.settings.steps, problem.settings.grading)
+    radius = junction * (1.0 / graded) ** problem.settings.grading
+    s, _, alpha, beta, _, q = viscous_stresses(apex_stretch, apex_stretch, 0.0, material, lens.history[0], problem.branches)
     if not (q > 0.0):
-        return (Status.GENT_LIMIT if q > -math.inf else Status.NON_FINITE), math.inf
-    code = viscous_rhs(System.LENS, radius, y, pressure, material, branches, membrane.history[0], membrane.history_slope[0], k[0])
+        return (locking_status(material) if q > -math.inf else Status.NON_FINITE), math.inf
+    apex_start(radius, apex_stretch, pressure, s, alpha, beta, y)
+    code = viscous_rhs(System.LENS, radius, y, pressure, material, problem.branches, lens.history[0], lens.history_slope[0], k[0])
     if code != Status.CONVERGED:
         return code, math.inf
     total = 0.0
-    for step in range(steps - 1):
+    for step in range(problem.settings.steps - 1):
         if step < graded - 1:
-            next_radius = junction * ((step + 2.0) / graded) ** grading
+            next_radius = junction * ((step + 2.0) / graded) ** problem.settings.grading
             size = next_radius - radius
         else:
             size = h
             next_radius = junction + (step - graded + 2) * h
         first = step * STAGES
-        if record:
+        if recording:
             for i in range(MAX_STATE):
-                y_start[i] = y[i]
-        code, error = viscous_step(System.LENS, radius, size, y, pressure, material, branches, membrane, first, k, y_stage, y)
+                work.y_start[i] = y[i]
+        code, error = viscous_step(System.LENS, radius, size, y, pressure, problem, lens, first, work, y)
         if code != Status.CONVERGED:
             return code, math.inf
-        if record:
-            record_step(System.LENS, radius, size, y_start, pressure, material, branches, membrane, first, k, y_stage, dy)
+        if recording:
+            record_step(System.LENS, radius, size, pressure, problem, lens, first, work)
         total += error
         radius = next_radius
         # first same as last, at the next step's start (the same material point)
@@ -308,105 +287,101 @@ def viscous_lens_shot(apex_stretch, pressure, material, branches, steps, grading
 
 
 @jit
-def viscous_actuator_shot(
-    frame_stretch, prestretch, size, voltage, material, branches, steps, membrane, record, k, y_stage, y, y_start, dy
-):
-    """The actuator inward from the frame to R = 1 (as :func:`delens._core.shots.actuator_shot`)."""
+def viscous_actuator_shot(frame_stretch, voltage, problem, work, recording):
+    """The actuator inward from the frame to R = 1 (as :func:`delens._core.shots.actuator_shot`);
+    ``work.y`` ends as ``(l1, l2)`` there."""
+    design = problem.design
+    actuator = work.actuator
+    y = work.y
+    k = work.k
+    steps = problem.settings.actuator_steps
     y[0] = frame_stretch
-    y[1] = prestretch
-    h = -(size - 1.0) / steps
-    radius = size
+    y[1] = design.prestretch
+    h = -(design.size - 1.0) / steps
+    radius = design.size
     code = viscous_rhs(
-        System.ACTUATOR, radius, y, voltage, material, branches, membrane.history[0], membrane.history_slope[0], k[0]
+        System.ACTUATOR,
+        radius,
+        y,
+        voltage,
+        design.material,
+        problem.branches,
+        actuator.history[0],
+        actuator.history_slope[0],
+        k[0],
     )
     if code != Status.CONVERGED:
         return code, math.inf
     total = 0.0
     for step in range(steps):
         first = step * STAGES
-        if record:
-            y_start[0] = y[0]
-            y_start[1] = y[1]
-        code, error = viscous_step(System.ACTUATOR, radius, h, y, voltage, material, branches, membrane, first, k, y_stage, y)
+        if recording:
+            work.y_start[0] = y[0]
+            work.y_start[1] = y[1]
+        code, error = viscous_step(System.ACTUATOR, radius, h, y, voltage, problem, actuator, first, work, y)
         if code != Status.CONVERGED:
             return code, math.inf
-        if record:
-            record_step(System.ACTUATOR, radius, h, y_start, voltage, material, branches, membrane, first, k, y_stage, dy)
+        if recording:
+            record_step(System.ACTUATOR, radius, h, voltage, problem, actuator, first, work)
         total += error
-        radius = size + (step + 1) * h
+        radius = design.size + (step + 1) * h
         for i in range(2):
             k[0, i] = k[STAGES - 1, i]
     return Status.CONVERGED, total
 
 
 @jit
-def lens_part(x, design, material, branches, settings, lens, record, k, y_stage, y, y_start, dy):
+def lens_part(apex_stretch, pressure, problem, work, recording):
     """``(status, r(1), s1 cos(theta) at R = 1, V, error estimate)`` of the viscous lens."""
-    code, error = viscous_lens_shot(
-        x[0], x[1], material, branches, settings.steps, settings.grading, lens, record, k, y_stage, y, y_start, dy
-    )
+    code, error = viscous_lens_shot(apex_stretch, pressure, problem, work, recording)
     if code != Status.CONVERGED:
         return code, math.nan, math.nan, math.nan, math.nan
-    last = lens.history.shape[0] - 1
-    l1 = y[0]
-    l2 = y[1]
-    s1 = viscous_stresses(l1, l2, material, branches, lens.history[last])[0]
-    return Status.CONVERGED, l2, s1 * math.cos(y[2]), y[4], error
+    last = work.lens.history.shape[0] - 1
+    y = work.y
+    s1 = viscous_stresses(y[0], y[1], 0.0, problem.design.material, work.lens.history[last], problem.branches)[0]
+    return Status.CONVERGED, y[1], s1 * math.cos(y[2]), y[4], error
 
 
 @jit
-def actuator_part(frame_stretch, voltage, design, material, branches, settings, actuator, record, k, y_stage, y, y_start, dy):
+def actuator_part(frame_stretch, voltage, problem, work, recording):
     """``(status, l2(1), s1(1), error estimate)`` of the viscous actuator."""
-    code, error = viscous_actuator_shot(
-        frame_stretch,
-        design.prestretch,
-        design.size,
-        voltage,
-        material,
-        branches,
-        settings.actuator_steps,
-        actuator,
-        record,
-        k,
-        y_stage,
-        y,
-        y_start,
-        dy,
-    )
+    code, error = viscous_actuator_shot(frame_stretch, voltage, problem, work, recording)
     if code != Status.CONVERGED:
         return code, math.nan, math.nan, math.nan
-    last = actuator.history.shape[0] - 1
-    s1 = viscous_stresses(y[0], y[1], material, branches, actuator.history[last])[0]
-    s1 -= voltage * voltage * y[0] * y[1] * y[1]
+    last = work.actuator.history.shape[0] - 1
+    y = work.y
+    s1 = viscous_stresses(y[0], y[1], voltage, problem.design.material, work.actuator.history[last], problem.branches)[0]
     return Status.CONVERGED, y[1], s1, error
 
 
 @jit
-def viscous_newton(x, voltage, design, material, branches, settings, lens, actuator, k, y_stage, y, y_start, dy, counts):
-    """Damped Newton on the shooting residuals of :mod:`delens._core.newton` (the same scaling)
-    with the membranes' history states fixed; ``counts[0]`` accumulates iterations, ``counts[1]``
-    lens shots (an actuator shot goes with each but those of the Jacobian's two lens columns). Returns ``(status, error estimate)``."""
+def viscous_newton(x, voltage, problem, work):
+    """Damped Newton on the shooting residuals of :mod:`delens._core.newton` (the same scaling
+    and forward-difference Jacobian, the same line search: :mod:`delens._core.line_search`)
+    with the membranes' history states fixed; ``work.counts[0]`` accumulates iterations,
+    ``work.counts[1]`` lens shots (an actuator shot goes with each but those of the
+    Jacobian's two lens columns). Returns ``(status, error estimate)``."""
+    design = problem.design
+    settings = problem.settings
+    counts = work.counts
+    tolerance = settings.tolerance
     prestretch = design.prestretch
-    prestress = membrane_stresses(prestretch, prestretch, material)[0]
+    prestress = membrane_stresses(prestretch, prestretch, design.material)[0]
     residual = np.empty(3)
     trial = np.empty(3)
     jacobian = np.empty((3, 3))
     step = np.empty(3)
     x_trial = np.empty(3)
-    x_shift = np.empty(3)
-    code, lr, lf, lv, le = lens_part(x, design, material, branches, settings, lens, False, k, y_stage, y, y_start, dy)
+    code, lr, lf, lv, le = lens_part(x[0], x[1], problem, work, False)
     if code != Status.CONVERGED:
         return code, math.inf
-    code, ar, af, ae = actuator_part(
-        x[2], voltage, design, material, branches, settings, actuator, False, k, y_stage, y, y_start, dy
-    )
+    code, ar, af, ae = actuator_part(x[2], voltage, problem, work, False)
     if code != Status.CONVERGED:
         return code, math.inf
     counts[1] += 1
     norm = _residual(lr, lf, lv, ar, af, design, prestress, residual)
-    r_l = f_l = v_l = e_l = r_a = f_a = e_a = math.nan
     for iteration in range(settings.max_iterations + 1):
-        if norm <= settings.tolerance:
+        if norm <= tolerance:
             return Status.CONVERGED, le + ae
         if iteration == settings.max_iterations:
             break
@@ -414,21 +389,16 @@ def viscous_newton(x, voltage, design, material, branches, settings, lens, actua
         for column in range(3):
             delta = 1e-7 * abs(x[column]) + 1e-12
             if column < 2:
-                for i in range(3):
-                    x_shift[i] = x[i]
-                x_shift[column] += delta
-                code, r_t, f_t, v_t, _e = lens_part(
-                    x_shift, design, material, branches, settings, lens, False, k, y_stage, y, y_start, dy
-                )
+                l0 = x[0] + (delta if column == 0 else 0.0)
+                pressure = x[1] + (delta if column == 1 else 0.0)
+                code, r_t, f_t, v_t, _e = lens_part(l0, pressure, problem, work, False)
                 if code != Status.CONVERGED:
                     return code, math.inf
                 jacobian[0, column] = (r_t - lr) / (prestretch * delta)
                 jacobian[1, column] = (f_t - lf) / (prestress * delta)
                 jacobian[2, column] = (v_t - lv) / (design.cap_volume * delta)
             else:
-                code, r_t, f_t, _e = actuator_part(
-                    x[2] + delta, voltage, design, material, branches, settings, actuator, False, k, y_stage, y, y_start, dy
-                )
+                code, r_t, f_t, _e = actuator_part(x[2] + delta, voltage, problem, work, False)
                 if code != Status.CONVERGED:
                     return code, math.inf
                 jacobian[0, 2] = -(r_t - ar) / (prestretch * delta)
@@ -439,44 +409,32 @@ def viscous_newton(x, voltage, design, material, branches, settings, lens, actua
             trial[i] = -residual[i]
         if not _solve3(jacobian, trial, step):
             return Status.NO_CONVERGENCE, math.inf
-        t = 1.0
-        accepted = False
-        last_code = Status.NO_CONVERGENCE
         new_norm = norm
-        for _ in range(12):
-            for i in range(3):
-                x_trial[i] = x[i] + t * step[i]
-            if x_trial[0] > 0.0 and x_trial[1] > 0.0 and x_trial[2] > 0.0:
-                code, r_l, f_l, v_l, e_l = lens_part(
-                    x_trial, design, material, branches, settings, lens, False, k, y_stage, y, y_start, dy
-                )
+        lens_trial = (math.nan, math.nan, math.nan, math.nan)
+        actuator_trial = (math.nan, math.nan, math.nan)
+        search = line_search.start(line_search.MAX_TRIALS)
+        while line_search.propose(search, x, step, 3, x_trial):
+            code, r_l, f_l, v_l, e_l = lens_part(x_trial[0], x_trial[1], problem, work, False)
+            counts[1] += 1
+            if code == Status.CONVERGED:
+                code, r_a, f_a, e_a = actuator_part(x_trial[2], voltage, problem, work, False)
                 if code == Status.CONVERGED:
-                    code, r_a, f_a, e_a = actuator_part(
-                        x_trial[2], voltage, design, material, branches, settings, actuator, False, k, y_stage, y, y_start, dy
-                    )
-                counts[1] += 1
-                if code == Status.CONVERGED:
+                    lens_trial = (r_l, f_l, v_l, e_l)
+                    actuator_trial = (r_a, f_a, e_a)
                     new_norm = _residual(r_l, f_l, v_l, r_a, f_a, design, prestress, trial)
-                    if new_norm < norm or new_norm <= settings.tolerance:
-                        accepted = True
-                        break
-                else:
-                    last_code = code
-            t *= 0.5
-        if not accepted:
-            small = True
+            if line_search.judge(search, code, new_norm, norm, tolerance, 1.0):
+                break
+        stepped, converged, code = line_search.conclude(search, x, x_trial, step, 3, new_norm, norm, tolerance)
+        if stepped:
             for i in range(3):
-                if abs(step[i]) > 1e-14 * abs(x[i]):
-                    small = False
-            if small and norm <= 1e3 * settings.tolerance:
-                return Status.CONVERGED, le + ae
-            return last_code, math.inf
-        for i in range(3):
-            x[i] = x_trial[i]
-            residual[i] = trial[i]
-        lr, lf, lv, le = r_l, f_l, v_l, e_l
-        ar, af, ae = r_a, f_a, e_a
-        norm = new_norm
+                residual[i] = trial[i]
+            lr, lf, lv, le = lens_trial
+            ar, af, ae = actuator_trial
+            norm = new_norm
+        if converged:
+            return Status.CONVERGED, le + ae
+        if not stepped:
+            return code, math.inf
     return Status.NO_CONVERGENCE, math.inf
 
 
@@ -553,9 +511,10 @@ def relax(membrane):
 
 
 @jit
-def scan(x, voltage, design, material, branches, actuator, out):
+def scan(x, voltage, problem, actuator, out):
     """Apex radius, lens radius and the actuator's extremes over its stage points at the recorded
     stretches (hoop stress with the Maxwell term and the branches, true field, ds1/dl1)."""
+    design = problem.design
     min_s2 = math.inf
     min_s2_radius = math.nan
     max_e = -math.inf
@@ -569,10 +528,7 @@ def scan(x, voltage, design, material, branches, actuator, out):
         radius = design.size + (step + NODES_C[stage]) * h
         l1 = actuator.stretch[p, 0]
         l2 = actuator.stretch[p, 1]
-        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, material, branches, actuator.history[p])
-        phi2 = voltage * voltage
-        s2 -= phi2 * l1 * l1 * l2
-        s11 -= phi2 * l2 * l2
+        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, voltage, design.material, actuator.history[p], problem.branches)
         e = voltage * l1 * l2
         if p == 0:
             out.frame_hoop_stress = s2
@@ -596,24 +552,20 @@ def scan(x, voltage, design, material, branches, actuator, out):
 
 
 @jit
-def apex_rho(x, design, material, branches, lens):
+def apex_rho(x, problem, lens):
     """``rho/A = s1(l0, l0) / (P l0)`` with the first point's state (eq 17 at R -> 0)."""
-    s = viscous_stresses(x[0], x[0], material, branches, lens.history[0])[0]
+    s = viscous_stresses(x[0], x[0], 0.0, problem.design.material, lens.history[0], problem.branches)[0]
     return s / (x[1] * x[0])
 
 
 @jit
-def solve_at(
-    x, voltage_from, voltage_to, design, material, branches, settings, lens, actuator, k, y_stage, y, y_start, dy, counts
-):
+def solve_at(x, voltage_from, voltage_to, problem, work):
     """Newton at ``voltage_to`` from ``x`` (solved at ``voltage_from``) with the histories fixed;
     on failure, continuation in voltage with halved increments (at most 12 halvings)."""
     x_start = np.empty(3)
     for i in range(3):
         x_start[i] = x[i]
-    code, error = viscous_newton(
-        x, voltage_to, design, material, branches, settings, lens, actuator, k, y_stage, y, y_start, dy, counts
-    )
+    code, error = viscous_newton(x, voltage_to, problem, work)
     if code == Status.CONVERGED:
         return code, error
     for i in range(3):
@@ -627,9 +579,7 @@ def solve_at(
             target = voltage_to
         for i in range(3):
             x_start[i] = x[i]
-        code, error = viscous_newton(
-            x, target, design, material, branches, settings, lens, actuator, k, y_stage, y, y_start, dy, counts
-        )
+        code, error = viscous_newton(x, target, problem, work)
         if code == Status.CONVERGED:
             here = target
             if here == voltage_to:
@@ -676,58 +626,62 @@ def margin(record, design, prestress, tension_reading):
 
 
 @jit
-def time_step(
-    x,
-    predicted,
-    dt,
-    voltage_from,
-    voltage_to,
-    design,
-    material,
-    branches,
-    settings,
-    lens,
-    actuator,
-    k,
-    y_stage,
-    y,
-    y_start,
-    dy,
-    counts,
-    record,
-):
+def time_step(x, predicted, dt, voltage_from, voltage_to, problem, work, record):
     """One time step from the last solved time: histories, solve, record (not yet completed).
 
     ``predicted`` (if its first entry is > 0) is a guess for the new unknowns (extrapolated in
     time); if Newton fails from it, the step is solved from ``x``, the last solution."""
-    begin_step(lens, branches, dt)
-    begin_step(actuator, branches, dt)
+    branches = problem.branches
+    begin_step(work.lens, branches, dt)
+    begin_step(work.actuator, branches, dt)
     code = Status.NO_CONVERGENCE
     error = math.inf
     if predicted[0] > 0.0:
         x_guess = predicted.copy()
-        code, error = viscous_newton(
-            x_guess, voltage_to, design, material, branches, settings, lens, actuator, k, y_stage, y, y_start, dy, counts
-        )
+        code, error = viscous_newton(x_guess, voltage_to, problem, work)
         if code == Status.CONVERGED:
             for i in range(3):
                 x[i] = x_guess[i]
     if code != Status.CONVERGED:
-        code, error = solve_at(
-            x, voltage_from, voltage_to, design, material, branches, settings, lens, actuator, k, y_stage, y, y_start, dy, counts
-        )
+        code, error = solve_at(x, voltage_from, voltage_to, problem, work)
     if code != Status.CONVERGED:
         return code
-    lens_part(x, design, material, branches, settings, lens, True, k, y_stage, y, y_start, dy)
-    record.apex_height = -y[3]  # z(1) with z(0) = 0: the cap's height over its rim, over A
-    actuator_part(x[2], voltage_to, design, material, branches, settings, actuator, True, k, y_stage, y, y_start, dy)
-    counts[1] += 1
+    lens_part(x[0], x[1], problem, work, True)
+    record.apex_height = -work.y[3]  # z(1) with z(0) = 0: the cap's height over its rim, over A
+    actuator_part(x[2], voltage_to, problem, work, True)
+    work.counts[1] += 1
     record.status = Status.CONVERGED
     record.voltage = voltage_to
-    record.rho = apex_rho(x, design, material, branches, lens)
-    scan(x, voltage_to, design, material, branches, actuator, record)
+    record.rho = apex_rho(x, problem, work.lens)
+    scan(x, voltage_to, problem, work.actuator, record)
     record.embedded_error = error
     return Status.CONVERGED
+
+
+#: The failure's place inside its time step: to this fraction of the step.
+LOCATE_TOLERANCE = 1e-9
+#: Trials of the failure's location inside its step (Illinois; bisection where a trial has no state).
+LOCATE_TRIALS = 60
+
+
+@jit
+def _trial_margin(
+    fraction, dt, previous_voltage, voltage, x_from, x_to, problem, work, saved, prestress, tension_reading, x_try, probe
+):
+    """The margin at ``fraction`` of the time step from the saved state (restored first), the
+    unknowns predicted on the line from ``x_from`` to ``x_to``: ``(margin, status, mode, where)``."""
+    copy_membrane(saved.lens, work.lens)
+    copy_membrane(saved.actuator, work.actuator)
+    predicted = np.empty(3)
+    for i in range(3):
+        x_try[i] = x_from[i]
+        predicted[i] = x_from[i] + fraction * (x_to[i] - x_from[i]) if x_to[0] > 0.0 else 0.0
+    v_mid = previous_voltage + fraction * (voltage - previous_voltage)
+    code = time_step(x_try, predicted, fraction * dt, previous_voltage, v_mid, problem, work, probe)
+    if code != Status.CONVERGED:
+        return -math.inf, code, code, math.nan
+    value, mode, where = margin(probe, problem.design, prestress, tension_reading)
+    return value, code, mode, where
 
 
 @jit
@@ -741,30 +695,25 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
     continuation at fixed histories if needed), record, update (:func:`complete_step`). Writes
     one :data:`CREEP_DTYPE` record per time to ``out``; after a failed solve the remaining
     records carry its status. The first failure (LT per ``tension_reading``, EB, or the end of
-    the quasi-static branch) is located inside its time step by bisection on the step and
-    written to ``failure[0]``; with ``stop_at_failure`` the history ends there. Returns the
-    number of solved times. The equilibrium network of both membranes is ``design.material``.
+    the quasi-static branch) is located inside its time step (to LOCATE_TOLERANCE of it: the
+    Illinois method on the margin against the step's fraction, bisection where a trial has no
+    state) and written to ``failure[0]``; with ``stop_at_failure`` the history ends there.
+    Returns the number of solved times. The equilibrium network of both membranes is
+    ``design.material``.
     """
-    material = design.material
     n_branches = branches.shape[0]
     n_times = times.shape[0]
-    lens = make_membrane(lens_rk_steps(settings.steps), n_branches)
-    actuator = make_membrane(settings.actuator_steps, n_branches)
-    lens_saved = make_membrane(lens_rk_steps(settings.steps), n_branches)
-    actuator_saved = make_membrane(settings.actuator_steps, n_branches)
+    problem = CreepProblem(design, branches, settings)
+    work = make_workspace(settings, n_branches)
+    saved = make_workspace(settings, n_branches)
     elastic = branches.copy()
     for b in range(n_branches):
         elastic[b, 0] = 0.0
-    k = np.zeros((STAGES, MAX_STATE))
-    y_stage = np.zeros(MAX_STATE)
-    y = np.zeros(MAX_STATE)
-    y_start = np.zeros(MAX_STATE)
-    dy = np.zeros(MAX_STATE)
     x_saved = np.empty(3)
     x_try = np.empty(3)
+    x_end = np.empty(3)
     probe = np.zeros(1, CREEP_DTYPE)
-    counts = np.zeros(2, dtype=np.int64)
-    prestress = membrane_stresses(design.prestretch, design.prestretch, material)[0]
+    prestress = membrane_stresses(design.prestretch, design.prestretch, design.material)[0]
     failure[0].status = Status.NO_FAILURE
     failure[0].time = math.nan
     failure[0].voltage = math.nan
@@ -772,25 +721,26 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
     failure[0].rho = math.nan
     failure[0].lens_radius = math.nan
     failure[0].index = n_times
-    code, error = viscous_newton(x, 0.0, design, material, elastic, settings, lens, actuator, k, y_stage, y, y_start, dy, counts)
+    rest = CreepProblem(design, elastic, settings)
+    code, error = viscous_newton(x, 0.0, rest, work)
     if code != Status.CONVERGED:
         for n in range(n_times):
             out[n].status = code
         failure[0].status = code
         failure[0].index = 0
         return 0
-    lens_part(x, design, material, elastic, settings, lens, True, k, y_stage, y, y_start, dy)
-    actuator_part(x[2], 0.0, design, material, elastic, settings, actuator, True, k, y_stage, y, y_start, dy)
-    relax(lens)
-    relax(actuator)
+    lens_part(x[0], x[1], rest, work, True)
+    actuator_part(x[2], 0.0, rest, work, True)
+    relax(work.lens)
+    relax(work.actuator)
     previous_time = times[0]
     previous_voltage = 0.0
     previous_margin = math.inf
     failed = False
     x_older = np.zeros(3)
     predicted = np.zeros(3)
-    no_prediction = np.zeros(3)
     previous_dt = 0.0
+    counts = work.counts
     for n in range(n_times):
         dt = times[n] - previous_time
         # linear extrapolation in time from the last two solutions (none across a jump)
@@ -798,34 +748,15 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
         if dt > 0.0 and previous_dt > 0.0 and n >= 2:
             for i in range(3):
                 predicted[i] = x[i] + (x[i] - x_older[i]) * (dt / previous_dt)
-        copy_membrane(lens, lens_saved)
-        copy_membrane(actuator, actuator_saved)
+        copy_membrane(work.lens, saved.lens)
+        copy_membrane(work.actuator, saved.actuator)
         for i in range(3):
             x_saved[i] = x[i]
         before = counts[0]
         shots_before = counts[1]
         record = out[n]
         record.time = times[n]
-        code = time_step(
-            x,
-            predicted,
-            dt,
-            previous_voltage,
-            voltages[n],
-            design,
-            material,
-            branches,
-            settings,
-            lens,
-            actuator,
-            k,
-            y_stage,
-            y,
-            y_start,
-            dy,
-            counts,
-            record,
-        )
+        code = time_step(x, predicted, dt, previous_voltage, voltages[n], problem, work, record)
         record.newton_iterations = counts[0] - before
         if code == Status.CONVERGED:
             value, mode, where = margin(record, design, prestress, tension_reading)
@@ -833,81 +764,66 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
             value, mode, where = -math.inf, code, math.nan
         if not failed and value <= 0.0:
             failed = True
-            # locate the failure in (previous time, this time]: bisection on the step fraction
-            low = 0.0
-            high = 1.0
             fail_mode = mode
             fail_where = where
             fail_rho = record.rho if code == Status.CONVERGED else math.nan
             fail_radius = record.lens_radius if code == Status.CONVERGED else math.nan
+            # locate the failure in (previous time, this time]: margin > 0 at low, <= 0 at high
+            low = 0.0
+            high = 1.0
+            f_low = previous_margin
+            f_high = value
             if previous_margin > 0.0 and dt > 0.0:
-                for _ in range(40):
-                    middle = 0.5 * (low + high)
-                    copy_membrane(lens_saved, lens)
-                    copy_membrane(actuator_saved, actuator)
-                    for i in range(3):
-                        x_try[i] = x_saved[i]
-                    v_mid = previous_voltage + middle * (voltages[n] - previous_voltage)
-                    c_mid = time_step(
-                        x_try,
-                        no_prediction,
-                        middle * dt,
+                for i in range(3):
+                    x_end[i] = x[i] if code == Status.CONVERGED else 0.0
+                side = 0
+                for _ in range(LOCATE_TRIALS):
+                    if math.isfinite(f_low) and math.isfinite(f_high) and f_high < f_low:
+                        middle = high - f_high * (high - low) / (f_high - f_low)
+                        if not (low < middle < high):
+                            middle = 0.5 * (low + high)
+                    else:
+                        middle = 0.5 * (low + high)
+                    m_mid, c_mid, mode_mid, where_mid = _trial_margin(
+                        middle,
+                        dt,
                         previous_voltage,
-                        v_mid,
-                        design,
-                        material,
-                        branches,
-                        settings,
-                        lens,
-                        actuator,
-                        k,
-                        y_stage,
-                        y,
-                        y_start,
-                        dy,
-                        counts,
+                        voltages[n],
+                        x_saved,
+                        x_end,
+                        problem,
+                        work,
+                        saved,
+                        prestress,
+                        tension_reading,
+                        x_try,
                         probe[0],
                     )
-                    if c_mid == Status.CONVERGED:
-                        m_mid, mode_mid, where_mid = margin(probe[0], design, prestress, tension_reading)
-                    else:
-                        m_mid, mode_mid, where_mid = -math.inf, c_mid, math.nan
                     if m_mid > 0.0:
                         low = middle
+                        f_low = m_mid
+                        if side == 1:
+                            f_high *= 0.5
+                        side = 1
                     else:
                         high = middle
+                        f_high = m_mid
+                        if side == -1:
+                            f_low *= 0.5
+                        side = -1
                         fail_mode = mode_mid
                         fail_where = where_mid
                         fail_rho = probe[0].rho if c_mid == Status.CONVERGED else math.nan
                         fail_radius = probe[0].lens_radius if c_mid == Status.CONVERGED else math.nan
-                    if (high - low) * dt <= 1e-9 * max(dt, 1e-300) or (high - low) < 1e-12:
+                    if high - low <= LOCATE_TOLERANCE:
                         break
                 # back to the end of the step (the history goes on from there)
-                copy_membrane(lens_saved, lens)
-                copy_membrane(actuator_saved, actuator)
-                for i in range(3):
-                    x[i] = x_saved[i]
+                copy_membrane(saved.lens, work.lens)
+                copy_membrane(saved.actuator, work.actuator)
                 if code == Status.CONVERGED:
-                    time_step(
-                        x,
-                        no_prediction,
-                        dt,
-                        previous_voltage,
-                        voltages[n],
-                        design,
-                        material,
-                        branches,
-                        settings,
-                        lens,
-                        actuator,
-                        k,
-                        y_stage,
-                        y,
-                        y_start,
-                        dy,
-                        counts,
-                        record,
-                    )
+                    for i in range(3):
+                        x[i] = x_saved[i]
+                    time_step(x, x_end, dt, previous_voltage, voltages[n], problem, work, record)
             failure[0].status = fail_mode
             failure[0].time = previous_time + high * dt
             failure[0].voltage = previous_voltage + high * (voltages[n] - previous_voltage)
@@ -923,8 +839,8 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
                 out[m].rho = math.nan
             return n + (1 if code == Status.CONVERGED else 0)
         record.lens_shots = counts[1] - shots_before
-        complete_step(lens, branches, dt)
-        complete_step(actuator, branches, dt)
+        complete_step(work.lens, branches, dt)
+        complete_step(work.actuator, branches, dt)
         previous_time = times[n]
         previous_voltage = voltages[n]
         previous_margin = value
