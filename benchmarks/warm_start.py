@@ -29,7 +29,7 @@ from delens.explore import compute_scene
 from delens.refine import failure_batch_to_target
 from delens.scenes import scene_path
 from delens.solver import design_parameters
-from delens.studies.census import _design, draw_designs
+from delens.studies.census import design_of, draw_designs
 from delens.studies.tables import table_designs
 from delens.sweep.provenance import machine_line
 from delens.sweep.scene import load_scene
@@ -127,7 +127,7 @@ def main() -> int:
         print(work_line(f"warm {block}", warm, seconds, load))
         print("  " + agreement(cold, warm)[1])
 
-    census = [_design(row) for row in draw_designs(args.census).itertuples()]
+    census = [design_of(row) for row in draw_designs(args.census).itertuples()]
     print(f"\n== {len(census)} random designs over the census's wide domain (no near neighbours), one batch, one thread")
     cold, seconds, load = table_run(scene.settings, 0, census)
     print(work_line("cold", cold, seconds, load))

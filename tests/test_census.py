@@ -30,7 +30,7 @@ def test_draws_are_reproducible_valid_and_cover_the_domain():
     neo = np.isinf(a.jlim.to_numpy()).mean()
     assert 0.1 < neo < 0.3
     for design in a.itertuples():
-        census._design(design)  # raises ValueError on an invalid design
+        census.design_of(design)  # raises ValueError on an invalid design
 
 
 def test_small_census_runs_and_reuses_its_baseline(tmp_path):

@@ -336,10 +336,10 @@ def test_a_state_that_fails_on_the_coarse_meshes_is_retried_on_finer_ones():
     continuation ends work_limit at 20/32 and no_convergence at 40/64, and converges at 80/512.
     A state whose failure is a numerical one is refined like a failure search (not taken as
     the model's answer at the starting mesh), and then to the target."""
-    from delens.studies.census import _design, draw_designs
+    from delens.studies.census import design_of, draw_designs
 
     designs = draw_designs()
-    design = _design(next(designs[designs.design == 476].itertuples()))
+    design = design_of(next(designs[designs.design == 476].itertuples()))
     fixed = delens.equilibrium(design, 0.3, settings=delens.Settings(rtol=None))
     assert fixed.status == "work_limit"
     state = delens.equilibrium(design, 0.3)

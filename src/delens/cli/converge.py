@@ -95,6 +95,13 @@ def add_arguments(parser) -> None:
         help="run the census instead: random designs over the wide domain, delens and the scipy baseline "
         "(writes OUTPUT/census.parquet and OUTPUT/census.md)",
     )
+    parser.add_argument(
+        "--census-model",
+        choices=("gent", "mooney_rivlin", "arruda_boyce", "ogden"),
+        default="gent",
+        help="with --census: the membrane model of the drawn designs (gent includes the neo-Hookean fifth; the others "
+        "write OUTPUT/census_MODEL.parquet and .md; default %(default)s)",
+    )
     parser.add_argument("--census-size", type=int, default=2000, help="with --census: designs drawn (default %(default)s)")
     parser.add_argument("--census-seed", type=int, default=20131104, help="with --census: the seed (default %(default)s)")
     parser.add_argument(
@@ -200,14 +207,16 @@ def run_census(args) -> int:
         baseline_timeout=timeout,
         tension_loss=args.tension_loss,
         workers=args.workers,
-        out=out / "census.parquet",
+        out=census.census_path(args.census_model, out),
         progress=progress,
         bar=True,
+        model=args.census_model,
     )
     table = census.census_tables(frame)
-    (out / "census.md").write_text(table + "\n")
+    parquet = census.census_path(args.census_model, out)
+    parquet.with_suffix(".md").write_text(table + "\n")
     print(table)
-    print(f"wall time {time.perf_counter() - start:.1f} s; wrote {out / 'census.parquet'}, {out / 'census.md'}")
+    print(f"wall time {time.perf_counter() - start:.1f} s; wrote {parquet}, {parquet.with_suffix('.md')}")
     return 0
 
 
@@ -227,7 +236,10 @@ OUTPUTS = {
 
 def run(args) -> int:
     mode = "stability" if args.stability else "census" if args.census else "work_precision"
-    refuse_existing([Path(args.output) / name for name in OUTPUTS[mode]], args.overwrite)
+    names = OUTPUTS[mode]
+    if mode == "census" and args.census_model != "gent":
+        names = tuple(name.replace("census", f"census_{args.census_model}") for name in names)
+    refuse_existing([Path(args.output) / name for name in names], args.overwrite)
     if args.stability:
         return run_stability(args)
     if args.census:

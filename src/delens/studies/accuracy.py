@@ -18,18 +18,18 @@ from __future__ import annotations
 import math
 import os
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pandas as pd
 
-from delens.design import Design, prestretch_invariant
+from delens.design import Design
 from delens.solver import Settings, failure_limit
+from delens.studies import census
 
-#: The wide domain of issue 10.
-PRESTRETCH_RANGE = (1.1, 8.0)
-VOLUME_RANGE = (0.002, 5.0)
-SIZE_RANGE = (1.05, 20.0)
+#: The wide domain of issue 10 (the census's: :mod:`delens.studies.census`), J_lim from a list.
+PRESTRETCH_RANGE = census.PRESTRETCH_RANGE
+VOLUME_RANGE = census.VOLUME_RANGE
+SIZE_RANGE = census.SIZE_RANGE
 JLIMS = (30.0, 60.0, 120.0, 300.0, 1000.0, math.inf)
 #: Mesh multipliers of the ladder over the default (20 lens, 32 actuator steps).
 LEVELS = (1, 2, 4, 8, 16)
@@ -40,21 +40,14 @@ QUANTITIES = ("rho0_over_a", "voltage", "rho_min_over_a")
 def census_designs(count: int, seed: int = 2013) -> pd.DataFrame:
     """``count`` random designs over the wide domain: b/B uniform, v/a^3 and B/A log-uniform,
     J_lim drawn from :data:`JLIMS` among the values above the Gent invariant of the prestretch
-    (J_lim = 30 is possible only below b/B = 4.06)."""
-    rng = np.random.default_rng(seed)
-    rows = []
-    for i in range(count):
-        prestretch = float(rng.uniform(*PRESTRETCH_RANGE))
-        volume = float(math.exp(rng.uniform(math.log(VOLUME_RANGE[0]), math.log(VOLUME_RANGE[1]))))
-        size = float(math.exp(rng.uniform(math.log(SIZE_RANGE[0]), math.log(SIZE_RANGE[1]))))
-        allowed = [j for j in JLIMS if j > prestretch_invariant(prestretch)]
-        jlim = float(allowed[int(rng.integers(len(allowed)))])
-        rows.append(dict(design_id=i, prestretch=prestretch, volume=volume, size=size, jlim=jlim))
-    return pd.DataFrame(rows)
+    (J_lim = 30 is possible only below b/B = 4.06): :func:`delens.studies.census.draw_designs`
+    with ``jlims``, its ``design`` column named ``design_id``."""
+    frame = census.draw_designs(count, seed, jlims=JLIMS)
+    return frame[["design", "prestretch", "volume", "size", "jlim"]].rename(columns={"design": "design_id"})
 
 
 def _design(row) -> Design:
-    return Design(prestretch=row.prestretch, volume=row.volume, size=row.size, jlim=row.jlim)
+    return census.design_of(row)
 
 
 def solve_level(row, level: int, tension_loss: str = "anywhere") -> dict:
@@ -114,40 +107,20 @@ def design_ladder(row, target: float = LADDER_TARGET) -> list[dict]:
 
 
 def fixed_step_census(designs: pd.DataFrame, levels=LEVELS, *, workers: int = 2, progress=None) -> pd.DataFrame:
-    """Every design at every level (threads: the kernels release the GIL)."""
+    """Every design at every level (:func:`delens.studies.census.map_rows`: threads)."""
     tasks = [(row, level) for row in designs.itertuples(index=False) for level in levels]
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        rows = []
-        for k, out in enumerate(pool.map(lambda t: solve_level(*t), tasks)):
-            rows.append(out)
-            if progress and k % 500 == 0:
-                progress(k, len(tasks))
-    return pd.DataFrame(rows)
+    return pd.DataFrame(census.map_rows(lambda t: solve_level(*t), tasks, workers=workers, progress=progress))
 
 
-def baseline_census(designs: pd.DataFrame, *, rtol: float = 1e-12, timeout: float = 120.0) -> pd.DataFrame:
+def baseline_census(designs: pd.DataFrame, *, rtol: float = 1e-12, timeout: float = 120.0, workers: int = 1) -> pd.DataFrame:
     """The scipy baseline on each design, each run in a worker process stopped after ``timeout``
-    wall seconds (status ``"timeout"``): the one runner of the studies,
-    :class:`delens.studies.workprecision.BaselineRunner`."""
-    from delens.studies.workprecision import BaselineRunner
-
-    rows = []
-    with BaselineRunner(timeout) as runner:
-        for row in designs.itertuples():
-            result = runner(_design(row), rtol, cell=int(row.design_id))
-            rows.append(
-                dict(
-                    status=result["status"],
-                    mode=result["mode"] or "none",
-                    rho0_over_a=result["rho0_over_a"],
-                    voltage=result["voltage"],
-                    rho_min_over_a=result["rho_min_over_a"],
-                    detail=str(result.get("detail", "")),
-                    design_id=int(row.design_id),
-                    seconds=result["time_s"],
-                )
-            )
-    return pd.DataFrame(rows)
+    wall seconds (status ``"timeout"``): the census's runner,
+    :func:`delens.studies.census.baseline_rows`, in this study's column names."""
+    rows = census.baseline_rows(designs.rename(columns={"design_id": "design"}), rtol=rtol, timeout=timeout, workers=workers)
+    frame = pd.DataFrame(rows).rename(columns={"design": "design_id", "baseline_seconds": "seconds"})
+    frame = frame.rename(columns={c: c.removeprefix("baseline_") for c in frame.columns if c.startswith("baseline_")})
+    frame["mode"] = frame["mode"].fillna("none")
+    return frame[["status", "mode", "rho0_over_a", "voltage", "rho_min_over_a", "detail", "design_id", "seconds"]]
 
 
 def relative_error(a, b):
@@ -330,8 +303,7 @@ def run_census(
             continue
         began = time.perf_counter()
         chunk_designs = list(designs.iloc[start : start + chunk].itertuples(index=False))
-        with ThreadPoolExecutor(max_workers=3) as pool:
-            part = pd.DataFrame([r for rows in pool.map(design_ladder, chunk_designs) for r in rows])
+        part = pd.DataFrame([r for rows in census.map_rows(design_ladder, chunk_designs, workers=3) for r in rows])
         part = part.merge(designs, on="design_id")
         part.to_parquet(path.with_suffix(".tmp"))
         path.with_suffix(".tmp").rename(path)

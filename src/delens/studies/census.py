@@ -13,6 +13,13 @@ Domain (issue 11): ``b/B`` in 1.1-8, ``v/a^3`` in 0.002-5 (log-uniform), ``B/A``
 ``J_lim`` log-uniform from ``max(30, 1.05 I_p)`` to 3000, where ``I_p = 2 (b/B)^2 + (b/B)^-4 - 3``
 is the Gent invariant of the prestretch (a smaller ``J_lim`` is not a valid design: the
 prestretched membrane would be beyond its Gent limit).
+
+The census runs per material model (issue 21): ``model`` in :data:`MODELS_DRAWN`. Design ``i``
+has the same geometry (b/B, v/a^3, B/A) under every model; the model's constants are drawn after
+it (:func:`draw_designs`). This module is the one census implementation: the fixed-step accuracy
+census of :mod:`delens.studies.accuracy` draws, builds, maps and checks its designs with the
+functions here (:func:`draw_designs` with ``jlims``, :func:`design_of`, :func:`map_rows`,
+:func:`baseline_rows`).
 """
 
 from __future__ import annotations
@@ -49,12 +56,56 @@ VOLUME_BINS = (0.002, 0.05, 0.5, 5.0)
 COMPARED = ("voltage", "rho0_over_a", "rho_min_over_a")
 DEFAULT_PATH = Path("results") / "census.parquet"
 
+#: The material models a census draws (keys of :data:`delens.materials.MODELS`; neo-Hookean is
+#: the Gent census's ``J_lim = inf`` fifth).
+MODELS_DRAWN = ("gent", "mooney_rivlin", "arruda_boyce", "ogden")
+#: Mooney-Rivlin: ``C2 / (C1 + C2)`` uniform in this range (0 is neo-Hookean).
+C2_FRACTION_RANGE = (0.0, 0.5)
+#: Arruda-Boyce: the locking stretch log-uniform from ``max(lower, 1.05 x`` the chain stretch of
+#: the prestretch ``sqrt(I1/3))`` to ``max(upper, 2 x`` that).
+LOCKING_STRETCH_RANGE = (2.0, 15.0)
+#: Ogden, two terms: ``alpha_1`` uniform in this range, and a second term ``alpha_2 = -2`` carrying
+#: the fraction :data:`OGDEN_SECOND_FRACTION_RANGE` of the small-strain modulus (a Mooney-Rivlin-
+#: like ``I2`` term; every ``mu_p alpha_p > 0``).
+OGDEN_ALPHA_RANGE = (1.0, 5.0)
+OGDEN_SECOND_ALPHA = -2.0
+OGDEN_SECOND_FRACTION_RANGE = (0.0, 0.3)
+#: The material columns of a drawn design (NaN where a model does not use one).
+MATERIAL_COLUMNS = ("c2_fraction", "locking_stretch", "ogden_alpha_1", "ogden_second_fraction")
 
-def draw_designs(count: int = CENSUS_SIZE, seed: int = CENSUS_SEED) -> pd.DataFrame:
+
+def census_path(model: str = "gent", directory: str | Path = "results") -> Path:
+    """Where a model's census is written: ``census.parquet`` for Gent (and neo-Hookean),
+    ``census_<model>.parquet`` for the others."""
+    _check_model(model)
+    return Path(directory) / ("census.parquet" if model == "gent" else f"census_{model}.parquet")
+
+
+def _check_model(model: str) -> None:
+    if model not in MODELS_DRAWN:
+        raise ValueError(f"model must be one of {MODELS_DRAWN}, got {model!r}")
+
+
+def chain_stretch(prestretch: float) -> float:
+    """``sqrt(I1/3)`` of the equibiaxial prestretch (the Arruda-Boyce chain stretch)."""
+    return math.sqrt((2.0 * prestretch**2 + prestretch**-4) / 3.0)
+
+
+def draw_designs(count: int = CENSUS_SIZE, seed: int = CENSUS_SEED, *, model: str = "gent", jlims=None) -> pd.DataFrame:
     """``count`` random designs over the wide domain (one row each: ``design`` index,
-    ``prestretch``, ``volume``, ``size``, ``jlim``, ``breakdown_field``, ``region``)."""
+    ``prestretch``, ``volume``, ``size``, ``jlim``, ``breakdown_field``, ``model``, the
+    :data:`MATERIAL_COLUMNS`, ``region``).
+
+    ``jlims`` (Gent only): draw ``J_lim`` from these values, among those above the prestretch's
+    Gent invariant, one design at a time (the draw of the fixed-step accuracy census, seed 2013);
+    ``None``: the census's draw (a fifth neo-Hookean, the rest log-uniform)."""
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
+    _check_model(model)
+    if jlims is not None:
+        if model != "gent":
+            raise ValueError(f"jlims is for the Gent model only, got model {model!r}")
+        return _with_columns(_draw_from_jlims(count, seed, tuple(jlims)), model, None)
     rng = np.random.default_rng(seed)
     prestretch = rng.uniform(*PRESTRETCH_RANGE, count)
     volume = np.exp(rng.uniform(math.log(VOLUME_RANGE[0]), math.log(VOLUME_RANGE[1]), count))
@@ -73,11 +124,72 @@ def draw_designs(count: int = CENSUS_SIZE, seed: int = CENSUS_SEED) -> pd.DataFr
             volume=volume,
             size=size,
             jlim=jlim,
-            breakdown_field=np.full(count, Design.__dataclass_fields__["breakdown_field"].default),
         )
     )
+    return _with_columns(frame, model, rng)
+
+
+def _draw_from_jlims(count: int, seed: int, jlims: tuple) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(count):
+        prestretch = float(rng.uniform(*PRESTRETCH_RANGE))
+        volume = float(math.exp(rng.uniform(math.log(VOLUME_RANGE[0]), math.log(VOLUME_RANGE[1]))))
+        size = float(math.exp(rng.uniform(math.log(SIZE_RANGE[0]), math.log(SIZE_RANGE[1]))))
+        allowed = [j for j in jlims if j > prestretch_invariant(prestretch)]
+        jlim = float(allowed[int(rng.integers(len(allowed)))])
+        rows.append(dict(design=i, prestretch=prestretch, volume=volume, size=size, jlim=jlim))
+    return pd.DataFrame(rows)
+
+
+def _with_columns(frame: pd.DataFrame, model: str, rng) -> pd.DataFrame:
+    """The breakdown field, the model and its constants (drawn from ``rng`` after the geometry,
+    so that design ``i`` has the same geometry under every model), the region label."""
+    count = len(frame)
+    frame["breakdown_field"] = np.full(count, Design.__dataclass_fields__["breakdown_field"].default)
+    frame["model"] = model
+    for column in MATERIAL_COLUMNS:
+        frame[column] = np.nan
+    if model != "gent":
+        frame["jlim"] = math.inf
+    if model == "mooney_rivlin":
+        frame["c2_fraction"] = rng.uniform(*C2_FRACTION_RANGE, count)
+    elif model == "arruda_boyce":
+        u = rng.uniform(0.0, 1.0, count)
+        low = np.array([max(LOCKING_STRETCH_RANGE[0], 1.05 * chain_stretch(p)) for p in frame.prestretch])
+        high = np.maximum(LOCKING_STRETCH_RANGE[1], 2.0 * low)
+        frame["locking_stretch"] = np.exp(np.log(low) + u * (np.log(high) - np.log(low)))
+    elif model == "ogden":
+        frame["ogden_alpha_1"] = rng.uniform(*OGDEN_ALPHA_RANGE, count)
+        frame["ogden_second_fraction"] = rng.uniform(*OGDEN_SECOND_FRACTION_RANGE, count)
     frame["region"] = region_labels(frame)
     return frame
+
+
+def material_of(row):
+    """The :class:`delens.materials.Material` of a drawn design (None for Gent: ``jlim`` says it).
+    Moduli are in units of the small-strain shear modulus (only ratios enter the solve)."""
+    from delens.materials import Material
+
+    model = getattr(row, "model", "gent")
+    if model == "gent":
+        return None
+    if model == "mooney_rivlin":
+        f = float(row.c2_fraction)
+        constants = {"c1_pa": 0.5 * (1.0 - f), "c2_pa": 0.5 * f}
+    elif model == "arruda_boyce":
+        constants = {"g_eq_pa": 1.0, "locking_stretch": float(row.locking_stretch)}
+    elif model == "ogden":
+        alpha, f = float(row.ogden_alpha_1), float(row.ogden_second_fraction)
+        constants = {
+            "mu_1_pa": 2.0 * (1.0 - f) / alpha,
+            "alpha_1": alpha,
+            "mu_2_pa": 2.0 * f / OGDEN_SECOND_ALPHA,
+            "alpha_2": OGDEN_SECOND_ALPHA,
+        }
+    else:
+        raise ValueError(f"model must be one of {MODELS_DRAWN}, got {model!r}")
+    return Material(name=f"census_{model}", model=model, constants=constants, relative_permittivity=1.0)
 
 
 def region_labels(frame: pd.DataFrame) -> list[str]:
@@ -87,14 +199,35 @@ def region_labels(frame: pd.DataFrame) -> list[str]:
     return [f"b/B [{a.left:g},{a.right:g}) v/a^3 [{b.left:g},{b.right:g})" for a, b in zip(p, v)]
 
 
-def _design(row) -> Design:
+def design_of(row) -> Design:
+    """The :class:`~delens.design.Design` of one drawn row (any model)."""
+    material = material_of(row)
     return Design(
         prestretch=float(row.prestretch),
         volume=float(row.volume),
         size=float(row.size),
-        jlim=float(row.jlim),
-        breakdown_field=float(row.breakdown_field),
+        jlim=float(row.jlim) if material is None else math.inf,
+        breakdown_field=float(getattr(row, "breakdown_field", Design.__dataclass_fields__["breakdown_field"].default)),
+        material=material,
     )
+
+
+def map_rows(function, rows, *, workers: int = 1, bar: bool = False, desc: str = "designs", progress=None) -> list:
+    """``function`` over ``rows`` on ``workers`` threads (the kernels release the GIL), results in
+    the order of ``rows``; ``bar``: a progress bar; ``progress(k, total)`` every 500 rows."""
+    rows = list(rows)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        results = pool.map(function, rows)
+        if bar:
+            from delens.progress import tqdm
+
+            results = tqdm(results, total=len(rows), desc=desc, unit="design")
+        out = []
+        for k, result in enumerate(results):
+            out.append(result)
+            if progress and k % 500 == 0:
+                progress(k, len(rows))
+    return out
 
 
 def solve_delens(
@@ -107,7 +240,7 @@ def solve_delens(
 
     def solve(row):
         wall = time.perf_counter()
-        result = failure_limit(_design(row), tension_loss=tension_loss, settings=settings)
+        result = failure_limit(design_of(row), tension_loss=tension_loss, settings=settings)
         return dict(
             design=int(row.design),
             delens_status=result.status,
@@ -123,26 +256,25 @@ def solve_delens(
             delens_seconds=time.perf_counter() - wall,
         )
 
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        results = pool.map(solve, designs.itertuples())
-        if bar:
-            from delens.progress import tqdm
-
-            results = tqdm(results, total=len(designs), desc="delens", unit="design")
-        rows = list(results)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(map_rows(solve, designs.itertuples(), workers=workers, bar=bar, desc="delens"))
 
 
-def _baseline_rows(designs: pd.DataFrame, *, tension_loss: str, rtol: float, timeout: float | None, workers: int, progress):
+def baseline_rows(
+    designs: pd.DataFrame, *, tension_loss: str = "anywhere", rtol: float, timeout: float | None, workers: int = 1, progress=None
+) -> list[dict]:
+    """The scipy baseline on every design (``baseline_*`` columns), each run in a worker process
+    stopped after ``timeout`` wall seconds (:class:`delens.studies.workprecision.BaselineRunner`),
+    ``workers`` processes; rows in the order of ``designs`` within each worker's share."""
     from delens.studies.workprecision import BaselineRunner
 
+    workers = max(1, min(workers, len(designs)))
     chunks = [designs.iloc[i::workers] for i in range(workers)]
 
     def work(chunk):
         out = []
         with BaselineRunner(timeout) as runner:
             for row in chunk.itertuples():
-                result = runner(_design(row), rtol, cell=int(row.design), tension_loss=tension_loss)
+                result = runner(design_of(row), rtol, cell=int(row.design), tension_loss=tension_loss)
                 record = dict(
                     design=int(row.design),
                     baseline_status=result["status"],
@@ -177,6 +309,7 @@ def run_census(
     reuse_baseline: bool = True,
     progress=None,
     bar: bool = False,
+    model: str = "gent",
 ) -> pd.DataFrame:
     """Run the census (or load what can be reused) and write it to ``out`` (Parquet).
 
@@ -189,7 +322,7 @@ def run_census(
         raise ValueError(f"baseline_sample must be >= 0, got {baseline_sample}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    designs = draw_designs(count, seed)
+    designs = draw_designs(count, seed, model=model)
     solved = solve_delens(designs, tension_loss=tension_loss, workers=workers, bar=bar)
     frame = designs.merge(solved, on="design")
     rng = np.random.default_rng(seed + 1)
@@ -204,16 +337,15 @@ def run_census(
         old = pd.read_parquet(out)
         keep = (old.baseline_status.notna()) & (old.baseline_rtol == baseline_rtol) & (old.tension_loss == tension_loss)
         old = old[keep]
-        same = old.merge(
-            frame[["design", "prestretch", "volume", "size", "jlim"]], on=["design", "prestretch", "volume", "size", "jlim"]
-        )
+        key = ["design", "prestretch", "volume", "size", "jlim"] + [c for c in MATERIAL_COLUMNS if c in old]
+        same = old.merge(frame[key], on=key)
         cached = same[[c for c in same.columns if c.startswith("baseline_") and c != "baseline_reason"] + ["design"]]
         # Designs a baseline was run for earlier (e.g. without a delens result then) stay compared.
         earlier = frame.design.isin(cached.design) & (frame.baseline_reason == "")
         frame.loc[earlier, "baseline_reason"] = "earlier_run"
     wanted = frame[frame.baseline_reason != ""]
     todo = wanted[~wanted.design.isin(cached.design if not cached.empty else [])]
-    rows = _baseline_rows(
+    rows = baseline_rows(
         todo, tension_loss=tension_loss, rtol=baseline_rtol, timeout=baseline_timeout, workers=workers, progress=progress
     )
     baseline = pd.concat([cached, pd.DataFrame(rows)], ignore_index=True) if rows or not cached.empty else pd.DataFrame()
@@ -263,6 +395,10 @@ def physical_reason(row) -> str:
         if end == "not_started":
             return "Gent limit reached at rest: the membrane cannot hold the volume"
         return "Gent limit reached under voltage before LT or EB"
+    if row.delens_status == "locking_stretch":
+        if end == "not_started":
+            return "locking stretch reached at rest: the membrane cannot hold the volume"
+        return "locking stretch reached under voltage before LT or EB"
     if row.delens_status == "electromechanical_instability":
         return "the branch ends singular (ds1/dl1 -> 0) before LT or EB, not located"
     if row.delens_status == "no_failure_found":
@@ -274,13 +410,26 @@ def physical_reason(row) -> str:
     return "the voltage search stopped (numerical: not resolved by the meshes of the ladder)"
 
 
+def material_text(row) -> str:
+    """The material of a census row in a few characters (``J_lim 120``, ``C2/(C1+C2) 0.31``, ...)."""
+    model = getattr(row, "model", "gent")
+    if model == "mooney_rivlin":
+        return f"C2/(C1+C2) {row.c2_fraction:.3g}"
+    if model == "arruda_boyce":
+        return f"lambda_L {row.locking_stretch:.4g}"
+    if model == "ogden":
+        return f"alpha_1 {row.ogden_alpha_1:.3g}, I2 share {row.ogden_second_fraction:.3g}"
+    return f"J_lim {row.jlim:.4g}"
+
+
 def census_tables(frame: pd.DataFrame) -> str:
     """Markdown: statuses by region, the baseline comparison, the one-sided designs."""
     lines = []
     rtols = sorted(set(frame.baseline_rtol.dropna()))
     timeout = frame["baseline_timeout"].iloc[0] if "baseline_timeout" in frame else math.nan
+    model = frame["model"].iloc[0] if "model" in frame else "gent"
     lines.append(
-        f"Census: {len(frame)} designs (seed {int(frame.seed.iloc[0])}), tension loss {frame.tension_loss.iloc[0]}; "
+        f"Census of the {model} model: {len(frame)} designs (seed {int(frame.seed.iloc[0])}), tension loss {frame.tension_loss.iloc[0]}; "
         f"delens at its default settings; scipy baseline at rtol {', '.join(f'{r:g}' for r in rtols) or '-'}, "
         f"stopped after {timeout:g} s wall time per design. delens search paths: "
         + ", ".join(f"{k} {v}" for k, v in frame.delens_search.value_counts().items())
@@ -319,17 +468,17 @@ def census_tables(frame: pd.DataFrame) -> str:
     lines.append(f"Designs where one solver finds a result and the other does not: {len(one_sided)}")
     if len(one_sided):
         lines.append("")
-        lines.append("| design | b/B | v/a^3 | B/A | J_lim | reason |")
+        lines.append("| design | b/B | v/a^3 | B/A | material | reason |")
         lines.append("|---|---|---|---|---|---|")
         for row in one_sided.itertuples():
             lines.append(
-                f"| {row.design} | {row.prestretch:.4g} | {row.volume:.4g} | {row.size:.4g} | {row.jlim:.4g} | {_reason(row)} |"
+                f"| {row.design} | {row.prestretch:.4g} | {row.volume:.4g} | {row.size:.4g} | {material_text(row)} | {_reason(row)} |"
             )
     lines.append("")
     lines.append(f"Designs where both converge but disagree (mode, or > {AGREEMENT:g} relative): {len(mismatched)}")
     for row in mismatched.itertuples():
         lines.append(
-            f"- design {row.design} (b/B {row.prestretch:.4g}, v/a^3 {row.volume:.4g}, B/A {row.size:.4g}, J_lim {row.jlim:.4g}): "
+            f"- design {row.design} (b/B {row.prestretch:.4g}, v/a^3 {row.volume:.4g}, B/A {row.size:.4g}, {material_text(row)}): "
             f"delens {row.delens_mode} {row.delens_voltage:.9g}, baseline {row.baseline_mode} {row.baseline_voltage:.9g}"
         )
     neither = checked[(checked.delens_status != "converged") & (checked.baseline_status != "converged")]
