@@ -87,8 +87,8 @@ def explore_scene(
     prestretch,
     volume,
     size,
-    jlim=DEFAULT_JLIM,
-    breakdown_field=DEFAULT_BREAKDOWN_FIELD,
+    jlim=None,
+    breakdown_field=None,
     *,
     outputs=("table",),
     settings: Settings | None = None,
@@ -99,6 +99,7 @@ def explore_scene(
     profile_voltages=None,
     profile_fractions=None,
     name: str = "explore",
+    material=None,
 ):
     """The :class:`delens.sweep.scene.Scene` that :func:`explore` computes (``ValueError`` on bad axes)."""
     from delens.sweep.scene import parse_scene
@@ -108,14 +109,25 @@ def explore_scene(
     if not isinstance(settings, Settings):
         raise ValueError(f"settings must be a delens.Settings, got {type(settings).__name__}")
     values = dict(prestretch=prestretch, volume=volume, size=size, jlim=jlim, breakdown_field=breakdown_field)
+    given = list(_AXES)
+    if material is not None:
+        from delens.materials import Material
+
+        if not isinstance(material, Material):
+            raise ValueError(f"material must be None or a delens.materials.Material, got {type(material).__name__}")
+        if jlim is not None:
+            raise ValueError(f"jlim is the material's with material={material.name!r}: leave jlim out, got {jlim!r}")
+        given = [a for a in _AXES if a != "jlim" and (a != "breakdown_field" or breakdown_field is not None)]
+    values["jlim"] = DEFAULT_JLIM if jlim is None else jlim
+    values["breakdown_field"] = DEFAULT_BREAKDOWN_FIELD if breakdown_field is None else breakdown_field
     data = {
         "scene": {"name": name},
-        "grid": {a: _axis(a, values[a]) for a in _AXES},
+        "grid": {a: _axis(a, values[a]) for a in given},
         "solver": asdict(settings),
         "failure": {"tension_loss": tension_loss, "both_modes": both_modes},
         "outputs": _outputs(outputs, points, beyond, profile_voltages, profile_fractions),
     }
-    scene = parse_scene(data)
+    scene = parse_scene(data, material=material)
     check_domain(scene.axes)
     return scene
 
@@ -263,8 +275,8 @@ def explore(
     prestretch,
     volume,
     size,
-    jlim=DEFAULT_JLIM,
-    breakdown_field=DEFAULT_BREAKDOWN_FIELD,
+    jlim=None,
+    breakdown_field=None,
     *,
     outputs=("table",),
     workers="auto",
@@ -279,6 +291,7 @@ def explore(
     as_xarray: bool = False,
     chunk_size: int | None = None,
     allow_large: bool = False,
+    material=None,
 ):
     """The failure table (or curves, profiles) of every design of a grid, in memory.
 
@@ -286,7 +299,10 @@ def explore(
     over sqrt(mu/eps); the units of :class:`delens.Design`) is a number, a sequence or array of
     numbers, a ``range``, or ``{"linspace": [start, stop, n]}`` / ``{"geomspace": [...]}``; the
     designs are their Cartesian product, numbered ``design_id`` in C order (the last axis
-    varies fastest), as in a scene file.
+    varies fastest), as in a scene file. ``jlim`` defaults to 120 and ``breakdown_field`` to the
+    paper's 200 MV/m over 2.84e7 V/m. ``material``: a :class:`delens.materials.Material` (as a
+    scene's ``[material]``): then ``jlim`` is the material's (leave it out) and
+    ``breakdown_field`` defaults to the material's.
 
     The domain is that of :class:`delens.Design` (its docstring gives each range): a value
     outside it is a ``ValueError`` naming the axis, as ``Design`` raises. The one bound that
@@ -327,6 +343,7 @@ def explore(
         beyond=beyond,
         profile_voltages=profile_voltages,
         profile_fractions=profile_fractions,
+        material=material,
     )
     from delens.sweep.driver import MAX_DESIGNS, GridTooLarge, estimate_seconds
 

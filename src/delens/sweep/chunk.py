@@ -70,13 +70,14 @@ def warm_blocks(shape: tuple[int, ...], ids: np.ndarray, block: int) -> tuple[np
     return labels, ids - inner % block
 
 
-def _design_records(params: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The designs of parameter columns as DESIGN_DTYPE records, and which are valid."""
+def _design_records(params: dict, n: int, material=None) -> tuple[np.ndarray, np.ndarray]:
+    """The designs of parameter columns (and the scene's material) as DESIGN_DTYPE records, and
+    which are valid."""
     designs = nan_records(n, DESIGN_DTYPE)
     valid = np.zeros(n, dtype=np.bool_)
     for i in range(n):
         try:
-            design = Design(**{a: float(params[a][i]) for a in AXES})
+            design = Design(**{a: float(params[a][i]) for a in AXES}, material=material)
         except ValueError:
             continue
         designs[i] = design_parameters(design)
@@ -92,7 +93,7 @@ def _failure_to_target(scene: Scene, ids: np.ndarray, designs, valid, tension_re
     lead = int(ids[0] - first[0]) if len(ids) and scene.settings.warm_block > 0 else 0
     if lead:
         lead_ids = np.arange(ids[0] - lead, ids[0], dtype=np.int64)
-        lead_designs, lead_valid = _design_records(_parameter_columns(scene, lead_ids), lead)
+        lead_designs, lead_valid = _design_records(_parameter_columns(scene, lead_ids), lead, scene.material)
         designs = np.concatenate([lead_designs, designs])
         valid = np.concatenate([lead_valid, valid])
         blocks = np.concatenate([warm_blocks(scene.shape, lead_ids, scene.settings.warm_block)[0], blocks])
@@ -110,7 +111,7 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
     ids = np.arange(start, stop, dtype=np.int64)
     n = len(ids)
     params = _parameter_columns(scene, ids)
-    designs, valid = _design_records(params, n)
+    designs, valid = _design_records(params, n, scene.material)
     settings = scene.settings.kernel_settings()
     tension_reading = tension_reading_code(scene.tension_loss)
     tables = {}

@@ -24,8 +24,18 @@ Format (every section but ``[scene]`` and ``[grid]`` is optional)::
     profiles = { voltages = [0.0, 0.1, 0.2] }  # or { fractions = [0.0, 0.5, 1.0] } of phi_fail
     optics = { lens_radius_mm = 3.8, refractive_index = 1.40 }  # optical columns in the table
                                    #   (delens.optics.columns; needs table = true)
+    [material]                     # the membrane (default: Gent with the [grid] jlim axis)
+    name = "vhb4910_arruda_boyce"  # a shipped material (delens.materials.LIBRARY), or a user one:
+    # model = "mooney_rivlin"      #   a key of delens.materials.MODELS, with its constants
+    # constants = { c1_pa = 50e3, c2_pa = 10e3 }     #   (Pa; a model's names: delens.materials.MODELS)
+    # relative_permittivity = 2.8  #   and optionally breakdown_field_v_per_m = 80e6
     [plot]                         # free-form, ignored by the sweep driver (``delens figure``)
     kind = "fig6"
+
+With a ``[material]`` the grid has no ``jlim`` axis (a Gent material's J_lim is its own, the
+other models have none: the column holds ``inf``) and ``breakdown_field`` defaults to the
+material's breakdown field over its ``sqrt(mu/eps)`` (``inf`` where none is known: then no
+breakdown is checked); all else is dimensionless as without one.
 
 An axis is a list of numbers, a single number (an axis of one value), ``{linspace = [start,
 stop, n]}`` or ``{geomspace = [start, stop, n]}`` (numpy's, endpoints included). Values of an
@@ -68,7 +78,9 @@ AXIS_RANGES = {
     "jlim": (0.0, True),
     "breakdown_field": (0.0, True),
 }
-SECTIONS = ("scene", "grid", "solver", "failure", "outputs", "plot")
+SECTIONS = ("scene", "grid", "solver", "failure", "outputs", "material", "plot")
+#: The keys of a ``[material]`` section.
+MATERIAL_KEYS = ("name", "model", "constants", "relative_permittivity", "breakdown_field_v_per_m")
 #: Ranges longer than this are kept lazy (:class:`RangeAxis`); shorter ones are arrays as before
 #: (their fingerprints list every value, so existing outputs keep their fingerprints).
 LAZY_AXIS = 100_000
@@ -115,6 +127,7 @@ class Scene:
     text: str = ""
     path: Path | None = None
     optics: OpticsSpec | None = None  # [outputs] optics: the table's optical columns
+    material: Any = None  # [material]: a delens.materials.Material (None: Gent from the jlim axis)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -165,6 +178,7 @@ class Scene:
                 "profiles": None if self.profiles is None else asdict(self.profiles),
                 **({} if self.optics is None else {"optics": self.optics.spec()}),
             },
+            **({} if self.material is None else {"material": material_spec(self.material)}),
         }
 
     def fingerprint(self) -> str:
@@ -359,11 +373,87 @@ def parse_grid(grid: Any) -> dict[str, np.ndarray]:
     return {a: _axis(a, grid.get(a, [AXIS_DEFAULTS.get(a)])) for a in AXES}
 
 
-def grid_designs(axes: dict[str, np.ndarray]) -> list[Design]:
+def grid_designs(axes: dict[str, np.ndarray], material=None) -> list[Design]:
     """The designs of a grid, in design-id order (C order over :data:`AXES`)."""
     shape = tuple(len(axes[a]) for a in AXES)
     axes = {a: np.asarray(axes[a]) for a in AXES}
-    return [Design(**{a: float(axes[a][i]) for a, i in zip(AXES, index)}) for index in np.ndindex(*shape)]
+    return [Design(**{a: float(axes[a][i]) for a, i in zip(AXES, index)}, material=material) for index in np.ndindex(*shape)]
+
+
+def material_spec(material) -> dict:
+    """What the results depend on of a material (its name is not: two names, one material)."""
+    return {
+        "model": material.model,
+        "constants": dict(sorted(material.constants.items())),
+        "relative_permittivity": material.relative_permittivity,
+        "breakdown_field_v_per_m": material.breakdown_field_v_per_m,
+    }
+
+
+def parse_material(section: Any):
+    """The :class:`delens.materials.Material` of a ``[material]`` table: ``name`` of a shipped
+    material, or ``model`` and ``constants`` (and ``relative_permittivity``, default 1: the
+    dimensionless solve does not use it; ``breakdown_field_v_per_m``, default none)."""
+    from delens import materials
+
+    if not isinstance(section, dict):
+        _fail("[material]", f"must be a table, got {section!r}")
+    _check_keys("[material]", section, MATERIAL_KEYS)
+    if "name" in section and "model" not in section:
+        if len(section) != 1:
+            _fail("[material]", "give a shipped material's name alone, or model and constants (with a name if you like)")
+        try:
+            return materials.get(section["name"])
+        except ValueError as error:
+            _fail("[material] name", str(error))
+    if "model" not in section or "constants" not in section:
+        _fail("[material]", f"give name = one of {sorted(materials.LIBRARY)}, or model and constants")
+    constants = section["constants"]
+    if not isinstance(constants, dict):
+        _fail("[material] constants", f"must be a table of numbers, got {constants!r}")
+    allowed = materials.MODELS[section["model"]].constants if section["model"] in materials.MODELS else ()
+    for key, value in constants.items():
+        if allowed and key not in allowed:
+            _fail("[material] constants", f"unknown constant {key!r} for model {section['model']!r}: one of {allowed}")
+        _number(f"[material] constants.{key}", value)
+    permittivity = _number("[material] relative_permittivity", section.get("relative_permittivity", 1.0))
+    breakdown = section.get("breakdown_field_v_per_m")
+    if breakdown is not None:
+        breakdown = _number("[material] breakdown_field_v_per_m", breakdown)
+        if not (0.0 < breakdown < math.inf):
+            _fail("[material] breakdown_field_v_per_m", f"must be in (0, inf) V/m, got {breakdown}")
+    if not (0.0 < permittivity < math.inf):
+        _fail("[material] relative_permittivity", f"must be in (0, inf), got {permittivity}")
+    try:
+        material = materials.Material(
+            name=str(section.get("name", f"user_{section['model']}")),
+            model=section["model"],
+            constants={k: float(v) for k, v in constants.items()},
+            relative_permittivity=permittivity,
+            breakdown_field_v_per_m=breakdown,
+            sources={"constants": "given in the scene"},
+        )
+        material.kernel_parameters()  # the model's own checks of its constants
+    except (KeyError, ValueError) as error:
+        _fail("[material]", str(error).strip("'\""))
+    return material
+
+
+def material_axes(axes: dict[str, np.ndarray], grid: dict, material) -> dict[str, np.ndarray]:
+    """The axes with a material: ``jlim`` its own (``inf`` for a model without one), and the
+    breakdown field its own unless the grid gives one."""
+    if material is None:
+        return axes
+    if "jlim" in grid:
+        _fail(
+            "[grid] jlim", "is the material's with a [material] section (a Gent material's J_lim, inf otherwise): remove the axis"
+        )
+    axes = dict(axes)
+    own = material.jlim if material.model in ("gent", "neo_hookean") else math.inf
+    axes["jlim"] = np.array([own])
+    if "breakdown_field" not in grid:
+        axes["breakdown_field"] = np.array([material.dimensionless_breakdown_field])
+    return axes
 
 
 #: The type of each ``[solver]`` key (``rtol`` may also be "none").
@@ -423,8 +513,10 @@ def parse_solver(solver: Any) -> Settings:
     return settings
 
 
-def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None) -> Scene:
-    """Validate a scene given as the dict ``tomllib`` reads; ``ValueError`` naming what is wrong."""
+def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None, material=None) -> Scene:
+    """Validate a scene given as the dict ``tomllib`` reads; ``ValueError`` naming what is wrong.
+    ``material``: a :class:`delens.materials.Material` object instead of a ``[material]`` table
+    (for :func:`delens.explore`; not both)."""
     _check_keys("file", data, SECTIONS)
     for section in ("scene", "grid"):
         if section not in data:
@@ -438,7 +530,11 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
     if not isinstance(description, str):
         _fail("[scene] description", f"must be a string, got {description!r}")
 
-    axes = parse_grid(data["grid"])
+    if material is not None and "material" in data:
+        _fail("[material]", "given twice: as a table and as a Material object")
+    if material is None and "material" in data:
+        material = parse_material(data["material"])
+    axes = material_axes(parse_grid(data["grid"]), data["grid"], material)
 
     settings = parse_solver(data.get("solver", {}))
 
@@ -499,6 +595,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         text=text if text is not None else to_toml(data),
         path=path,
         optics=optics,
+        material=material,
     )
 
 
