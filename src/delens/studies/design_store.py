@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -25,6 +25,10 @@ _STORE_SCHEMA = pa.schema(
     + [(p, pa.float64()) for p in PARAMETERS]
     + [(c, pa.float64()) for c in RESULT_COLUMNS]
 )
+
+
+#: The files an evaluation store writes in its partial directory.
+_OWN_FILE = re.compile(r"_key\.json|batch-\d{5,}\.parquet|\.batch-\d{5,}\.parquet\.\d+\.tmp")
 
 
 class EvaluationStore:
@@ -46,10 +50,33 @@ class EvaluationStore:
         if resume:
             self._load()
         else:
-            shutil.rmtree(self.partial, ignore_errors=True)
+            self._remove_partial(strict=True)
         self.partial.mkdir(parents=True, exist_ok=True)
         (self.partial / "_key.json").write_text(json.dumps(key, sort_keys=True))
         self._batch = 1 + max((int(p.stem[6:]) for p in self.partial.glob("batch-*.parquet")), default=-1)
+
+    def _own_files(self) -> list[Path]:
+        return [p for p in self.partial.iterdir() if _OWN_FILE.fullmatch(p.name)]
+
+    def _remove_partial(self, strict: bool) -> None:
+        """Remove the partial directory's own files (its key, batches and their temporaries) and
+        the directory if nothing else is in it. ``strict``: refuse (``ValueError``) to touch a
+        directory holding anything else, or batches without the key that marks them as a
+        store's; otherwise leave the directory with the other files in place."""
+        if not self.partial.exists() and not self.partial.is_symlink():
+            return
+        if self.partial.is_symlink() or not self.partial.is_dir():
+            raise ValueError(f"{self.partial} exists and is not a directory an evaluation store made: refusing to remove it")
+        own = self._own_files()
+        others = sorted(p.name for p in self.partial.iterdir() if p not in own)
+        unmarked = own and not (self.partial / "_key.json").is_file()
+        if strict and (others or unmarked):
+            what = f"files it did not write ({', '.join(others[:3])})" if others else "batches without the store's _key.json"
+            raise ValueError(f"{self.partial} holds {what}: refusing to remove it; move it away or use another output path")
+        for path in own:
+            path.unlink()
+        if not others:
+            self.partial.rmdir()
 
     def _load(self) -> None:
         files = []
@@ -129,7 +156,7 @@ class EvaluationStore:
         temporary = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         pq.write_table(table, temporary)
         os.replace(temporary, self.path)
-        shutil.rmtree(self.partial, ignore_errors=True)
+        self._remove_partial(strict=False)
 
 
 def evaluations_frame(run):
