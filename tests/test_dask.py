@@ -453,8 +453,9 @@ def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, sc
     """Issue 24, item 11: a terminal's Ctrl-C (SIGINT to the whole process group) on
     --scheduler local:2: the workers ignore it (they printed KeyboardInterrupt tracebacks), the
     driver keeps its chunks and exits 130 (the measured time is printed); --resume gives the
-    local driver's rows. A second Ctrl-C 1 s later stops at once (it took 10-13 s: the cluster's
-    close), the workers SIGKILLed."""
+    local driver's rows. The driver stops the workers before it closes the cluster (the close
+    alone took ~3 s at load 7; 0.3-0.4 s with them stopped). A second Ctrl-C 1 s later stops at
+    once (it took 10-13 s: the cluster's close), the workers SIGKILLed."""
     import subprocess
 
     out = tmp_path / "ctrlc.parquet"
@@ -486,4 +487,34 @@ def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, sc
     assert took < 30  # a hang guard (the issue asks ~2 s; the measured time is printed)
     report = execute_scene(scene_file, out, resume=True, progress=False)
     assert report.chunk_size == 4 and report.resumed >= 8
+    pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
+
+
+def test_sigterm_on_local_2_stops_the_workers_keeps_the_chunks_and_leaks_nothing(tmp_path, scene_file, reference):
+    """Issue 24, item 11: SIGTERM to the driver alone (``kill PID``: the workers get no signal)
+    on --scheduler local:2: exit 143 with the chunks kept, the worker processes gone with the
+    driver, no leaked semaphore; --resume gives the local driver's rows."""
+    import subprocess
+
+    out = tmp_path / "term.parquet"
+    command = [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
+    command += ["--scheduler", "local:2", "--chunk-size", "4", "--layout", "dataset"]
+    sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while len(list(out.glob("_manifest/chunk-*.json"))) < 2:
+        assert sweep.poll() is None, sweep.communicate()[1]
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    sent = time.monotonic()
+    sweep.send_signal(signal.SIGTERM)
+    _stdout, stderr = sweep.communicate(timeout=120)
+    print(f"SIGTERM on local:2: exit after {time.monotonic() - sent:.2f} s (load {os.getloadavg()[0]:.2f})")
+    assert sweep.returncode == 143, stderr
+    assert "Traceback" not in stderr and "leaked semaphore" not in stderr and "resource_tracker" not in stderr, stderr
+    deadline = time.monotonic() + 30
+    while subprocess.run(["pgrep", "-s", str(sweep.pid)], capture_output=True).returncode == 0:
+        assert time.monotonic() < deadline, "worker processes outlived the driver"
+        time.sleep(0.1)
+    report = execute_scene(scene_file, out, resume=True, progress=False)
+    assert report.resumed >= 8
     pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)

@@ -337,6 +337,22 @@ def _abandon_on_second_ctrl_c() -> None:
     signal.signal(signal.SIGINT, abandon)
 
 
+def _stop_local_workers(cluster) -> None:
+    """SIGTERM ``local:N``'s worker processes: the driver writes every finished chunk itself, so
+    a worker holds nothing to keep, and a graceful close of a busy cluster took ~3 s (0.3 s from
+    Ctrl-C to exit with the workers stopped first, at load 7; docs/cluster.md)."""
+    import os
+    import signal
+
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except OSError:  # already gone
+                pass
+
+
 #: Restores the driver's SIGINT handler once ``local:N``'s workers are up (see :func:`connect`).
 _RESTORE_CTRL_C: list = []
 
@@ -356,8 +372,9 @@ def connect(address):
                 restore()
             try:
                 yield client
-            except KeyboardInterrupt:  # closing the cluster takes seconds: a second Ctrl-C stops at once
+            except KeyboardInterrupt:  # Ctrl-C (or SIGTERM): stop the workers, then close the cluster
                 _abandon_on_second_ctrl_c()
+                _stop_local_workers(cluster)
                 raise
         return
     options = {"scheduler_file": str(value)} if kind == "file" else {"address": value}
