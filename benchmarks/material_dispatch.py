@@ -32,8 +32,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Fields compared between the trees (the records' common solver outputs).
-COMPARED = ("status", "mode", "voltage", "radius", "rest_rho", "rho", "lens_radius", "error_estimate")
 COUNTS = ("lens_shots", "actuator_shots", "newton_iterations")
 
 
@@ -123,9 +121,10 @@ def main() -> int:
     )
     for name in COUNTS:
         print(f"  {name}: identical {np.array_equal(old[name], new[name])} (median {np.median(new[name]):.0f})")
+    compared = [name for name in old.dtype.names if name in new.dtype.names and name not in COUNTS]
     worst = 0.0
     identical = True
-    for name in COMPARED:
+    for name in compared:
         a, b = old[name], new[name]
         if a.dtype.kind == "f":
             identical &= np.array_equal(a, b, equal_nan=True)
@@ -133,7 +132,7 @@ def main() -> int:
             worst = max(worst, float(np.max(np.abs(a[both] - b[both]) / np.maximum(np.abs(a[both]), 1e-300), initial=0.0)))
         else:
             identical &= np.array_equal(a, b)
-    print(f"  records ({', '.join(COMPARED)}): bit-identical {identical}; worst relative difference {worst:.2g}")
+    print(f"  records ({len(compared)} common fields): bit-identical {identical}; worst relative difference {worst:.2g}")
     return 0
 
 

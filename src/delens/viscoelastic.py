@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from delens._core.codes import Model, Status
-from delens._core.material import MATERIAL_PARAMETERS, MaterialParameters, membrane_stresses
+from delens._core.material import MaterialParameters, material_parameters, membrane_stresses
 from delens._core.viscous import branch_energy, dissipation_rate, viscous_stresses
 from delens._core.viscous_point import point_creep
 
@@ -81,9 +81,7 @@ def point_material(material=None, jlim: float = math.inf) -> MaterialParameters:
         return material.kernel_parameters()
     if not (jlim > 0.0):
         raise ValueError(f"jlim must be in (0, inf], got {jlim}")
-    parameters = np.zeros(MATERIAL_PARAMETERS)
-    parameters[0] = 0.0 if math.isinf(jlim) else 1.0 / jlim
-    return MaterialParameters(int(Model.GENT), parameters)
+    return material_parameters(Model.GENT, (0.0 if math.isinf(jlim) else 1.0 / jlim,))
 
 
 def membrane_point_creep(

@@ -35,7 +35,7 @@ def actuator_rhs(radius, y, voltage, material, dy):
     return Status.CONVERGED
 
 
-@jit
+@jit_inline
 def actuator_balance(radius, l1, l2, s1, s2, s11, s12, dy):
     """Eqs (19), (20) at ``R = radius`` given the state's stresses with the Maxwell terms (any
     material: :func:`actuator_rhs`'s, or the creep's, :mod:`delens._core.viscous_shots`)."""

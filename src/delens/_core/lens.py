@@ -25,24 +25,29 @@ def lens_rhs(radius, y, pressure, material, dy):
     -inf Gent factor: a non-finite state or an overflowed invariant).
     """
     l1 = y[0]
-    l2 = y[1] / radius
+    r = y[1]
+    theta = y[2]  # the state read before the stresses: ``y`` is then not live across their call
+    l2 = r / radius
     s1, s2, s11, s12, s22, q = membrane_stresses(l1, l2, material)
     if not (q > 0.0):
         return locking_status(material) if q > -math.inf else Status.NON_FINITE
     if not (l1 > 0.0 and l2 > 0.0):
         return Status.NON_FINITE
-    lens_balance(radius, y, pressure, l2, s1, s2, s11, s12, dy)
+    lens_derivatives(radius, l1, r, theta, pressure, l2, s1, s2, s11, s12, dy)
     return Status.CONVERGED
 
 
-@jit
+@jit_inline
 def lens_balance(radius, y, pressure, l2, s1, s2, s11, s12, dy):
     """Eqs (18), (1), (17), (2) and the volume at ``R = radius`` given the state's stresses
     (any material: the elastic one of :func:`lens_rhs`, or the creep's with its internal
     variables, :mod:`delens._core.viscous_shots`)."""
-    l1 = y[0]
-    r = y[1]
-    theta = y[2]
+    lens_derivatives(radius, y[0], y[1], y[2], pressure, l2, s1, s2, s11, s12, dy)
+
+
+@jit_inline
+def lens_derivatives(radius, l1, r, theta, pressure, l2, s1, s2, s11, s12, dy):
+    """:func:`lens_balance` of the state's components ``l1, r, theta``."""
     sin_t = math.sin(theta)
     cos_t = math.cos(theta)
     dy[0] = (s2 * cos_t - s1 + s12 * (l2 - l1 * cos_t)) / (radius * s11)

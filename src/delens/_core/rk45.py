@@ -15,7 +15,7 @@ import numpy as np
 from delens._core.actuator import actuator_rhs
 from delens._core.codes import Status, System
 from delens._core.lens import lens_rhs
-from delens._core.material import jit
+from delens._core.material import jit, jit_inline
 from delens._core.tableau import DORMAND_PRINCE_5_4
 
 MAX_STATE = 5
@@ -36,7 +36,7 @@ def rhs(system, radius, y, parameter, material, dy):
     return actuator_rhs(radius, y, parameter, material, dy)
 
 
-@jit
+@jit_inline
 def stage_state(stage, h, y, k, n, y_stage):
     """The input of stage ``stage`` of a step of size ``h`` from ``y``: ``y + h sum_j a_ij k_j``
     (first ``n`` entries) into ``y_stage``. Shared by every stage loop (:func:`rk_step`, the
@@ -48,7 +48,7 @@ def stage_state(stage, h, y, k, n, y_stage):
         y_stage[i] = y[i] + h * acc
 
 
-@jit
+@jit_inline
 def step_result(h, n, k, y_stage, y_out):
     """The end of a step whose stages ``k`` are done: the 5th-order solution (the last stage's
     input, first same as last) into ``y_out`` and ``(status, local error estimate)``, the
