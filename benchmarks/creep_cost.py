@@ -7,7 +7,11 @@ Printed, with the machine's load average before and after (the machine is shared
   elastic failure search of the same design on the same mesh (a ratio from the same run);
 - one hold-limited voltage (600 s hold, 60 steps): curves, time;
 - a grid of designs (one creep curve each) on 1 and 2 threads (the kernels release the GIL):
-  designs per second, and what a 1e4-design creep sweep would take on 2 threads.
+  designs per second, and what a 1e4-design creep sweep would take on 2 threads;
+- the sweep's creep rows of a grid of designs (``[outputs] creep``: the hold limits of four
+  hold times from three shared curves, and one ramp, :mod:`delens.sweep.creep`) on 1 and 2
+  threads, against the bisection of each hold (hold_limited_voltage): what the 1e4-design creep
+  sweep takes on 2 threads.
 
 Run: ``.venv/bin/python benchmarks/creep_cost.py [--designs N]`` (compiles first if needed).
 """
@@ -22,7 +26,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 import delens
-from delens.lens_creep import CREEP_SETTINGS, creep_history, hold_limited_voltage
+from delens.lens_creep import CREEP_SETTINGS, creep_history, hold_limited_voltage, hold_limits
+from delens.sweep.creep import CreepSpec, design_rows
 from delens.viscoelastic import WANG_2016_VHB4910, WANG_2016_VHB4910_EQUILIBRIUM_PA
 from delens.voltage_program import VoltageProgram
 
@@ -102,6 +107,38 @@ def main() -> None:
     print(
         f"a 1e4-design creep sweep (one curve each) on 2 threads: about {1e4 / rates[2]:.0f} s; speed-up 2/1 threads {rates[2] / rates[1]:.2f}"
     )
+    holds = (1.0, 10.0, 60.0, 600.0)
+    start = time.perf_counter()
+    bisected = [hold_limited_voltage(design, h, BRANCHES, upper=0.5, steps=60, xtol=1e-6) for h in holds]
+    bisect_time = time.perf_counter() - start
+    start = time.perf_counter()
+    shared = hold_limits(design, holds, BRANCHES)
+    shared_time = time.perf_counter() - start
+    print(
+        f"hold limits of the base case for holds {holds} s: bisection per hold (60 steps, xtol 1e-6) "
+        f"{sum(b.curves for b in bisected)} curves, {bisect_time * 1e3:.0f} ms; three shared curves "
+        f"({shared.lens_shots} lens shots) {shared_time * 1e3:.0f} ms; largest difference "
+        f"{max(abs(a / b.voltage - 1.0) for a, b in zip(shared.voltage, bisected)):.1e} relative"
+    )
+    spec = CreepSpec(hold_times=holds, ramp_rates=(0.01,))
+    branches = spec.branch_array()
+    relaxed = [delens.failure_limit(d, settings=CREEP_SETTINGS).voltage for d in designs]
+
+    def creep_rows(i):
+        rows = design_rows(spec, designs[i], relaxed[i], CREEP_SETTINGS, "anywhere", branches)
+        return sum(row["status"] == "converged" for row in rows)
+
+    sweep_rates = {}
+    for workers in (1, 2):
+        start = time.perf_counter()
+        with ThreadPoolExecutor(workers) as pool:
+            converged = sum(pool.map(creep_rows, range(len(designs))))
+        sweep_rates[workers] = len(designs) / (time.perf_counter() - start)
+        print(
+            f"creep rows (4 holds, 1 ramp) of {len(designs)} designs on {workers} thread(s): "
+            f"{sweep_rates[workers]:.2f} designs/s ({converged} of {len(designs) * spec.rows} rows converged)"
+        )
+    print(f"a 1e4-design creep sweep (4 holds, 1 ramp) on 2 threads: about {1e4 / sweep_rates[2]:.0f} s")
     print(f"load average after: {load()}")
 
 

@@ -185,3 +185,44 @@ def test_an_arruda_boyce_device_creeps_to_its_equilibrium_network():
     assert abs(viscous.rho_over_a.iloc[1] / elastic.rho_over_a - 1.0) > 0.05
     gent = delens.equilibrium(device_design(Device.paper()), 0.15, settings=CREEP_SETTINGS)
     assert abs(gent.rho_over_a / elastic.rho_over_a - 1.0) > 1e-3
+
+
+@pytest.mark.parametrize("design", [DESIGN, delens.Design(prestretch=3.0, volume=0.3, size=2.0)], ids=["base", "b3"])
+def test_hold_limits_from_three_curves_agree_with_bisection(design):
+    """Every hold's limit from the three shared curves (a parabola in voltage of each margin at
+    each node) agrees with the bisection of hold_limited_voltage on the same time nodes (Illinois
+    to 1e-12, about ten curves per hold) within 2e-5 relative, with the same failure mode; the
+    short hold allows more than the long one, and every limit lies between a little below the
+    relaxed failure and the instantaneous one."""
+    from delens.lens_creep import hold_grid, hold_limits
+
+    holds = (1.0, 10.0, 60.0, 600.0)
+    limits = hold_limits(design, holds, BRANCHES)
+    assert limits.curves == 3 and all(s == "converged" for s in limits.status)
+    times = hold_grid(holds)
+    relaxed = delens.failure_limit(design, settings=CREEP_SETTINGS).voltage
+    assert limits.relaxed_voltage == relaxed
+    for k, hold in enumerate(holds):
+        single = hold_limited_voltage(design, hold, BRANCHES, upper=1.2 * limits.instantaneous_voltage, times=times, xtol=1e-12)
+        assert single.curves >= 8
+        assert limits.voltage[k] == pytest.approx(single.voltage, rel=2e-5)
+        assert limits.rho_min_over_a[k] == pytest.approx(single.rho_min_over_a, rel=2e-5)
+        assert limits.mode[k] == single.mode == "LT"
+        assert 0.99 * relaxed < limits.voltage[k] <= limits.instantaneous_voltage
+    assert np.all(np.diff(limits.voltage) < 0.0)
+
+
+def test_instantaneous_failure_is_a_jump_to_the_frozen_material():
+    """The instantaneous failure voltage (a ramp over a vanishing time, located within its
+    voltage increment) is where a jump's margin vanishes: just below it the jump survives, just
+    above it fails at t = 0 (and the failure inside the jump is located at that voltage)."""
+    from delens.lens_creep import instantaneous_failure
+
+    relaxed = delens.failure_limit(DESIGN, settings=CREEP_SETTINGS).voltage
+    failure, _shots = instantaneous_failure(DESIGN, BRANCHES, relaxed)
+    assert failure.mode == "LT" and failure.time == 0.0 and failure.voltage > relaxed
+    for factor, survives in ((1.0 - 1e-6, True), (1.0 + 1e-6, False)):
+        frame = creep(DESIGN, VoltageProgram.step(factor * failure.voltage, 1.0), BRANCHES, steps=2)
+        assert (frame.lt_margin.iloc[1] > 0.0) == survives
+    above = creep(DESIGN, VoltageProgram.step(1.01 * failure.voltage, 1.0), BRANCHES, steps=2).attrs["failure"]
+    assert above.time == 0.0 and above.voltage == pytest.approx(failure.voltage, rel=1e-8)

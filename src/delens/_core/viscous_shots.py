@@ -358,18 +358,19 @@ def actuator_part(frame_stretch, voltage, problem, work, recording):
 def viscous_newton(x, voltage, problem, work):
     """Damped Newton on the shooting residuals of :mod:`delens._core.newton` (the same scaling
     and forward-difference Jacobian, the same line search: :mod:`delens._core.line_search`)
-    with the membranes' history states fixed; ``work.counts[0]`` accumulates iterations,
-    ``work.counts[1]`` lens shots (an actuator shot goes with each but those of the
-    Jacobian's two lens columns). Returns ``(status, error estimate)``."""
+    with the membranes' history states fixed, and the same tolerance on the residual.
+    ``work.counts[0]`` accumulates iterations, ``work.counts[1]`` lens shots (an actuator shot
+    goes with each but those of the Jacobian's two lens columns). Returns ``(status, error
+    estimate)``."""
     design = problem.design
     settings = problem.settings
     counts = work.counts
+    jacobian = np.empty((3, 3))
     tolerance = settings.tolerance
     prestretch = design.prestretch
     prestress = membrane_stresses(prestretch, prestretch, design.material)[0]
     residual = np.empty(3)
     trial = np.empty(3)
-    jacobian = np.empty((3, 3))
     step = np.empty(3)
     x_trial = np.empty(3)
     code, lr, lf, lv, le = lens_part(x[0], x[1], problem, work, False)
@@ -738,16 +739,28 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
     previous_margin = math.inf
     failed = False
     x_older = np.zeros(3)
+    x_oldest = np.zeros(3)
     predicted = np.zeros(3)
     previous_dt = 0.0
+    older_dt = 0.0
     counts = work.counts
     for n in range(n_times):
         dt = times[n] - previous_time
-        # linear extrapolation in time from the last two solutions (none across a jump)
+        # extrapolation in time from the last three solutions (two, after a jump; none across one)
         predicted[0] = 0.0
         if dt > 0.0 and previous_dt > 0.0 and n >= 2:
-            for i in range(3):
-                predicted[i] = x[i] + (x[i] - x_older[i]) * (dt / previous_dt)
+            if older_dt > 0.0 and n >= 3:
+                # Lagrange through (-previous_dt - older_dt, x_oldest), (-previous_dt, x_older), (0, x)
+                t0 = -previous_dt - older_dt
+                t1 = -previous_dt
+                w0 = dt * (dt - t1) / ((t0 - t1) * t0)
+                w1 = dt * (dt - t0) / ((t1 - t0) * t1)
+                w2 = (dt - t0) * (dt - t1) / (t0 * t1)
+                for i in range(3):
+                    predicted[i] = w0 * x_oldest[i] + w1 * x_older[i] + w2 * x[i]
+            else:
+                for i in range(3):
+                    predicted[i] = x[i] + (x[i] - x_older[i]) * (dt / previous_dt)
         copy_membrane(work.lens, saved.lens)
         copy_membrane(work.actuator, saved.actuator)
         for i in range(3):
@@ -773,7 +786,7 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
             high = 1.0
             f_low = previous_margin
             f_high = value
-            if previous_margin > 0.0 and dt > 0.0:
+            if previous_margin > 0.0 and (dt > 0.0 or voltages[n] != previous_voltage):
                 for i in range(3):
                     x_end[i] = x[i] if code == Status.CONVERGED else 0.0
                 side = 0
@@ -844,7 +857,9 @@ def creep_kernel(design, branches, settings, times, voltages, tension_reading, s
         previous_time = times[n]
         previous_voltage = voltages[n]
         previous_margin = value
+        older_dt = previous_dt
         previous_dt = dt
         for i in range(3):
+            x_oldest[i] = x_older[i]
             x_older[i] = x_saved[i]
     return n_times

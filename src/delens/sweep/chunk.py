@@ -17,6 +17,7 @@ from delens.failure_columns import failure_columns
 from delens.optics import columns as optics_columns
 from delens.refine import failure_batch_to_target
 from delens.solver import classify_states, design_parameters, tension_reading_code
+from delens.sweep import creep as creep_columns
 from delens.sweep.scene import AXES, Scene
 from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _table
 
@@ -146,6 +147,18 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
                 )
             )
         tables["table"] = _table("table", columns, chunk)
+
+    if scene.creep is not None:  # the viscoelastic limits (delens.sweep.creep), on the starting mesh
+        creep_designs = [
+            Design(**{a: float(params[a][i]) for a in AXES}, material=scene.material) if valid[i] else None for i in range(n)
+        ]
+        columns = _parameter_columns(scene, ids, repeat=scene.creep.rows)
+        columns.update(
+            creep_columns.compute(
+                scene.creep, creep_designs, valid, phi_fail, failure_status, scene.settings, scene.tension_loss, scene.material
+            )
+        )
+        tables["creep"] = _table("creep", columns, chunk)
 
     def level_settings(level):
         return settings if level == 1 else scene.settings.refined(int(level)).kernel_settings()

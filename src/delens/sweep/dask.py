@@ -154,6 +154,8 @@ def scene_text(scene) -> str:
     if scene.profiles is not None:
         key = "voltages" if scene.profiles.voltages is not None else "fractions"
         outputs["profiles"] = {key: list(scene.profiles.values)}
+    if scene.creep is not None:
+        outputs["creep"] = {k: list(v) if isinstance(v, tuple) else v for k, v in scene.creep.spec().items()}
     data = {
         "scene": {"name": scene.name},
         "grid": {a: axis_spec(scene.axes[a]) for a in AXES},

@@ -17,6 +17,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from delens.design import Design
+from delens.sweep import creep as creep_columns
 from delens.sweep.chunk import compute_chunk
 from delens.sweep.scene import AXES, Scene
 from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, schema
@@ -27,6 +28,8 @@ def _rows_per_design(scene: Scene, output: str) -> int:
         return 1
     if output == "curves":
         return scene.curves.points
+    if output == "creep":
+        return scene.creep.rows
     return len(scene.profiles.values)
 
 
@@ -38,6 +41,8 @@ def error_tables(scene: Scene, chunk: int, design_id: int, reason: str) -> dict[
         rows = _rows_per_design(scene, output)
         columns = _parameter_columns(scene, ids, repeat=rows)
         target = schema(output, chunk=True, optics=scene.optics is not None and output == "table")
+        if output == "creep":  # the per-row program columns, and error rows of the creep's own vocabulary
+            columns.update(creep_columns.error_columns(scene.creep, 1, "error", reason))
         for field in target:
             if field.name in columns:
                 continue

@@ -24,6 +24,8 @@ Format (every section but ``[scene]`` and ``[grid]`` is optional)::
     profiles = { voltages = [0.0, 0.1, 0.2] }  # or { fractions = [0.0, 0.5, 1.0] } of phi_fail
     optics = { lens_radius_mm = 3.8, refractive_index = 1.40 }  # optical columns in the table
                                    #   (delens.optics.columns; needs table = true)
+    creep = { hold_times = [1, 10, 60, 600], ramp_rates = [0.01] }  # viscoelastic limits,
+                                   #   one row per hold / ramp (delens.sweep.creep: <stem>_creep.parquet)
     [material]                     # the membrane (default: Gent with the [grid] jlim axis)
     name = "vhb4910_arruda_boyce"  # a shipped material (delens.materials.LIBRARY), or a user one:
     # model = "mooney_rivlin"      #   a key of delens.materials.MODELS, with its constants
@@ -65,6 +67,7 @@ import numpy as np
 from delens.design import PARAMETER_DEFAULTS, PARAMETERS, Design
 from delens.optics.columns import OpticsSpec, parse_optics
 from delens.solver import TENSION_READINGS, Settings
+from delens.sweep.creep import CreepSpec, parse_creep
 
 #: Grid axes in design-id order (the last varies fastest): the fields of :class:`delens.Design`.
 AXES = PARAMETERS
@@ -86,7 +89,7 @@ MATERIAL_KEYS = ("name", "model", "constants", "relative_permittivity", "breakdo
 LAZY_AXIS = 100_000
 #: Design ids are int64: a grid has fewer designs than this.
 MAX_GRID = 2**63 - 1
-OUTPUTS = ("table", "curves", "lens_profiles", "actuator_profiles")
+OUTPUTS = ("table", "curves", "lens_profiles", "actuator_profiles", "creep")
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
@@ -128,6 +131,7 @@ class Scene:
     path: Path | None = None
     optics: OpticsSpec | None = None  # [outputs] optics: the table's optical columns
     material: Any = None  # [material]: a delens.materials.Material (None: Gent from the jlim axis)
+    creep: CreepSpec | None = None  # [outputs] creep: hold-limited and ramp failure voltages
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -141,7 +145,12 @@ class Scene:
     @property
     def needs_failure(self) -> bool:
         """Whether any output needs the failure limit (phi_fail) of each design."""
-        return self.table or self.curves is not None or (self.profiles is not None and self.profiles.fractions is not None)
+        return (
+            self.table
+            or self.curves is not None
+            or (self.profiles is not None and self.profiles.fractions is not None)
+            or self.creep is not None  # its band starts at the relaxed failure voltage
+        )
 
     @property
     def outputs(self) -> tuple[str, ...]:
@@ -153,6 +162,8 @@ class Scene:
             keys.append("curves")
         if self.profiles is not None:
             keys += ["lens_profiles", "actuator_profiles"]
+        if self.creep is not None:
+            keys.append("creep")
         return tuple(keys)
 
     def grid_indices(self, design_ids: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -177,6 +188,7 @@ class Scene:
                 "curves": None if self.curves is None else asdict(self.curves),
                 "profiles": None if self.profiles is None else asdict(self.profiles),
                 **({} if self.optics is None else {"optics": self.optics.spec()}),
+                **({} if self.creep is None else {"creep": self.creep.spec()}),
             },
             **({} if self.material is None else {"material": material_spec(self.material)}),
         }
@@ -548,7 +560,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         _fail("[failure] both_modes", f"must be true or false, got {both_modes!r}")
 
     outputs = data.get("outputs", {"table": True})
-    _check_keys("[outputs]", outputs, ("table", "curves", "profiles", "optics"))
+    _check_keys("[outputs]", outputs, ("table", "curves", "profiles", "optics", "creep"))
     table = outputs.get("table", False)
     if not isinstance(table, bool):
         _fail("[outputs] table", f"must be true or false, got {table!r}")
@@ -572,8 +584,9 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         key = next(iter(spec))
         values = _increasing(f"[outputs] profiles.{key}", spec[key])
         profiles = Profiles(**{key: values})
-    if not (table or curves or profiles):
-        _fail("[outputs]", "asks for nothing: set table = true, curves or profiles")
+    creep = parse_creep("[outputs] creep", outputs["creep"]) if "creep" in outputs else None
+    if not (table or curves or profiles or creep):
+        _fail("[outputs]", "asks for nothing: set table = true, curves, profiles or creep")
     optics = parse_optics("[outputs] optics", outputs["optics"]) if "optics" in outputs else None
     if optics is not None and not table:
         _fail("[outputs] optics", "adds columns to the table: set table = true")
@@ -595,6 +608,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         text=text if text is not None else to_toml(data),
         path=path,
         optics=optics,
+        creep=creep,
         material=material,
     )
 

@@ -8,6 +8,7 @@ import pyarrow as pa
 from delens._core.codes import STATUS_TEXTS, Mode, Search, Status
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
 from delens.optics import columns as optics_columns
+from delens.sweep import creep as creep_columns
 from delens.sweep.scene import AXES, Scene
 
 STATUS_NAMES = STATUS_TEXTS
@@ -181,7 +182,13 @@ _ACTUATOR = [
     ],
     *_PROFILE_FIELDS,
 ]
-_COLUMNS = {"table": _TABLE, "curves": _CURVES, "lens_profiles": _LENS, "actuator_profiles": _ACTUATOR}
+_COLUMNS = {
+    "table": _TABLE,
+    "curves": _CURVES,
+    "lens_profiles": _LENS,
+    "actuator_profiles": _ACTUATOR,
+    "creep": creep_columns.FIELDS,
+}
 _CHUNK_FIELD = ("chunk", pa.int32(), "index of the chunk (partition) the row was computed in")
 
 

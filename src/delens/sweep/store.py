@@ -267,7 +267,13 @@ def partial_path(scene: Scene, out=None) -> Path:
 
 
 #: The suffix of each output's path after the table's stem.
-OUTPUT_SUFFIXES = {"table": "", "curves": "_curves", "lens_profiles": "_lens_profiles", "actuator_profiles": "_actuator_profiles"}
+OUTPUT_SUFFIXES = {
+    "table": "",
+    "curves": "_curves",
+    "lens_profiles": "_lens_profiles",
+    "actuator_profiles": "_actuator_profiles",
+    "creep": "_creep",
+}
 
 
 def output_paths(scene: Scene, out=None) -> dict[str, Path]:
@@ -279,6 +285,7 @@ def output_paths(scene: Scene, out=None) -> dict[str, Path]:
         "curves": stem.with_name(stem.name + "_curves.parquet"),
         "lens_profiles": stem.with_name(stem.name + "_lens_profiles.parquet"),
         "actuator_profiles": stem.with_name(stem.name + "_actuator_profiles.parquet"),
+        "creep": stem.with_name(stem.name + "_creep.parquet"),
     }
     return {k: paths[k] for k in scene.outputs}
 
@@ -573,6 +580,7 @@ def read_output(path, *, allow_partial: bool = False, verify: bool = False):
             ("curves", "_curves"),
             ("lens_profiles", "_lens_profiles"),
             ("actuator_profiles", "_actuator_profiles"),
+            ("creep", "_creep"),
         ):
             if stem.name.endswith(suffix) and (suffix or output == "table"):
                 work = stem.with_name(stem.name[: len(stem.name) - len(suffix)] + ".partial") / output
