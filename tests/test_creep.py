@@ -226,3 +226,42 @@ def test_instantaneous_failure_is_a_jump_to_the_frozen_material():
         assert (frame.lt_margin.iloc[1] > 0.0) == survives
     above = creep(DESIGN, VoltageProgram.step(1.01 * failure.voltage, 1.0), BRANCHES, steps=2).attrs["failure"]
     assert above.time == 0.0 and above.voltage == pytest.approx(failure.voltage, rel=1e-8)
+
+
+def test_a_jump_equals_the_independent_instantaneous_reference():
+    """A voltage step over a vanishing time (dt = 0) is the elastic solve with every internal
+    variable frozen at the relaxed rest state: against that problem solved independently
+    (delens/reference/frozen_lens.py: scipy DOP853 and root, the rest state integrated beside
+    the loaded one, no creep kernel shared) the unknowns agree to 1e-8 on the creep mesh and to
+    1e-9 on the doubled mesh (the difference is the mesh's: it falls as the mesh is refined)."""
+    from delens.reference.frozen_lens import FrozenProblem
+
+    reference = FrozenProblem(DESIGN, BRANCHES[:, 0].sum())
+    for voltage in (0.1, 0.24):
+        x, residual = reference.solve(voltage)
+        assert residual < 1e-12
+        differences = []
+        for settings, bound in ((CREEP_SETTINGS, 1e-8), (Settings(steps=40, actuator_steps=64, rtol=None), 1e-9)):
+            out, _ = creep_history(DESIGN, [0.0, 0.0], [0.0, voltage], BRANCHES, settings=settings)
+            ours = np.array([out["apex_stretch"][1], out["pressure"][1], out["frame_stretch"][1]])
+            differences.append(np.abs(ours / x - 1.0).max())
+            assert differences[-1] < bound
+            assert out["rho"][1] / DESIGN.prestretch == pytest.approx(reference.rho_over_a(x), rel=10 * bound)
+        assert differences[1] < differences[0] / 4
+        # and the frozen material is not the relaxed one: the reference is not the elastic solve
+        assert abs(reference.rho_over_a(x) / elastic_state(voltage).rho_over_a - 1.0) > 1e-3
+
+
+def test_time_step_work_precision_on_the_hold_grid():
+    """The work-precision entry of the time stepping (delens.studies.creep_workprecision): on the
+    hold grids (geometric steps, the hold times as nodes) the error of rho/a at 1, 10, 60 and
+    600 s and of the four hold-limited voltages falls with the steps at the update's order 2
+    (fitted over the ladder; bounds 1.6-2.5), each finer run costing more lens shots."""
+    from delens.studies.creep_workprecision import fitted_order, ladder
+
+    frame = ladder(ladder=(16, 32, 64, 128), reference_steps=512)
+    for quantity in ("rho_over_a", "hold_voltage"):
+        part = frame[frame.quantity == quantity]
+        assert np.all(np.diff(part.error) < 0.0) and np.all(np.diff(part.lens_shots) > 0)
+        assert 1.6 < fitted_order(frame, quantity) < 2.5, part
+    assert frame[(frame.quantity == "hold_voltage") & (frame.steps == 32)].error.iloc[0] < 1e-4
