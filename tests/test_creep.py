@@ -185,3 +185,83 @@ def test_an_arruda_boyce_device_creeps_to_its_equilibrium_network():
     assert abs(viscous.rho_over_a.iloc[1] / elastic.rho_over_a - 1.0) > 0.05
     gent = delens.equilibrium(device_design(Device.paper()), 0.15, settings=CREEP_SETTINGS)
     assert abs(gent.rho_over_a / elastic.rho_over_a - 1.0) > 1e-3
+
+
+@pytest.mark.parametrize("design", [DESIGN, delens.Design(prestretch=3.0, volume=0.3, size=2.0)], ids=["base", "b3"])
+def test_hold_limits_from_three_curves_agree_with_bisection(design):
+    """Every hold's limit from the three shared curves (a parabola in voltage of each margin at
+    each node) agrees with the bisection of hold_limited_voltage on the same time nodes (Illinois
+    to 1e-12, about ten curves per hold) within 2e-5 relative, with the same failure mode; the
+    short hold allows more than the long one, and every limit lies between a little below the
+    relaxed failure and the instantaneous one."""
+    from delens.lens_creep import hold_grid, hold_limits
+
+    holds = (1.0, 10.0, 60.0, 600.0)
+    limits = hold_limits(design, holds, BRANCHES)
+    assert limits.curves == 3 and all(s == "converged" for s in limits.status)
+    times = hold_grid(holds)
+    relaxed = delens.failure_limit(design, settings=CREEP_SETTINGS).voltage
+    assert limits.relaxed_voltage == relaxed
+    for k, hold in enumerate(holds):
+        single = hold_limited_voltage(design, hold, BRANCHES, upper=1.2 * limits.instantaneous_voltage, times=times, xtol=1e-12)
+        assert single.curves >= 8
+        assert limits.voltage[k] == pytest.approx(single.voltage, rel=2e-5)
+        assert limits.rho_min_over_a[k] == pytest.approx(single.rho_min_over_a, rel=2e-5)
+        assert limits.mode[k] == single.mode == "LT"
+        assert 0.99 * relaxed < limits.voltage[k] <= limits.instantaneous_voltage
+    assert np.all(np.diff(limits.voltage) < 0.0)
+
+
+def test_instantaneous_failure_is_a_jump_to_the_frozen_material():
+    """The instantaneous failure voltage (a ramp over a vanishing time, located within its
+    voltage increment) is where a jump's margin vanishes: just below it the jump survives, just
+    above it fails at t = 0 (and the failure inside the jump is located at that voltage)."""
+    from delens.lens_creep import instantaneous_failure
+
+    relaxed = delens.failure_limit(DESIGN, settings=CREEP_SETTINGS).voltage
+    failure, _shots = instantaneous_failure(DESIGN, BRANCHES, relaxed)
+    assert failure.mode == "LT" and failure.time == 0.0 and failure.voltage > relaxed
+    for factor, survives in ((1.0 - 1e-6, True), (1.0 + 1e-6, False)):
+        frame = creep(DESIGN, VoltageProgram.step(factor * failure.voltage, 1.0), BRANCHES, steps=2)
+        assert (frame.lt_margin.iloc[1] > 0.0) == survives
+    above = creep(DESIGN, VoltageProgram.step(1.01 * failure.voltage, 1.0), BRANCHES, steps=2).attrs["failure"]
+    assert above.time == 0.0 and above.voltage == pytest.approx(failure.voltage, rel=1e-8)
+
+
+def test_a_jump_equals_the_independent_instantaneous_reference():
+    """A voltage step over a vanishing time (dt = 0) is the elastic solve with every internal
+    variable frozen at the relaxed rest state: against that problem solved independently
+    (delens/reference/frozen_lens.py: scipy DOP853 and root, the rest state integrated beside
+    the loaded one, no creep kernel shared) the unknowns agree to 1e-8 on the creep mesh and to
+    1e-9 on the doubled mesh (the difference is the mesh's: it falls as the mesh is refined)."""
+    from delens.reference.frozen_lens import FrozenProblem
+
+    reference = FrozenProblem(DESIGN, BRANCHES[:, 0].sum())
+    for voltage in (0.1, 0.24):
+        x, residual = reference.solve(voltage)
+        assert residual < 1e-12
+        differences = []
+        for settings, bound in ((CREEP_SETTINGS, 1e-8), (Settings(steps=40, actuator_steps=64, rtol=None), 1e-9)):
+            out, _ = creep_history(DESIGN, [0.0, 0.0], [0.0, voltage], BRANCHES, settings=settings)
+            ours = np.array([out["apex_stretch"][1], out["pressure"][1], out["frame_stretch"][1]])
+            differences.append(np.abs(ours / x - 1.0).max())
+            assert differences[-1] < bound
+            assert out["rho"][1] / DESIGN.prestretch == pytest.approx(reference.rho_over_a(x), rel=10 * bound)
+        assert differences[1] < differences[0] / 4
+        # and the frozen material is not the relaxed one: the reference is not the elastic solve
+        assert abs(reference.rho_over_a(x) / elastic_state(voltage).rho_over_a - 1.0) > 1e-3
+
+
+def test_time_step_work_precision_on_the_hold_grid():
+    """The work-precision entry of the time stepping (delens.studies.creep_workprecision): on the
+    hold grids (geometric steps, the hold times as nodes) the error of rho/a at 1, 10, 60 and
+    600 s and of the four hold-limited voltages falls with the steps at the update's order 2
+    (fitted over the ladder; bounds 1.6-2.5), each finer run costing more lens shots."""
+    from delens.studies.creep_workprecision import fitted_order, ladder
+
+    frame = ladder(ladder=(16, 32, 64, 128), reference_steps=512)
+    for quantity in ("rho_over_a", "hold_voltage"):
+        part = frame[frame.quantity == quantity]
+        assert np.all(np.diff(part.error) < 0.0) and np.all(np.diff(part.lens_shots) > 0)
+        assert 1.6 < fitted_order(frame, quantity) < 2.5, part
+    assert frame[(frame.quantity == "hold_voltage") & (frame.steps == 32)].error.iloc[0] < 1e-4
