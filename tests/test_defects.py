@@ -297,40 +297,6 @@ def test_the_failure_search_on_long_actuators_never_claims_converged_above_the_t
         assert getattr(result, name) == pytest.approx(getattr(fine, name), rel=1e-6)
 
 
-# The analytic-Jacobian kernels (delens._core.variational) check the same Gent factor.
-
-
-@pytest.mark.parametrize("inverse_jlim", [NEO_HOOKEAN, GENT_120])
-@pytest.mark.parametrize("l1", [math.nan, math.inf, 1e200])
-def test_the_variational_kernels_call_a_non_finite_gent_term_non_finite(l1, inverse_jlim):
-    from delens._core.variational import (
-        actuator_rhs_variational,
-        lens_rhs_variational,
-        lens_shot_variational,
-        make_variational_workspace,
-    )
-
-    lens_y = np.zeros(15)
-    lens_y[:3] = (l1, 2.0, 0.1)
-    assert lens_rhs_variational(0.5, lens_y, 0.5, inverse_jlim, np.zeros(15)) == Status.NON_FINITE
-    actuator_y = np.zeros(6)
-    actuator_y[:2] = (l1, 4.0)
-    assert actuator_rhs_variational(2.0, actuator_y, 0.1, inverse_jlim, np.zeros(6), 2) == Status.NON_FINITE
-    code, _ = lens_shot_variational(l1, 0.5, inverse_jlim, 20, 3.0, make_variational_workspace())
-    assert code == Status.NON_FINITE
-
-
-def test_the_variational_kernels_keep_a_real_gent_limit():
-    from delens._core.variational import actuator_rhs_variational, lens_rhs_variational
-
-    lens_y = np.zeros(15)
-    lens_y[:3] = (12.0, 2.0, 0.1)  # l2 = 4 at R = 0.5: I = 157 > 120
-    assert lens_rhs_variational(0.5, lens_y, 0.5, GENT_120, np.zeros(15)) == Status.GENT_LIMIT
-    actuator_y = np.zeros(6)
-    actuator_y[:2] = (12.0, 4.0)
-    assert actuator_rhs_variational(2.0, actuator_y, 0.1, GENT_120, np.zeros(6), 2) == Status.GENT_LIMIT
-
-
 def test_a_state_that_fails_on_the_coarse_meshes_is_retried_on_finer_ones():
     """Census design 476 (b/B 3.238, v/a^3 4.400, B/A 7.604, neo-Hookean) at phi = 0.3: the
     continuation ends work_limit at 20/32 and no_convergence at 40/64, and converges at 80/512.

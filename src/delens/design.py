@@ -139,7 +139,7 @@ class Design:
     @property
     def inverse_jlim(self) -> float:
         """``1/J_lim`` of a Gent design (0 for neo-Hookean); NaN for the other models (the
-        Gent-only kernels, creep and the variational equations, then give non-finite results)."""
+        Gent-only kernels then give non-finite results)."""
         if self.material is not None and self.material.model not in ("gent", "neo_hookean"):
             return math.nan
         return 0.0 if math.isinf(self.jlim) else 1.0 / self.jlim

@@ -190,12 +190,14 @@ def jacobian(z, condition, tension_reading, bordered, design, settings, work, so
     lens_trial = np.empty(4)
     act_trial = np.empty(3)
     scan_trial = make_scan()
+    counters[0].jacobians += 1
     for column in range(2):
         delta = DELTA * abs(z[column]) + 1e-12
         l0 = z[0] + (delta if column == 0 else 0.0)
         pressure = z[1] + (delta if column == 1 else 0.0)
         code = shoot_lens(l0, pressure, design, settings, work, lens_trial)
         counters[0].lens_shots += 1
+        counters[0].jacobian_lens_shots += 1
         if code != Status.CONVERGED:
             return code
         J[0, column] = (lens_trial[0] - lens_out[0]) / (prestretch * delta)
@@ -210,6 +212,7 @@ def jacobian(z, condition, tension_reading, bordered, design, settings, work, so
         voltage = z[3] + (delta if column == 3 else 0.0)
         code = shoot_actuator(frame, voltage, design, settings, work, act_trial, scan_trial, bordered)
         counters[0].actuator_shots += 1
+        counters[0].jacobian_actuator_shots += 1
         if code != Status.CONVERGED:
             return code
         J[0, column] = -(act_trial[0] - act_out[0]) / (prestretch * delta)

@@ -59,6 +59,9 @@ def clear_counters(work):
     counters[0].lens_shots = 0
     counters[0].actuator_shots = 0
     counters[0].determinant = 0.0
+    counters[0].jacobians = 0
+    counters[0].jacobian_lens_shots = 0
+    counters[0].jacobian_actuator_shots = 0
     counters[0].embedded_error = 0.0
 
 
@@ -212,6 +215,7 @@ def newton(x, voltage, design, settings, work):
         if counters[0].newton_iterations >= budget:
             return Status.WORK_LIMIT
         counters[0].newton_iterations += 1
+        counters[0].jacobians += 1
         # Forward-difference Jacobian; the lens depends on (l0, P), the actuator on l1(B) only.
         for column in range(3):
             delta = 1e-7 * abs(x[column]) + 1e-12
@@ -220,6 +224,7 @@ def newton(x, voltage, design, settings, work):
                 pressure = x[1] + (delta if column == 1 else 0.0)
                 code, radius_trial, force_trial, volume_trial, _e = lens_part(l0, pressure, design, settings, work)
                 counters[0].lens_shots += 1
+                counters[0].jacobian_lens_shots += 1
                 if code != Status.CONVERGED:
                     return code
                 jacobian[0, column] = (radius_trial - lens_radius) / (prestretch * delta)
@@ -228,6 +233,7 @@ def newton(x, voltage, design, settings, work):
             else:
                 code, radius_trial, force_trial, _e = actuator_part(x[2] + delta, voltage, design, settings, work, no_nodes)
                 counters[0].actuator_shots += 1
+                counters[0].jacobian_actuator_shots += 1
                 if code != Status.CONVERGED:
                     return code
                 jacobian[0, 2] = -(radius_trial - actuator_radius) / (prestretch * delta)

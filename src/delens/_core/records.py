@@ -17,8 +17,8 @@ from delens._core.material import MATERIAL_PARAMETERS
 #: A design as the kernels take it: b/B, v/A^3 (the volume over the frame-free radius A, that is
 #: ``volume * prestretch^3``), B/A, 1/J_lim (0 = neo-Hookean) and the breakdown field.
 #: ``material`` is the membrane's :class:`delens._core.material.MaterialParameters` (model code and
-#: parameter array): every solver kernel reads the material from it. ``inverse_jlim`` is kept for
-#: the Gent-only kernels (creep, the variational equations): NaN for the other models.
+#: parameters, a tuple): every solver kernel reads the material from it. ``inverse_jlim`` is kept for
+#: the Gent-only kernels: NaN for the other models.
 DesignParameters = namedtuple(
     "DesignParameters", ("prestretch", "cap_volume", "size", "inverse_jlim", "breakdown_field", "material")
 )
@@ -56,7 +56,9 @@ Crossings = namedtuple("Crossings", ("found", "voltage", "radius", "state"))
 RestReference = namedtuple("RestReference", ("margins", "slopes", "determinant"))
 
 #: Work done in one kernel call (accumulated over every Newton solve of the call), with the
-#: determinant of the last Jacobian and the error estimate of the last converged solve.
+#: determinant of the last Jacobian and the error estimate of the last converged solve. Of the
+#: shots, ``jacobian_lens_shots`` and ``jacobian_actuator_shots`` are the forward-difference
+#: columns of the ``jacobians`` Jacobians computed (benchmarks/jacobian_share.py).
 COUNTERS_DTYPE = np.dtype(
     [
         ("newton_iterations", np.int64),
@@ -64,6 +66,9 @@ COUNTERS_DTYPE = np.dtype(
         ("actuator_shots", np.int64),
         ("determinant", np.float64),
         ("embedded_error", np.float64),
+        ("jacobians", np.int64),
+        ("jacobian_lens_shots", np.int64),
+        ("jacobian_actuator_shots", np.int64),
     ]
 )
 
