@@ -9,10 +9,11 @@ failure state) and the traced rays of the optics. Then the two parts alone (the 
 and the optical columns from its records), which is the robust ratio on a loaded machine: the
 end-to-end difference of two ~equal numbers is within the noise there.
 
-Last, issue 23's question: the optical columns now (exact Strehl ratio and its largest value
-over the focus, continuous peak-to-valley, MTF, spot, colour) against the optical columns of
-before issue 23 (commit ``BEFORE``, exported with ``git archive`` and run in a subprocess on the
-same designs), interleaved, fastest of each; the ratio and the load are printed in the same run.
+Last, issue 23's question: the optical columns now against the optical columns of before
+issue 23 (commit ``BEFORE``, exported with ``git archive`` and run in a subprocess on the same
+designs), interleaved, fastest of each, for the default columns (exact Strehl ratio at the
+least-RMS focus, continuous peak-to-valley, spot, colour) and for the full set (with the opt-in
+``max_strehl = true`` and ``mtf_cpmm = 30``); the ratios and the load are printed in the same run.
 """
 
 from __future__ import annotations
@@ -37,14 +38,16 @@ from delens.sweep.chunk import compute_chunk
 from delens.sweep.scene import parse_scene
 
 OPTICS = {"lens_radius_mm": 3.8, "refractive_index": 1.40, "wavelength_nm": 587.6, "aperture": 0.9}
+#: The full set: the default columns and the opt-in ones.
+FULL = {**OPTICS, "max_strehl": True, "mtf_cpmm": 30.0}
 
 
-def scenes(name: str):
+def scenes(name: str, optics: dict = OPTICS):
     data = tomllib.loads(scene_path(name).read_text())
     data.setdefault("outputs", {})
     data["outputs"] = {"table": True}
     with_optics = copy.deepcopy(data)
-    with_optics["outputs"]["optics"] = dict(OPTICS)
+    with_optics["outputs"]["optics"] = dict(optics)
     return parse_scene(data), parse_scene(with_optics)
 
 
@@ -75,9 +78,10 @@ def measure(name: str, designs: int | None, repeats: int) -> str:
     )
 
 
-def components(name: str, designs: int | None, repeats: int) -> str:
+def components(name: str, designs: int | None, repeats: int, optics: dict = OPTICS) -> str:
     """The two parts alone, min of ``repeats`` interleaved rounds: the failure batch (what a
-    table row costs) and the optical columns from its records (what optics adds)."""
+    table row costs) and the optical columns from its records (what optics adds; ``optics``
+    the scene's optics table)."""
     from delens._core.batch import failure_batch
     from delens._core.records import DESIGN_DTYPE, FAILURE_DTYPE, nan_records
     from delens.design import Design
@@ -86,7 +90,7 @@ def components(name: str, designs: int | None, repeats: int) -> str:
     from delens.sweep.scene import AXES
     from delens.sweep.schema import _parameter_columns
 
-    plain, optics = scenes(name)
+    plain, optics = scenes(name, optics)
     n = plain.size if designs is None else min(designs, plain.size)
     params = _parameter_columns(plain, np.arange(n, dtype=np.int64))
     records = nan_records(n, DESIGN_DTYPE)
@@ -123,8 +127,9 @@ def _optics_ms(text: str) -> float:
 
 
 def against_before(name: str, designs: int | None, repeats: int, rounds: int = 2) -> str:
-    """The optical columns' cost now over their cost at ``BEFORE``, both by :func:`components`
-    (the old one from the old tree, in a subprocess), ``rounds`` interleaved runs each."""
+    """The optical columns' cost now (default columns, and the full set) over their cost at
+    ``BEFORE``, all by :func:`components` (the old one from the old tree, in a subprocess),
+    ``rounds`` interleaved runs each."""
     with tempfile.TemporaryDirectory() as scratch:
         archive = Path(scratch) / "before.tar"
         subprocess.run(["git", "-C", str(_ROOT), "archive", "-o", str(archive), BEFORE, "src", "benchmarks"], check=True)
@@ -136,15 +141,17 @@ def against_before(name: str, designs: int | None, repeats: int, rounds: int = 2
         )
         environment = dict(os.environ, PYTHONPATH=str(Path(scratch) / "src"))
         subprocess.run([sys.executable, "-c", code], env=environment, check=True, capture_output=True)  # compile
-        before, now = [], []
+        before, now, full = [], [], []
         for _ in range(rounds):
             run = subprocess.run([sys.executable, "-c", code], env=environment, check=True, capture_output=True, text=True)
             before.append(_optics_ms(run.stdout))
             now.append(_optics_ms(components(name, designs, repeats)))
+            full.append(_optics_ms(components(name, designs, max(1, repeats // 3), FULL)))
     return (
-        f"{name}: optical columns now {min(now):.4f} ms/design, before issue 23 ({BEFORE}) {min(before):.4f} ms/design: "
-        f"ratio {min(now) / min(before):.2f} (fastest of {rounds} interleaved runs; load average {os.getloadavg()[0]:.2f} "
-        f"on {os.cpu_count()} cores)"
+        f"{name}: optical columns before issue 23 ({BEFORE}) {min(before):.4f} ms/design; now, default columns "
+        f"{min(now):.4f} ms/design: ratio {min(now) / min(before):.2f}; full set (max_strehl = true, mtf_cpmm = 30) "
+        f"{min(full):.4f} ms/design: ratio {min(full) / min(before):.2f} (fastest of {rounds} interleaved runs; "
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores)"
     )
 
 

@@ -91,7 +91,7 @@ def test_small_aperture_spherical_aberration_is_seidels():
 def test_flat_membrane_has_zero_power_and_no_aberration():
     r = np.linspace(0.0, 3.8, 50)
     zero = np.zeros_like(r)
-    o = surface_performance(r, zero, zero, zero, refractive_index=1.4, aperture_radius_mm=3.0)
+    o = surface_performance(r, zero, zero, zero, refractive_index=1.4, aperture_radius_mm=3.0, max_strehl=True)
     assert o.status == "converged"
     assert o.power_diopters == 0.0
     assert math.isinf(o.focal_length_mm) and math.isinf(o.back_focal_length_mm)

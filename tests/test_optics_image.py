@@ -120,8 +120,8 @@ def test_exact_strehl_of_the_paper_device_and_its_error_estimate(fig2_states):
     far above the Marechal value, and the largest Strehl over the focus not below it."""
     kwargs = dict(lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40)
     for state in fig2_states:
-        o = delens.optical_performance(state, **kwargs)
-        fine = delens.optical_performance(state, pupil_rays=64, **kwargs)
+        o = delens.optical_performance(state, max_strehl=True, **kwargs)
+        fine = delens.optical_performance(state, pupil_rays=64, max_strehl=True, **kwargs)
         assert abs(o.strehl - fine.strehl) <= o.strehl_error
         assert o.strehl_error < 1e-6
         assert 0.005 < o.strehl < 0.1 and o.marechal_strehl < 1e-8

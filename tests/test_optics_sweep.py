@@ -15,6 +15,8 @@ from delens.sweep import read_output, run_scene
 from delens.sweep.scene import parse_scene
 
 OPTICS = {"lens_radius_mm": 3.8, "refractive_index": 1.40, "wavelength_nm": 587.6, "aperture": 0.9}
+#: With the opt-in columns: the MTF at 30 cycles/mm and the largest Strehl ratio over the focus.
+FULL = {**OPTICS, "mtf_cpmm": 30.0, "max_strehl": True}
 
 
 def scene(outputs, name="optics_small"):
@@ -26,7 +28,7 @@ def scene(outputs, name="optics_small"):
 
 
 def test_optics_columns_match_the_api(tmp_path):
-    paths = run_scene(scene({"table": True, "optics": OPTICS}), tmp_path / "optics.parquet", progress=False)
+    paths = run_scene(scene({"table": True, "optics": FULL}), tmp_path / "optics.parquet", progress=False)
     table = read_output(paths["table"])
     assert set(FIELD_NAMES) <= set(table.columns)
     meta = json.loads(pq.read_schema(paths["table"]).metadata[b"delens"])
@@ -38,7 +40,7 @@ def test_optics_columns_match_the_api(tmp_path):
     for row in table[table.status == "converged"].itertuples():
         design = delens.Design(row.prestretch, row.volume, row.size, row.jlim)
         rest = delens.optical_performance(delens.rest_state(design), **OPTICS)
-        failure = delens.optical_performance(delens.failure_limit(design), **OPTICS)
+        failure = delens.optical_performance(delens.failure_limit(design), max_strehl=True, **OPTICS)
         assert row.rest_optics_status == rest.status and row.failure_optics_status == failure.status
         assert math.isclose(row.rest_power_diopters, rest.power_diopters, rel_tol=1e-10)
         # the failure kernel's own unknowns; the sweep warm-starts along the grid (on by default), so
@@ -55,6 +57,7 @@ def test_optics_columns_match_the_api(tmp_path):
         assert math.isclose(row.failure_max_strehl, failure.max_strehl, rel_tol=1e-9)
         assert math.isclose(row.failure_peak_to_valley_waves, failure.peak_to_valley_waves, rel_tol=1e-9)
         assert row.failure_mtf == pytest.approx(failure.mtf_at([30.0])[0], rel=1e-9)
+        assert row.failure_mtf_status == "computed"
         assert math.isclose(row.failure_rms_spot_radius_um, failure.rms_spot_radius_um, rel_tol=1e-9)
         assert math.isclose(row.rest_strehl, rest.strehl, rel_tol=1e-7)
         assert math.isnan(row.rest_chromatic_power_diopters)  # no liquid or abbe_number in the scene
@@ -65,6 +68,27 @@ def test_optics_columns_match_the_api(tmp_path):
         ok = table[f"{state}_optics_status"] == "converged"
         assert np.isfinite(table.loc[ok, f"{state}_rms_wavefront_waves"]).all()
         assert np.isfinite(table.loc[ok, f"{state}_power_diopters"]).all()
+
+
+def test_the_costly_columns_are_opt_in(tmp_path):
+    """Without max_strehl and mtf_cpmm those columns are NaN, the MTF status says not_requested,
+    and every other optical column is the same as with them."""
+    plain = read_output(run_scene(scene({"table": True, "optics": OPTICS}), tmp_path / "plain.parquet", progress=False)["table"])
+    full = read_output(run_scene(scene({"table": True, "optics": FULL}), tmp_path / "full.parquet", progress=False)["table"])
+    ok = plain.failure_optics_status == "converged"
+    assert ok.sum() >= 2
+    for state in ("rest", "failure"):
+        assert plain[f"{state}_max_strehl"].isna().all() and plain[f"{state}_mtf"].isna().all()
+        assert (plain[f"{state}_mtf_status"] == "not_requested").all()
+        converged = full[f"{state}_optics_status"] == "converged"
+        assert (full.loc[converged, f"{state}_mtf_status"] == "computed").all()
+        assert (full.loc[~converged, f"{state}_mtf_status"] == "not_traced").all()
+        assert np.isfinite(full.loc[converged, f"{state}_max_strehl"]).all()
+    for name in FIELD_NAMES:
+        if "max_strehl" in name or "_mtf" in name:
+            continue
+        assert plain[name].astype(str).equals(full[name].astype(str)), name
+    assert np.isfinite(plain.loc[ok, "failure_strehl"]).all()
 
 
 def test_a_scene_without_optics_computes_none(tmp_path):
@@ -84,6 +108,8 @@ def test_a_scene_without_optics_computes_none(tmp_path):
         ({**OPTICS, "focus": 1.0}, "unknown key 'focus'"),
         ({**OPTICS, "aperture": 1.5}, "aperture must be in"),
         ({**OPTICS, "refractive_index": "glass"}, "must be a number"),
+        ({**OPTICS, "max_strehl": 1}, "max_strehl: must be true or false"),
+        ({**OPTICS, "mtf_cpmm": -1.0}, "mtf_cpmm must be a non-negative number"),
         ({**OPTICS, "refractive_index": 0.5}, "refractive_index must be in"),
         (3.8, "must be a table"),
     ],

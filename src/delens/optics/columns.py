@@ -3,12 +3,14 @@
 Per design, the lens at rest and at the failure-limited state (the failure kernel's own
 unknowns ``(l0, P)`` of both states: one lens shot each, then :func:`delens.optics.kernel.optics_kernel`):
 power, focal length, the tuning range (diopters, and as a fraction of the rest focal length),
-the RMS and peak-to-valley wavefront error, the exact Strehl ratio (at the least-RMS focus and
-its largest over the focus), the MTF at ``mtf_cpmm``, the geometric RMS spot and, with a
-dispersion (``liquid`` or ``abbe_number``), the chromatic power difference and longitudinal
-chromatic aberration, at both ends. The encircled energy is not a column (a PSF integration
-per state, 10-100x the rest of the optics: ``delens.optical_performance`` has it). A scene
-without ``optics`` computes none of this.
+the RMS and peak-to-valley wavefront error, the exact Strehl ratio at the least-RMS focus, the
+geometric RMS spot and, with a dispersion (``liquid`` or ``abbe_number``), the chromatic power
+difference and longitudinal chromatic aberration, at both ends. Opt-in, because their cost
+grows with the wavefront error (a strongly aberrated lens costs them 10-1000x the rest):
+``max_strehl = true`` (the largest Strehl ratio over the focus) and ``mtf_cpmm = f`` (the MTF at
+``f`` cycles/mm, with its status column). The encircled energy is not a column (a PSF
+integration per state: ``delens.optical_performance`` has it). A scene without ``optics``
+computes none of this.
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ import pyarrow as pa
 
 from delens._core.codes import Status
 from delens.optics import kernel as k
+from delens.optics.image import OTF_MAX_PANELS, MtfStatus
 from delens.optics.liquids import LIQUID_NAMES, liquid
-from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, check_inputs, dispersion_indices
+from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, check_inputs, dispersion_indices, light_vector
+from delens.optics.pupil import MAX_PANELS, PANEL_WAVES
 from delens.optics.result import ALL_STATUS_NAMES
 from delens.optics.wavefront import gauss_pupil
 
@@ -34,6 +38,7 @@ KEYS = (
     "aperture_mm",
     "medium_index",
     "mtf_cpmm",
+    "max_strehl",
     "abbe_number",
     "liquid",
 )
@@ -50,7 +55,8 @@ class OpticsSpec:
     aperture: float = 0.9
     aperture_mm: float | None = None
     medium_index: float = 1.0
-    mtf_cpmm: float = 30.0
+    mtf_cpmm: float | None = None
+    max_strehl: bool = False
     abbe_number: float | None = None
     liquid: str | None = None
 
@@ -79,9 +85,13 @@ def parse_optics(where: str, value) -> OpticsSpec:
             if v not in LIQUID_NAMES:
                 raise ValueError(f"scene {where}.liquid: must be one of {', '.join(LIQUID_NAMES)}, got {v!r}")
             continue
+        if key == "max_strehl":
+            if not isinstance(v, bool):
+                raise ValueError(f"scene {where}.max_strehl: must be true or false, got {v!r}")
+            continue
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ValueError(f"scene {where}.{key}: must be a number, got {v!r}")
-    values = {key: (v if key == "liquid" else float(v)) for key, v in value.items()}
+    values = {key: (v if key in ("liquid", "max_strehl") else float(v)) for key, v in value.items()}
     if "liquid" in values and "refractive_index" not in values:
         values["refractive_index"] = liquid(values["liquid"]).index_d
     spec = OpticsSpec(**values)
@@ -89,7 +99,7 @@ def parse_optics(where: str, value) -> OpticsSpec:
         check_inputs(
             spec.lens_radius_mm, spec.refractive_index, spec.wavelength_nm, spec.aperture, spec.aperture_mm, spec.medium_index
         )
-        if not (math.isfinite(spec.mtf_cpmm) and spec.mtf_cpmm >= 0.0):
+        if spec.mtf_cpmm is not None and not (math.isfinite(spec.mtf_cpmm) and spec.mtf_cpmm >= 0.0):
             raise ValueError(f"mtf_cpmm must be a non-negative number, got {spec.mtf_cpmm!r}")
         spec.colour()
     except ValueError as error:
@@ -136,13 +146,29 @@ for _state, _where in (("rest", "of the rest lens"), ("failure", "at the failure
             pa.float64(),
             f"peak-to-valley wavefront error {_where} over the continuous pupil, waves; {_TRACED}",
         ),
-        (f"{_state}_strehl", pa.float64(), f"exact Strehl ratio |<exp(2 pi i W)>|^2 {_where} at the least-RMS focus; {_TRACED}"),
-        (f"{_state}_max_strehl", pa.float64(), f"largest exact Strehl ratio {_where} over the focus; {_TRACED}"),
+        (
+            f"{_state}_strehl",
+            pa.float64(),
+            f"exact Strehl ratio |<exp(2 pi i W)>|^2 {_where} at the least-RMS focus (reference sphere at the exit "
+            f"pupil); {_TRACED}, and NaN where the pupil integral would need over {MAX_PANELS} panels (not computed)",
+        ),
+        (
+            f"{_state}_max_strehl",
+            pa.float64(),
+            f"largest exact Strehl ratio {_where} over the focus; NaN unless the scene's optics has max_strehl = true; {_TRACED}",
+        ),
         (
             f"{_state}_mtf",
             pa.float64(),
-            f"diffraction MTF {_where} at the scene's mtf_cpmm (cycles/mm, default 30) at the least-RMS focus; {_TRACED}, "
-            "and NaN where the pupil's phase difference at that frequency changes by more than 96 waves (not computed)",
+            f"diffraction MTF {_where} at the scene's mtf_cpmm (cycles/mm) at the least-RMS focus; NaN unless "
+            f"{_state}_mtf_status is computed",
+        ),
+        (
+            f"{_state}_mtf_status",
+            _STATUS,
+            f"the MTF {_where}: computed, not_requested (no mtf_cpmm in the scene's optics), not_traced (see "
+            f"{_state}_optics_status), over_work_limit (the pupil's phase difference at that frequency changes by more "
+            f"than {OTF_MAX_PANELS * PANEL_WAVES:g} waves: not computed), afocal (a flat membrane)",
         ),
         (f"{_state}_rms_spot_radius_um", pa.float64(), f"geometric RMS spot radius {_where} at its best focus, um; {_TRACED}"),
         (
@@ -163,9 +189,9 @@ def arrow_fields() -> list[pa.Field]:
     return [pa.field(n, t, metadata={"description": d}) for n, t, d in FIELDS]
 
 
-def _status_array(codes) -> pa.DictionaryArray:
+def _status_array(codes, names=ALL_STATUS_NAMES) -> pa.DictionaryArray:
     indices = pa.array(np.asarray(codes, dtype=np.int32), pa.int32())
-    return pa.DictionaryArray.from_arrays(indices, pa.array(list(ALL_STATUS_NAMES)))
+    return pa.DictionaryArray.from_arrays(indices, pa.array(list(names)))
 
 
 def from_failure(spec: OpticsSpec, designs, valid, failure, steps, grading: float) -> dict:
@@ -191,10 +217,11 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
     """
     prestretch = np.ascontiguousarray(prestretch, dtype=np.float64)
     n = prestretch.shape[0]
+    frequencies = np.array([] if spec.mtf_cpmm is None else [spec.mtf_cpmm], dtype=np.float64)
     out = np.empty((n, 2, k.OPTICS_FIELDS))
-    mtf = np.empty((n, 2, 1))
-    frequencies = np.array([spec.mtf_cpmm])
-    colour = np.array(spec.colour(), dtype=np.float64)
+    mtf = np.full((n, 2, 1), math.nan)
+    mtf_status = np.full((n, 2, 1), float(MtfStatus.NOT_REQUESTED))
+    light = light_vector(spec.refractive_index, spec.medium_index, spec.wavelength_nm, spec.colour())
     rho, weights = gauss_pupil(DEFAULT_PUPIL_RAYS)
     aperture_mm = math.nan if spec.aperture_mm is None else spec.aperture_mm
     materials = np.ascontiguousarray(materials)
@@ -204,7 +231,8 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
     for mesh in np.unique(per_design):  # one kernel call per lens mesh
         rows = np.flatnonzero(per_design == mesh)
         part = np.empty((len(rows), 2, k.OPTICS_FIELDS))
-        part_mtf = np.empty((len(rows), 2, 1))
+        part_mtf = np.empty((len(rows), 2, len(frequencies)))
+        part_status = np.empty((len(rows), 2, len(frequencies)))
         k.table_kernel(
             np.ascontiguousarray(prestretch[rows]),
             np.ascontiguousarray(materials[rows]),
@@ -213,21 +241,22 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
             int(mesh),
             float(grading),
             spec.lens_radius_mm,
-            spec.refractive_index,
-            spec.medium_index,
+            light,
             spec.aperture,
             aperture_mm,
-            spec.wavelength_nm * 1e-6,
             rho,
             weights,
-            colour,
             frequencies,
+            bool(spec.max_strehl),
             DEFAULT_FAN_RAYS,
             part,
             part_mtf,
+            part_status,
         )
         out[rows] = part
-        mtf[rows] = part_mtf
+        if len(frequencies):
+            mtf[rows] = part_mtf
+            mtf_status[rows] = part_status
     rest, failure = out[:, 0], out[:, 1]
     f_rest, f_fail = rest[:, k.O_FOCAL_LENGTH_MM], failure[:, k.O_FOCAL_LENGTH_MM]
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -249,6 +278,7 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
         columns[f"{state}_strehl"] = values[:, k.O_STREHL].copy()
         columns[f"{state}_max_strehl"] = values[:, k.O_MAX_STREHL].copy()
         columns[f"{state}_mtf"] = mtf[:, 0 if state == "rest" else 1, 0].copy()
+        columns[f"{state}_mtf_status"] = _status_array(mtf_status[:, 0 if state == "rest" else 1, 0], MtfStatus.texts())
         columns[f"{state}_rms_spot_radius_um"] = values[:, k.O_RMS_SPOT_UM].copy()
         columns[f"{state}_chromatic_power_diopters"] = values[:, k.O_POWER_F_DIOPTERS] - values[:, k.O_POWER_C_DIOPTERS]
         columns[f"{state}_chromatic_aberration_mm"] = values[:, k.O_CHROMATIC_ABERRATION_MM].copy()

@@ -38,14 +38,27 @@ import math
 
 import numpy as np
 
+from delens._core.codes import Code
 from delens.optics.bessel import bessel_j0
 from delens.optics.compiled import jit
-from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_value
+from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_difference, series_value
+
+
+class MtfStatus(Code):
+    """How the MTF at one frequency ended (the sweep's ``*_mtf_status`` columns)."""
+
+    COMPUTED = 0
+    NOT_REQUESTED = 1  # no frequency asked for (a sweep without mtf_cpmm)
+    NOT_TRACED = 2  # the optics did not converge (the optics status says why)
+    OVER_WORK_LIMIT = 3  # the phase difference changes by more than OTF_MAX_PANELS * PANEL_WAVES waves
+    AFOCAL = 4  # a flat membrane: no image plane
+
 
 #: Most panels of the OTF rule per side (16 x 16 points each): where the phase difference
 #: changes by more than ``OTF_MAX_PANELS * PANEL_WAVES`` waves across the pupil (a lens tens of
-#: waves from the diffraction limit, whose MTF at that frequency is near 0) the OTF is NaN,
-#: not computed, rather than computed with an error that is not controlled.
+#: waves from the diffraction limit) the OTF is NaN, not computed (``MtfStatus.OVER_WORK_LIMIT``),
+#: rather than computed with an error that is not controlled; the work is then at most
+#: ``OTF_MAX_PANELS x 1.05 OTF_MAX_PANELS`` panels of 256 points.
 OTF_MAX_PANELS = 64
 #: Samples of u for the maxima of W' and W'', and the margin on them.
 DERIVATIVE_SAMPLES = 129
@@ -56,6 +69,19 @@ _x, _w = np.polynomial.legendre.leggauss(8)
 EE_NODES = 0.5 * (_x + 1.0)
 EE_WEIGHTS = 0.5 * _w
 ROOT_ITERATIONS = 60
+
+#: What each MTF status means, in words.
+MTF_STATUS_MESSAGES = {
+    "computed": "computed",
+    "not_requested": "not computed: no MTF frequency was asked for (mtf_cpmm in a scene, mtf_frequencies_cpmm in the API)",
+    "not_traced": "not computed: the optics did not converge (see the optics status)",
+    "over_work_limit": (
+        f"not computed: the pupil's phase difference at this frequency changes by more than "
+        f"{OTF_MAX_PANELS * PANEL_WAVES:g} waves across the pupil (over {OTF_MAX_PANELS} panels a side of the OTF rule; "
+        "a lens tens of waves from the diffraction limit)"
+    ),
+    "afocal": "not computed: a flat membrane has no image plane",
+}
 
 
 @jit
@@ -134,7 +160,7 @@ def otf(coefficients, nu, hessian):
                     y2 = (s * s_phi) ** 2
                     u1 = c * c + y2
                     u2 = (c - 2.0 * nu) ** 2 + y2
-                    phase = 2.0 * math.pi * (series_value(coefficients, u1) - series_value(coefficients, u2))
+                    phase = 2.0 * math.pi * series_difference(coefficients, u1, u2)
                     inner += PANEL_WEIGHTS[j] * math.cos(phase)
             total += weight_phi * inner / panels_s
     return 4.0 / math.pi * total

@@ -17,9 +17,9 @@ import numpy as np
 from delens._core.codes import OpticsStatus, Ray, Surface
 from delens._core.material import MaterialParameters
 from delens.optics.compiled import jit
-from delens.optics.image import derivative_maxima, otf
+from delens.optics.image import MtfStatus, derivative_maxima, otf
 from delens.optics.paraxial import seidel_spherical, thick_lens
-from delens.optics.pupil import legendre_series, max_strehl, series_value, strehl_error_bound, strehl_ratio
+from delens.optics.pupil import legendre_series, max_strehl, panel_count, series_value, strehl_error_bound, strehl_ratio
 from delens.optics.raytrace import axis_crossing, trace_ray
 from delens.optics.surface import surface_from_unknowns
 from delens.optics.wavefront import (
@@ -69,6 +69,10 @@ from delens.optics.wavefront import (
     O_CHROMATIC_ABERRATION_MM,
 ) = range(33)
 OPTICS_FIELDS = 33
+#: Layout of the light vector: the liquid's index, the medium's, the wavelength (mm) and the
+#: liquid's indices at the F and C lines (NaN: no colour fields).
+(L_INDEX, L_MEDIUM_INDEX, L_WAVELENGTH_MM, L_INDEX_F, L_INDEX_C) = range(5)
+LIGHT_FIELDS = 5
 #: Illinois iterations for a stationary point of the wavefront (a ray through the focus).
 EXTREME_ITERATIONS = 100
 #: Columns of the fan output: pupil coordinate, entrance height (mm), axis crossing minus the
@@ -132,33 +136,38 @@ def optics_kernel(
     sag,
     slope,
     curvature,
-    index,
-    medium_index,
+    light,
     aperture_radius,
-    wavelength_mm,
     gauss_rho,
     gauss_weights,
-    colour,
     frequencies,
+    scan_focus,
     out,
     fan,
     mtf,
+    mtf_status,
     coefficients,
 ):
     """Optics of the biconvex lens of surface ``(r, sag, slope, curvature)`` (mm) into ``out``.
 
-    ``aperture_radius`` (mm) is the clear aperture; ``fan`` has one row per fan ray (columns
-    ``FAN_COLUMNS``, pupil coordinates uniform on [0, 1]) and at least 2 rows. ``colour``:
-    the liquid's indices at the F and C lines (NaN: no colour fields). ``mtf[j]``: the MTF at
-    ``frequencies[j]`` (cycles/mm); ``coefficients``: the Legendre series of the wavefront at
-    the least-RMS focus (:mod:`delens.optics.pupil`; the size of the Gauss pupil). Paraxial
-    fields are set whenever the surface is valid; the traced fields are NaN unless the status
-    is ``CONVERGED``.
+    ``light``: the indices and wavelength (layout ``L_*``); ``aperture_radius`` (mm) is the
+    clear aperture; ``fan`` has one row per fan ray (columns ``FAN_COLUMNS``, pupil coordinates
+    uniform on [0, 1]) and at least 2 rows. ``mtf[j]``: the MTF at ``frequencies[j]``
+    (cycles/mm), ``mtf_status[j]`` its :class:`MtfStatus` code; ``scan_focus``: compute the
+    largest Strehl ratio over the focus (else NaN); ``coefficients``: the Legendre series of the
+    wavefront at the least-RMS focus (:mod:`delens.optics.pupil`; the size of the Gauss pupil).
+    Paraxial fields are set whenever the surface is valid; the traced fields are NaN unless the
+    status is ``CONVERGED``, and then only the Strehl fields (beyond the pupil rule's panels),
+    the largest Strehl ratio (not asked for) and the MTF (``mtf_status``) can be NaN.
     """
+    index = light[L_INDEX]
+    medium_index = light[L_MEDIUM_INDEX]
+    wavelength_mm = light[L_WAVELENGTH_MM]
     for i in range(OPTICS_FIELDS):
         out[i] = math.nan
     for i in range(mtf.shape[0]):
         mtf[i] = math.nan
+        mtf_status[i] = MtfStatus.NOT_TRACED.value
     for i in range(coefficients.shape[0]):
         coefficients[i] = math.nan
     for i in range(fan.shape[0]):
@@ -180,9 +189,9 @@ def optics_kernel(
         seidel_spherical(apex_curvature, 2.0 * w0, index, medium_index, aperture_radius) / 8.0 / wavelength_mm
     )
     out[O_RAYS] = 0.0
-    if math.isfinite(colour[0]) and math.isfinite(colour[1]):
-        power_f, _focal_f, back_f = thick_lens(apex_curvature, 2.0 * w0, colour[0], medium_index)
-        power_c, _focal_c, back_c = thick_lens(apex_curvature, 2.0 * w0, colour[1], medium_index)
+    if math.isfinite(light[L_INDEX_F]) and math.isfinite(light[L_INDEX_C]):
+        power_f, _focal_f, back_f = thick_lens(apex_curvature, 2.0 * w0, light[L_INDEX_F], medium_index)
+        power_c, _focal_c, back_c = thick_lens(apex_curvature, 2.0 * w0, light[L_INDEX_C], medium_index)
         out[O_POWER_F_DIOPTERS] = 1000.0 * power_f
         out[O_POWER_C_DIOPTERS] = 1000.0 * power_c
         out[O_CHROMATIC_ABERRATION_MM] = back_c - back_f if math.isfinite(back_c - back_f) else 0.0
@@ -296,10 +305,13 @@ def optics_kernel(
         rho = i / (fan_count - 1.0)
         fit_error = max(fit_error, abs(series_value(coefficients, rho * rho) - values[count + i]))
     strehl = strehl_ratio(coefficients)
+    integrable = panel_count(coefficients) > 0  # else the Strehl ratio is NaN: not computed
     out[O_STREHL] = strehl
     out[O_WAVEFRONT_FIT_ERROR_WAVES] = fit_error
     out[O_STREHL_ERROR] = strehl_error_bound(strehl, fit_error)
-    if math.isinf(focus):
+    if not scan_focus:
+        pass  # the largest Strehl ratio over the focus: not asked for (NaN)
+    elif math.isinf(focus):
         out[O_MAX_STREHL] = strehl
         out[O_MAX_STREHL_FOCUS_SHIFT_MM] = 0.0
     else:
@@ -360,10 +372,13 @@ def optics_kernel(
         for j in range(frequencies.shape[0]):
             nu = frequencies[j] * wavelength_mm / (2.0 * numerical_aperture)
             mtf[j] = abs(otf(coefficients, nu, hessian))
+            mtf_status[j] = MtfStatus.COMPUTED.value if math.isfinite(mtf[j]) else MtfStatus.OVER_WORK_LIMIT.value
     else:  # afocal: no image plane
         out[O_RMS_SPOT_UM] = math.inf
         out[O_SPOT_FOCUS_SHIFT_MM] = 0.0
         out[O_MAX_RAY_ABERRATION_MM] = 0.0
+        for j in range(frequencies.shape[0]):
+            mtf_status[j] = MtfStatus.AFOCAL.value
     out[O_ZERNIKE_DEFOCUS] = defocus
     out[O_ZERNIKE_SPHERICAL] = primary
     out[O_ZERNIKE_SECONDARY] = secondary
@@ -378,11 +393,18 @@ def optics_kernel(
     for i in range(OPTICS_FIELDS):
         if i == O_POWER_F_DIOPTERS or i == O_POWER_C_DIOPTERS or i == O_CHROMATIC_ABERRATION_MM:
             continue  # NaN without a dispersion
+        if (i == O_MAX_STREHL or i == O_MAX_STREHL_FOCUS_SHIFT_MM) and not scan_focus:
+            continue  # not asked for
+        if (i == O_STREHL or i == O_STREHL_ERROR or i == O_MAX_STREHL or i == O_MAX_STREHL_FOCUS_SHIFT_MM) and not integrable:
+            continue  # beyond the pupil rule's panels: not computed
         if i == O_RMS_SPOT_UM and math.isinf(out[i]):
             continue  # a flat membrane has no focus
         if i != O_STATUS and i != O_FOCAL_LENGTH_MM and i != O_BACK_FOCAL_LENGTH_MM and i != O_F_NUMBER and i != O_APEX_RADIUS_MM:
             if not math.isfinite(out[i]):  # inf is the flat membrane's focal length, nothing else
                 out[O_STATUS] = OpticsStatus.NON_FINITE.value
+                for j in range(mtf.shape[0]):
+                    mtf[j] = math.nan
+                    mtf_status[j] = MtfStatus.NOT_TRACED.value
                 return OpticsStatus.NON_FINITE
     out[O_STATUS] = OpticsStatus.CONVERGED.value
     return OpticsStatus.CONVERGED
@@ -396,18 +418,17 @@ def unknowns_kernel(
     steps,
     grading,
     scale,
-    index,
-    medium_index,
+    light,
     aperture,
     aperture_mm,
-    wavelength_mm,
     gauss_rho,
     gauss_weights,
-    colour,
     frequencies,
+    scan_focus,
     out,
     fan,
     mtf,
+    mtf_status,
     coefficients,
 ):
     """Optics of the lens at the unknowns ``(l0, P)``: integrate it (``steps``, ``grading``),
@@ -418,45 +439,40 @@ def unknowns_kernel(
     sag = np.empty(n)
     slope = np.empty(n)
     curvature = np.empty(n)
-    if not (math.isfinite(apex_stretch) and math.isfinite(pressure)):
-        for i in range(OPTICS_FIELDS):
-            out[i] = math.nan
-        for i in range(mtf.shape[0]):
-            mtf[i] = math.nan
-        out[O_STATUS] = OpticsStatus.NO_PROFILE.value
-        return OpticsStatus.NO_PROFILE
-    code = surface_from_unknowns(apex_stretch, pressure, material, steps, grading, scale, r, sag, slope, curvature)
-    if code != Surface.OK:
-        for i in range(OPTICS_FIELDS):
-            out[i] = math.nan
-        for i in range(mtf.shape[0]):
-            mtf[i] = math.nan
+    status = OpticsStatus.NO_PROFILE.value
+    if math.isfinite(apex_stretch) and math.isfinite(pressure):
+        code = surface_from_unknowns(apex_stretch, pressure, material, steps, grading, scale, r, sag, slope, curvature)
+        if code == Surface.OK:
+            radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[n - 1]
+            return optics_kernel(
+                r,
+                sag,
+                slope,
+                curvature,
+                light,
+                radius,
+                gauss_rho,
+                gauss_weights,
+                frequencies,
+                scan_focus,
+                out,
+                fan,
+                mtf,
+                mtf_status,
+                coefficients,
+            )
         status = (
             OpticsStatus.SURFACE_NOT_SINGLE_VALUED.value
             if code == Surface.NOT_SINGLE_VALUED
             else OpticsStatus.LENS_SHOT_FAILED.value
         )
-        out[O_STATUS] = status
-        return status
-    radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[n - 1]
-    return optics_kernel(
-        r,
-        sag,
-        slope,
-        curvature,
-        index,
-        medium_index,
-        radius,
-        wavelength_mm,
-        gauss_rho,
-        gauss_weights,
-        colour,
-        frequencies,
-        out,
-        fan,
-        mtf,
-        coefficients,
-    )
+    for i in range(OPTICS_FIELDS):
+        out[i] = math.nan
+    for i in range(mtf.shape[0]):
+        mtf[i] = math.nan
+        mtf_status[i] = MtfStatus.NOT_TRACED.value
+    out[O_STATUS] = status
+    return status
 
 
 @jit
@@ -468,53 +484,45 @@ def table_kernel(
     steps,
     grading,
     lens_radius_mm,
-    index,
-    medium_index,
+    light,
     aperture,
     aperture_mm,
-    wavelength_mm,
     gauss_rho,
     gauss_weights,
-    colour,
     frequencies,
+    scan_focus,
     fan_rays,
     out,
     mtf,
+    mtf_status,
 ):
     """Optics of two states per design (a sweep's table): design ``i`` has the prestretch
     ``prestretch[i]`` and the material ``materials[i]`` (a MATERIAL_DTYPE record); ``unknowns[i]`` holds ``(l0, P)`` at
-    rest and at the failure limit (NaN where there is no such state); ``out[i, 0]`` and
-    ``out[i, 1]`` get the ``O_*`` vectors, ``mtf[i, 0]`` and ``mtf[i, 1]`` the MTF at
-    ``frequencies``."""
+    rest and at the failure limit (NaN where there is no such state, or ``valid[i]`` false);
+    ``out[i, 0]`` and ``out[i, 1]`` get the ``O_*`` vectors, ``mtf[i, 0]`` and ``mtf[i, 1]``
+    the MTF at ``frequencies`` (``mtf_status`` its codes)."""
     fan = np.empty((fan_rays, 4))
     coefficients = np.empty(gauss_rho.shape[0])
     for i in range(prestretch.shape[0]):
         for state in range(2):
-            if not valid[i]:
-                for j in range(OPTICS_FIELDS):
-                    out[i, state, j] = math.nan
-                for j in range(frequencies.shape[0]):
-                    mtf[i, state, j] = math.nan
-                out[i, state, O_STATUS] = OpticsStatus.NO_PROFILE.value
-                continue
+            l0 = unknowns[i, 2 * state] if valid[i] else math.nan
             unknowns_kernel(
-                unknowns[i, 2 * state],
+                l0,
                 unknowns[i, 2 * state + 1],
                 MaterialParameters(materials[i].model, materials[i].parameters),
                 steps,
                 grading,
                 lens_radius_mm / prestretch[i],
-                index,
-                medium_index,
+                light,
                 aperture,
                 aperture_mm,
-                wavelength_mm,
                 gauss_rho,
                 gauss_weights,
-                colour,
                 frequencies,
+                scan_focus,
                 out[i, state],
                 fan,
                 mtf[i, state],
+                mtf_status[i, state],
                 coefficients,
             )

@@ -18,8 +18,8 @@ from delens.solver import DEFAULT_SETTINGS, FailureLimit, Settings, State
 #: Pupil rays (Gauss-Legendre in rho^2) and fan rays (uniform in rho) of a trace.
 DEFAULT_PUPIL_RAYS = 16
 DEFAULT_FAN_RAYS = 33
-#: Spatial frequencies of the MTF (cycles/mm) unless given.
-DEFAULT_MTF_FREQUENCIES_CPMM = (10.0, 30.0, 50.0)
+#: Spatial frequencies of the MTF (cycles/mm) unless given: none (the MTF is opt-in).
+DEFAULT_MTF_FREQUENCIES_CPMM = ()
 #: Encircled-energy fractions, and the search radius: twice the largest ray aberration plus
 #: ``EE_MARGIN`` (in lambda/NA; the Airy pattern holds 99 % of its energy within 10).
 ENCIRCLED_FRACTIONS = np.array([0.5, 0.8])
@@ -38,6 +38,12 @@ def _positive(name: str, value, low: float = 0.0, high: float = math.inf, closed
         upper = f"{high:g}]" if closed_high else f"{high:g})"
         raise ValueError(f"{name} must be in ({low:g}, {upper}, got {value!r}")
     return value
+
+
+def _flag(name: str, value) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
 
 
 def _count(name: str, value, low: int, high: int) -> int:
@@ -96,27 +102,47 @@ def _frequencies(mtf_frequencies_cpmm) -> np.ndarray:
     return np.ascontiguousarray(values)
 
 
+def light_vector(refractive_index, medium_index, wavelength_nm, colour) -> np.ndarray:
+    """The kernels' light vector (layout ``delens.optics.kernel.L_*``)."""
+    light = np.empty(k.LIGHT_FIELDS)
+    light[k.L_INDEX] = refractive_index
+    light[k.L_MEDIUM_INDEX] = medium_index
+    light[k.L_WAVELENGTH_MM] = wavelength_nm * 1e-6
+    light[k.L_INDEX_F], light[k.L_INDEX_C] = colour
+    return light
+
+
 def _trace(
-    arrays, refractive_index, medium_index, radius, wavelength_nm, pupil_rays, fan_rays, colour, frequencies, encircled_energy
+    arrays,
+    refractive_index,
+    medium_index,
+    radius,
+    wavelength_nm,
+    pupil_rays,
+    fan_rays,
+    colour,
+    frequencies,
+    encircled_energy,
+    max_strehl,
 ):
     """Run the kernel on a surface and wrap it (``state_status``/``voltage`` added by the caller)."""
     out = np.full(k.OPTICS_FIELDS, math.nan)
     fan = np.full((fan_rays, len(k.FAN_COLUMNS)), math.nan)
     mtf = np.full(len(frequencies), math.nan)
+    mtf_status = np.full(len(frequencies), math.nan)
     coefficients = np.full(pupil_rays, math.nan)
-    colour = np.array(colour, dtype=np.float64)
+    light = light_vector(refractive_index, medium_index, wavelength_nm, colour)
     k.optics_kernel(
         *arrays,
-        refractive_index,
-        medium_index,
+        light,
         radius,
-        wavelength_nm * 1e-6,
         *gauss_pupil(pupil_rays),
-        colour,
         frequencies,
+        bool(max_strehl),
         out,
         fan,
         mtf,
+        mtf_status,
         coefficients,
     )
     radii = (math.nan, math.nan)
@@ -128,7 +154,15 @@ def _trace(
     return (
         out,
         fan,
-        dict(mtf=mtf, frequencies=tuple(frequencies), coefficients=coefficients, colour=tuple(colour), encircled=radii),
+        dict(
+            mtf=mtf,
+            mtf_status=mtf_status,
+            frequencies=tuple(frequencies),
+            coefficients=coefficients,
+            colour=tuple(colour),
+            encircled=radii,
+            requested=dict(max_strehl=bool(max_strehl), encircled_energy=bool(encircled_energy)),
+        ),
     )
 
 
@@ -150,6 +184,7 @@ def surface_performance(
     abbe_number=None,
     mtf_frequencies_cpmm=DEFAULT_MTF_FREQUENCIES_CPMM,
     encircled_energy: bool = False,
+    max_strehl: bool = False,
 ) -> OpticalPerformance:
     """Optics of the biconvex lens of a given surface: nodes ``r`` (increasing from 0, mm),
     the sag from the apex ``sag`` (0 at the apex; ``sag[-1]`` is the centre half-thickness
@@ -177,7 +212,8 @@ def surface_performance(
         fan_rays,
         colour,
         _frequencies(mtf_frequencies_cpmm),
-        encircled_energy,
+        _flag("encircled_energy", encircled_energy),
+        _flag("max_strehl", max_strehl),
     )
     return from_vector(
         out,
@@ -244,6 +280,7 @@ def optical_performance(
     abbe_number=None,
     mtf_frequencies_cpmm=DEFAULT_MTF_FREQUENCIES_CPMM,
     encircled_energy: bool = False,
+    max_strehl: bool = False,
 ) -> OpticalPerformance:
     """Power, focal lengths and aberrations of the lens of a solved state (``docs/optics.md``).
 
@@ -259,10 +296,13 @@ def optical_performance(
     the lens mesh when the state carries no profile (default: the mesh the state was solved at).
     ``dispersion``: the liquid's dispersion for the colour fields, a named liquid
     (:data:`delens.optics.LIQUID_NAMES`; its ``n_d`` must be ``refractive_index``), a
-    :class:`delens.optics.Liquid` or ``(n_F, n_C)``; or ``abbe_number``. ``mtf_frequencies_cpmm``:
-    where the MTF is computed (cycles/mm); ``encircled_energy=True``: compute the 50 % and 80 %
-    radii (a PSF integration out to twice the largest ray aberration: 0.02 s for a lens near
-    the diffraction limit, seconds to minutes at tens of waves; NaN without it).
+    :class:`delens.optics.Liquid` or ``(n_F, n_C)``; or ``abbe_number``.
+
+    Opt-in (their cost grows with the wavefront error; NaN without them, and
+    ``not_computed`` says why): ``mtf_frequencies_cpmm``, where the MTF is computed
+    (cycles/mm; none by default); ``max_strehl=True``, the largest Strehl ratio over the focus
+    (a scan of up to 65 foci); ``encircled_energy=True``, the 50 % and 80 % radii (a PSF
+    integration out to twice the largest ray aberration, seconds to minutes at tens of waves).
     """
     lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index = check_inputs(
         lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index
@@ -275,6 +315,8 @@ def optical_performance(
     fan_rays = _count("fan_rays", fan_rays, 2, 100_000)
     colour = dispersion_indices(refractive_index, dispersion, abbe_number)
     frequencies = _frequencies(mtf_frequencies_cpmm)
+    encircled_energy = _flag("encircled_energy", encircled_energy)
+    max_strehl = _flag("max_strehl", max_strehl)
     out = np.full(k.OPTICS_FIELDS, math.nan)
     fan = np.full((fan_rays, len(k.FAN_COLUMNS)), math.nan)
     common = dict(
@@ -306,6 +348,7 @@ def optical_performance(
         colour,
         frequencies,
         encircled_energy,
+        max_strehl,
     )
     return from_vector(
         out,

@@ -57,6 +57,15 @@ def legendre_series(values, rho, weights, out):
             out[k] += (2.0 * k + 1.0) * w * current
 
 
+#: The three-term recurrence ``P_k = A_k x P_{k-1} - B_k P_{k-2}`` (``A_k = (2k - 1)/k``,
+#: ``B_k = (k - 1)/k``) as tables: no division in the evaluation loops.
+RECURRENCE_SIZE = 513
+_k = np.arange(RECURRENCE_SIZE, dtype=np.float64)
+_k[0] = 1.0
+RECURRENCE_A = (2.0 * _k - 1.0) / _k
+RECURRENCE_B = (_k - 1.0) / _k
+
+
 @jit
 def series_value(coefficients, u):
     """The Legendre series at ``u = rho^2`` (forward three-term recurrence)."""
@@ -69,10 +78,31 @@ def series_value(coefficients, u):
     current = x
     total += coefficients[1] * x
     for k in range(2, n):
-        following = ((2.0 * k - 1.0) * x * current - (k - 1.0) * previous) / k
+        following = RECURRENCE_A[k] * x * current - RECURRENCE_B[k] * previous
         previous = current
         current = following
         total += coefficients[k] * current
+    return total
+
+
+@jit
+def series_difference(coefficients, u1, u2):
+    """``W(u1) - W(u2)``: the two recurrences of :func:`series_value` interleaved (independent
+    chains of operations, so that they overlap in the processor)."""
+    x1 = 2.0 * u1 - 1.0
+    x2 = 2.0 * u2 - 1.0
+    n = coefficients.shape[0]
+    if n == 1:
+        return 0.0
+    p1, c1 = 1.0, x1
+    p2, c2 = 1.0, x2
+    total = coefficients[1] * (x1 - x2)
+    for k in range(2, n):
+        f1 = RECURRENCE_A[k] * x1 * c1 - RECURRENCE_B[k] * p1
+        f2 = RECURRENCE_A[k] * x2 * c2 - RECURRENCE_B[k] * p2
+        p1, c1 = c1, f1
+        p2, c2 = c2, f2
+        total += coefficients[k] * (c1 - c2)
     return total
 
 
@@ -87,9 +117,12 @@ def slope_bound(coefficients):
 
 @jit
 def panel_count(coefficients):
-    """Panels of the pupil rule: at most ``PANEL_WAVES`` of wavefront change per panel."""
-    count = int(math.ceil(slope_bound(coefficients) / PANEL_WAVES))
-    return min(max(count, 1), MAX_PANELS)
+    """Panels of the pupil rule: at most ``PANEL_WAVES`` of wavefront change per panel; 0 where
+    that takes more than ``MAX_PANELS`` (a slope bound over ``MAX_PANELS * PANEL_WAVES`` waves)."""
+    bound = slope_bound(coefficients)
+    if not bound <= MAX_PANELS * PANEL_WAVES:
+        return 0
+    return max(int(math.ceil(bound / PANEL_WAVES)), 1)
 
 
 @jit
@@ -109,8 +142,12 @@ def pupil_mean(coefficients, panels):
 
 @jit
 def strehl_ratio(coefficients):
-    """The exact Strehl ratio ``|<exp(2 pi i W)>|^2`` of the series (waves)."""
-    real, imaginary = pupil_mean(coefficients, panel_count(coefficients))
+    """The exact Strehl ratio ``|<exp(2 pi i W)>|^2`` of the series (waves); NaN where the rule
+    would need more than ``MAX_PANELS`` panels (not computed)."""
+    panels = panel_count(coefficients)
+    if panels == 0:
+        return math.nan
+    real, imaginary = pupil_mean(coefficients, panels)
     return real * real + imaginary * imaginary
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from delens._core.codes import OpticsStatus
 from delens.optics import kernel as k
+from delens.optics.pupil import MAX_PANELS, PANEL_WAVES
 from delens.results import ResultMixin
 
 #: Status names by code: ``converged`` (every ray traced), or why the exact trace stopped
@@ -78,7 +79,9 @@ class OpticalPerformance(ResultMixin):
     the F (486.13 nm) and C (656.27 nm) lines, ``longitudinal_chromatic_aberration_mm`` the
     back focal length at C minus at F; ``index_f``, ``index_c`` the indices used.
     ``pupil_wavefront``: the wavefront's Legendre coefficients in ``2 rho^2 - 1`` (waves), for
-    :meth:`mtf_at` and :meth:`psf_at`.
+    :meth:`mtf_at` and :meth:`psf_at`. ``not_computed``: for a converged state, every image
+    field left NaN (``max_strehl``, ``ee50_radius_um``, ``mtf_<f>_cpmm``, ...) and why (not
+    asked for, or beyond the stated work limit of its rule).
 
     ``zernike``: the rotationally symmetric Zernike coefficients (Noll-normalised, waves) of the
     wave aberration against the reference sphere at the best focus: ``defocus`` (Z4, near 0 by
@@ -131,6 +134,7 @@ class OpticalPerformance(ResultMixin):
     longitudinal_chromatic_aberration_mm: float = math.nan
     ray_fan: dict | None = field(default=None, repr=False)
     pupil_wavefront: object = field(default=None, repr=False)
+    not_computed: dict = field(default_factory=dict, repr=False)
 
     @property
     def converged(self) -> bool:
@@ -143,12 +147,12 @@ class OpticalPerformance(ResultMixin):
 
     def to_dict(self) -> dict:
         """Flat dict of every field (``zernike`` spelled out as ``zernike_defocus``, ...; the ray
-        fan, arrays, left out: it is on the object), then ``success`` and ``message``; numbers
+        fan, arrays, and ``not_computed`` left out: they are on the object), then ``success`` and ``message``; numbers
         stay numbers (``pd.DataFrame([o.to_dict() for o in results])`` has numeric columns)."""
         out = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("ray_fan", "pupil_wavefront"):
+            if f.name in ("ray_fan", "pupil_wavefront", "not_computed"):
                 continue
             if isinstance(value, dict):
                 out.update({f"{f.name}_{key}": item for key, item in value.items()})
@@ -173,17 +177,13 @@ class OpticalPerformance(ResultMixin):
     def psf_at(self, radii_um):
         """The PSF at the least-RMS focus at ``radii_um`` (an array), normalised to the
         unaberrated peak (so its value at 0 is the Strehl ratio)."""
-        from delens.optics.image import derivative_maxima, psf_intensity, pupil_table
+        from delens.optics.image import psf_intensity, pupil_for_radius
 
         radii = np.atleast_1d(np.asarray(radii_um, dtype=np.float64))
         if not self.converged or self.pupil_wavefront is None:
             return np.full(radii.shape, math.nan)
         units = radii * 1e-3 * self.numerical_aperture / (self.wavelength_nm * 1e-6)  # in lambda/NA
-        slope, _hessian = derivative_maxima(self.pupil_wavefront)
-        panels = int(min(max(math.ceil((2.0 * slope + float(np.max(np.abs(units)))) / 1.5), 1), 8192))
-        size = 16 * panels
-        rho, weights, real, imaginary = (np.empty(size) for _ in range(4))
-        pupil_table(self.pupil_wavefront, panels, rho, weights, real, imaginary)
+        rho, weights, real, imaginary = pupil_for_radius(self.pupil_wavefront, float(np.max(np.abs(units))))
         return np.array([psf_intensity(r, rho, weights, real, imaginary) for r in units])
 
     def __repr__(self) -> str:
@@ -208,6 +208,8 @@ def from_vector(
     coefficients=None,
     colour=(math.nan, math.nan),
     encircled=(math.nan, math.nan),
+    mtf_status=None,
+    requested=None,
 ):
     """Wrap the kernel output ``out`` (layout ``delens.optics.kernel.O_*``), its fan, the MTF
     at ``frequencies`` and the pupil's wavefront series."""
@@ -215,8 +217,10 @@ def from_vector(
     status = status_name(values[k.O_STATUS])
     rms = values[k.O_RMS_WAVES]
     fan_dict = None
+    not_computed = {}
     if status == "converged":
         fan_dict = {c: fan[:, i].copy() for i, c in enumerate(fan_columns)}
+        not_computed = _not_computed(values, encircled, frequencies, mtf_status, requested or {})
     return OpticalPerformance(
         status=status,
         state_status=state_status,
@@ -265,4 +269,36 @@ def from_vector(
         longitudinal_chromatic_aberration_mm=values[k.O_CHROMATIC_ABERRATION_MM],
         ray_fan=fan_dict,
         pupil_wavefront=None if coefficients is None or status != "converged" else np.array(coefficients, dtype=np.float64),
+        not_computed=not_computed,
     )
+
+
+#: Why the exact Strehl ratio of a converged state is NaN (the only case: :func:`delens.optics.pupil.strehl_ratio`).
+STREHL_OVER_LIMIT = (
+    f"not computed: the pupil integral would need more than {MAX_PANELS} panels (a bound of the wavefront's slope "
+    f"over {MAX_PANELS * PANEL_WAVES:g} waves per unit rho^2)"
+)
+
+
+def _not_computed(values, encircled, frequencies, mtf_status, requested) -> dict:
+    """The image fields of a converged state left NaN, and why."""
+    from delens.optics.image import MTF_STATUS_MESSAGES, MtfStatus
+
+    reasons = {}
+    if math.isnan(values[k.O_STREHL]):
+        reasons["strehl"] = reasons["strehl_error"] = STREHL_OVER_LIMIT
+    if not requested.get("max_strehl", False):
+        reasons["max_strehl"] = reasons["max_strehl_focus_shift_mm"] = "not requested: max_strehl=True computes it"
+    elif math.isnan(values[k.O_MAX_STREHL]):
+        reasons["max_strehl"] = reasons["max_strehl_focus_shift_mm"] = STREHL_OVER_LIMIT
+    if not requested.get("encircled_energy", False):
+        reasons["ee50_radius_um"] = reasons["ee80_radius_um"] = "not requested: encircled_energy=True computes it"
+    else:
+        for name, value in zip(("ee50_radius_um", "ee80_radius_um"), encircled):
+            if math.isnan(value):
+                reasons[name] = "not computed: the energy is not reached within the search radius"
+    for i, f in enumerate(frequencies):
+        code = MtfStatus(int(mtf_status[i])) if mtf_status is not None else MtfStatus.COMPUTED
+        if code != MtfStatus.COMPUTED:
+            reasons[f"mtf_{f:g}_cpmm"] = MTF_STATUS_MESSAGES[code.text]
+    return reasons

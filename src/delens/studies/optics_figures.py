@@ -47,7 +47,8 @@ def fig2_data(points: int = 61, apertures=(0.9, 0.5), refractive_index: float = 
                 lens_radius_mm=FIG2_LENS_RADIUS_MM,
                 refractive_index=refractive_index,
                 aperture=aperture,
-                encircled_energy=False,
+                mtf_frequencies_cpmm=(10.0, 30.0, 50.0),
+                max_strehl=True,
             )
             rows.append(
                 dict(
