@@ -41,7 +41,7 @@ import numpy as np
 from delens._core.codes import Code
 from delens.optics.bessel import bessel_j0
 from delens.optics.compiled import jit
-from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_difference, series_value
+from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_value, series_values
 
 
 class MtfStatus(Code):
@@ -147,6 +147,11 @@ def otf(coefficients, nu, hessian):
     panels_phi = _panels(gradient * top)
     total = 0.0
     nodes = PANEL_NODES.shape[0]
+    # One s-panel's two pupil points per node, evaluated together (series_values vectorises).
+    u = np.empty(2 * nodes)
+    w = np.empty(2 * nodes)
+    previous = np.empty(2 * nodes)
+    current = np.empty(2 * nodes)
     for a in range(panels_phi):
         for i in range(nodes):
             phi = (a + PANEL_NODES[i]) * top / panels_phi
@@ -158,10 +163,11 @@ def otf(coefficients, nu, hessian):
                 for j in range(nodes):
                     s = (b + PANEL_NODES[j]) / panels_s
                     y2 = (s * s_phi) ** 2
-                    u1 = c * c + y2
-                    u2 = (c - 2.0 * nu) ** 2 + y2
-                    phase = 2.0 * math.pi * series_difference(coefficients, u1, u2)
-                    inner += PANEL_WEIGHTS[j] * math.cos(phase)
+                    u[j] = c * c + y2
+                    u[nodes + j] = (c - 2.0 * nu) ** 2 + y2
+                series_values(coefficients, u, w, previous, current)
+                for j in range(nodes):
+                    inner += PANEL_WEIGHTS[j] * math.cos(2.0 * math.pi * (w[j] - w[nodes + j]))
             total += weight_phi * inner / panels_s
     return 4.0 / math.pi * total
 

@@ -368,7 +368,7 @@ def optics_kernel(
             largest = max(largest, abs(transverse_aberration(e[0], e[1], e[2], e[3], focus)))
         out[O_MAX_RAY_ABERRATION_MM] = largest
         # The MTF at the given frequencies: nu = f lambda / (2 NA).
-        _slope, hessian = derivative_maxima(coefficients)
+        hessian = derivative_maxima(coefficients)[1] if frequencies.shape[0] > 0 else 0.0
         for j in range(frequencies.shape[0]):
             nu = frequencies[j] * wavelength_mm / (2.0 * numerical_aperture)
             mtf[j] = abs(otf(coefficients, nu, hessian))

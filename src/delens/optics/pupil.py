@@ -86,24 +86,26 @@ def series_value(coefficients, u):
 
 
 @jit
-def series_difference(coefficients, u1, u2):
-    """``W(u1) - W(u2)``: the two recurrences of :func:`series_value` interleaved (independent
-    chains of operations, so that they overlap in the processor)."""
-    x1 = 2.0 * u1 - 1.0
-    x2 = 2.0 * u2 - 1.0
+def series_values(coefficients, u, out, previous, current):
+    """``out[j]``: the Legendre series at ``u[j]`` (the recurrence of :func:`series_value`,
+    the points in the inner loop so that it vectorises); ``previous``, ``current``: scratch of
+    ``u``'s size."""
     n = coefficients.shape[0]
-    if n == 1:
-        return 0.0
-    p1, c1 = 1.0, x1
-    p2, c2 = 1.0, x2
-    total = coefficients[1] * (x1 - x2)
+    m = u.shape[0]
+    for j in range(m):
+        x = 2.0 * u[j] - 1.0
+        previous[j] = 1.0
+        current[j] = x
+        out[j] = coefficients[0] + (coefficients[1] * x if n > 1 else 0.0)
     for k in range(2, n):
-        f1 = RECURRENCE_A[k] * x1 * c1 - RECURRENCE_B[k] * p1
-        f2 = RECURRENCE_A[k] * x2 * c2 - RECURRENCE_B[k] * p2
-        p1, c1 = c1, f1
-        p2, c2 = c2, f2
-        total += coefficients[k] * (c1 - c2)
-    return total
+        a = RECURRENCE_A[k]
+        b = RECURRENCE_B[k]
+        c = coefficients[k]
+        for j in range(m):
+            following = a * (2.0 * u[j] - 1.0) * current[j] - b * previous[j]
+            previous[j] = current[j]
+            current[j] = following
+            out[j] += c * following
 
 
 @jit
@@ -131,10 +133,17 @@ def pupil_mean(coefficients, panels):
     real = 0.0
     imaginary = 0.0
     width = 1.0 / panels
+    nodes = PANEL_NODES.shape[0]
+    u = np.empty(nodes)
+    w = np.empty(nodes)
+    previous = np.empty(nodes)
+    current = np.empty(nodes)
     for p in range(panels):
-        for j in range(PANEL_NODES.shape[0]):
-            u = (p + PANEL_NODES[j]) * width
-            phase = 2.0 * math.pi * series_value(coefficients, u)
+        for j in range(nodes):
+            u[j] = (p + PANEL_NODES[j]) * width
+        series_values(coefficients, u, w, previous, current)
+        for j in range(nodes):
+            phase = 2.0 * math.pi * w[j]
             real += PANEL_WEIGHTS[j] * math.cos(phase)
             imaginary += PANEL_WEIGHTS[j] * math.sin(phase)
     return real * width, imaginary * width
