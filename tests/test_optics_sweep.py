@@ -141,3 +141,16 @@ def test_optics_columns_with_a_liquid_and_a_frequency(tmp_path):
     assert row.failure_mtf == pytest.approx(failure.mtf_at([20.0])[0], rel=1e-12)
     with pytest.raises(ValueError, match="liquid"):
         parse_scene(scene({"table": True, "optics": {"lens_radius_mm": 3.8, "liquid": "honey"}}))
+
+
+def test_the_optics_modules_are_in_the_code_fingerprint():
+    """The table's optical columns come from delens.optics: a change there must change the
+    fingerprint of the results (a resumed sweep must not mix optics of two codes)."""
+    from pathlib import Path
+
+    from delens.sweep import provenance
+
+    package = Path(provenance.__file__).resolve().parents[1]
+    covered = {p for pattern in provenance.RESULT_SOURCES for p in package.glob(pattern)}
+    optics = sorted((package / "optics").glob("*.py"))
+    assert optics and all(p in covered for p in optics), [p.name for p in optics if p not in covered]

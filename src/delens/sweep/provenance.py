@@ -10,9 +10,10 @@ from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 #: The source the results depend on: the whole core, the API (with the refinement and the
-#: records-to-columns path) and the chunk computation.
+#: records-to-columns path), the optics (the table's optical columns) and the chunk computation.
 RESULT_SOURCES = (
     "_core/*.py",
+    "optics/*.py",
     "design.py",
     "solver.py",
     "refine.py",
