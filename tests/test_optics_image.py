@@ -142,3 +142,40 @@ def test_optical_performance_result_object(fig2_states):
     big = delens.optical_performance(fig2_states[0], lens_radius_mm=3.8, refractive_index=1.4, aperture_mm=10.0)
     assert not big.success and "larger than the lens" in big.message
     assert "OpticalPerformance(status=" in repr(o)
+
+
+def test_every_wavefront_field_names_its_convention(fig2_states):
+    """Each focus-dependent field of the result has a named convention (least-RMS focus unless
+    said otherwise), and the two usual RMS conventions differ at this aperture."""
+    from dataclasses import fields
+
+    from delens.optics.result import CONVENTION_TEXT, CONVENTIONS, OpticalPerformance
+
+    names = {f.name for f in fields(OpticalPerformance)}
+    assert set(CONVENTIONS) <= names and set(CONVENTIONS.values()) <= set(CONVENTION_TEXT)
+    assert OpticalPerformance.convention("strehl").startswith("least_rms_focus: reference sphere through")
+    assert OpticalPerformance.convention("rms_wavefront_paraxial_waves").startswith("paraxial_focus")
+    with pytest.raises(ValueError, match="power_diopters"):
+        OpticalPerformance.convention("power_diopters")
+    o = delens.optical_performance(fig2_states[1], lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40)
+    assert 0.9 < o.rms_wavefront_paraxial_waves / o.rms_wavefront_waves < 0.97  # 3.49 vs 3.76 waves
+
+
+def test_what_is_not_computed_says_why(fig2_states):
+    """Opt-in fields are NaN without their option, and an MTF beyond the OTF rule's work limit
+    is NaN with that reason, not a number of uncontrolled error."""
+    from delens.optics.image import OTF_MAX_PANELS, derivative_maxima
+    from delens.optics.pupil import PANEL_WAVES
+
+    o = delens.optical_performance(
+        fig2_states[1], lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40, mtf_frequencies_cpmm=(30.0, 100.0)
+    )
+    assert math.isnan(o.max_strehl) and o.not_computed["max_strehl"].startswith("not requested")
+    assert math.isnan(o.ee80_radius_um) and "encircled_energy=True" in o.not_computed["ee80_radius_um"]
+    assert 0.0 < o.mtf["30_cpmm"] < 0.1 and "mtf_30_cpmm" not in o.not_computed
+    # the rule's own bound: the phase difference at 100 cycles/mm changes by more than the limit
+    nu = 100.0 * 587.6e-6 / (2.0 * o.numerical_aperture)
+    assert 2.0 * nu * derivative_maxima(o.pupil_wavefront)[1] > OTF_MAX_PANELS * PANEL_WAVES
+    assert math.isnan(o.mtf["100_cpmm"]) and "phase difference" in o.not_computed["mtf_100_cpmm"]
+    with pytest.raises(ValueError, match="max_strehl must be True or False"):
+        delens.optical_performance(fig2_states[0], lens_radius_mm=3.8, refractive_index=1.4, max_strehl="yes")

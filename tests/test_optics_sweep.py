@@ -58,6 +58,7 @@ def test_optics_columns_match_the_api(tmp_path):
         assert math.isclose(row.failure_peak_to_valley_waves, failure.peak_to_valley_waves, rel_tol=1e-9)
         assert row.failure_mtf == pytest.approx(failure.mtf_at([30.0])[0], rel=1e-9)
         assert row.failure_mtf_status == "computed"
+        assert math.isclose(row.failure_rms_wavefront_paraxial_waves, failure.rms_wavefront_paraxial_waves, rel_tol=1e-9)
         assert math.isclose(row.failure_rms_spot_radius_um, failure.rms_spot_radius_um, rel_tol=1e-9)
         assert math.isclose(row.rest_strehl, rest.strehl, rel_tol=1e-7)
         assert math.isnan(row.rest_chromatic_power_diopters)  # no liquid or abbe_number in the scene

@@ -27,7 +27,7 @@ from delens.optics.image import OTF_MAX_PANELS, MtfStatus
 from delens.optics.liquids import LIQUID_NAMES, liquid
 from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, check_inputs, dispersion_indices, light_vector
 from delens.optics.pupil import MAX_PANELS, PANEL_WAVES
-from delens.optics.result import ALL_STATUS_NAMES
+from delens.optics.result import ALL_STATUS_NAMES, CONVENTION_TEXT
 from delens.optics.wavefront import gauss_pupil
 
 KEYS = (
@@ -110,6 +110,7 @@ def parse_optics(where: str, value) -> OpticsSpec:
 _STATUS = pa.dictionary(pa.int32(), pa.string())
 _TRACED = "NaN unless its optics status is converged"
 _PARAXIAL = "NaN iff its optics status is no_profile, surface_not_single_valued or lens_shot_failed"
+_LEAST_RMS = CONVENTION_TEXT["least_rms_focus"]
 #: The table's optical columns: (name, Arrow type, description).
 FIELDS = [
     (
@@ -132,11 +133,15 @@ FIELDS = [
         pa.float64(),
         "(rest_focal_length_mm - failure_focal_length_mm) / rest_focal_length_mm, the tuning range as a fraction of the rest focal length; NaN if either is NaN",
     ),
-    ("rest_rms_wavefront_waves", pa.float64(), f"RMS wavefront error of the rest lens at its best focus, waves; {_TRACED}"),
+    (
+        "rest_rms_wavefront_waves",
+        pa.float64(),
+        f"RMS wavefront error of the rest lens, waves, convention least_rms_focus ({_LEAST_RMS}); {_TRACED}",
+    ),
     (
         "failure_rms_wavefront_waves",
         pa.float64(),
-        f"RMS wavefront error at the failure limit at its best focus, waves; {_TRACED}",
+        f"RMS wavefront error at the failure limit, waves, convention least_rms_focus; {_TRACED}",
     ),
 ]
 for _state, _where in (("rest", "of the rest lens"), ("failure", "at the failure limit")):
@@ -144,23 +149,29 @@ for _state, _where in (("rest", "of the rest lens"), ("failure", "at the failure
         (
             f"{_state}_peak_to_valley_waves",
             pa.float64(),
-            f"peak-to-valley wavefront error {_where} over the continuous pupil, waves; {_TRACED}",
+            f"peak-to-valley wavefront error {_where} over the continuous pupil, waves, convention least_rms_focus; {_TRACED}",
+        ),
+        (
+            f"{_state}_rms_wavefront_paraxial_waves",
+            pa.float64(),
+            f"RMS wavefront error {_where}, waves, convention paraxial_focus ({CONVENTION_TEXT['paraxial_focus']}); {_TRACED}",
         ),
         (
             f"{_state}_strehl",
             pa.float64(),
-            f"exact Strehl ratio |<exp(2 pi i W)>|^2 {_where} at the least-RMS focus (reference sphere at the exit "
-            f"pupil); {_TRACED}, and NaN where the pupil integral would need over {MAX_PANELS} panels (not computed)",
+            f"exact Strehl ratio |<exp(2 pi i W)>|^2 {_where}, convention least_rms_focus; {_TRACED}, and NaN where "
+            f"the pupil integral would need over {MAX_PANELS} panels (not computed)",
         ),
         (
             f"{_state}_max_strehl",
             pa.float64(),
-            f"largest exact Strehl ratio {_where} over the focus; NaN unless the scene's optics has max_strehl = true; {_TRACED}",
+            f"largest exact Strehl ratio {_where} over the focus, convention max_strehl_focus; NaN unless the scene's "
+            f"optics has max_strehl = true; {_TRACED}",
         ),
         (
             f"{_state}_mtf",
             pa.float64(),
-            f"diffraction MTF {_where} at the scene's mtf_cpmm (cycles/mm) at the least-RMS focus; NaN unless "
+            f"diffraction MTF {_where} at the scene's mtf_cpmm (cycles/mm), convention least_rms_focus; NaN unless "
             f"{_state}_mtf_status is computed",
         ),
         (
@@ -170,7 +181,12 @@ for _state, _where in (("rest", "of the rest lens"), ("failure", "at the failure
             f"{_state}_optics_status), over_work_limit (the pupil's phase difference at that frequency changes by more "
             f"than {OTF_MAX_PANELS * PANEL_WAVES:g} waves: not computed), afocal (a flat membrane)",
         ),
-        (f"{_state}_rms_spot_radius_um", pa.float64(), f"geometric RMS spot radius {_where} at its best focus, um; {_TRACED}"),
+        (
+            f"{_state}_rms_spot_radius_um",
+            pa.float64(),
+            f"geometric RMS spot radius {_where}, um, convention least_rms_spot_plane ({CONVENTION_TEXT['least_rms_spot_plane']}); "
+            f"{_TRACED}",
+        ),
         (
             f"{_state}_chromatic_power_diopters",
             pa.float64(),
@@ -275,6 +291,7 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
     }
     for state, values in (("rest", rest), ("failure", failure)):
         columns[f"{state}_peak_to_valley_waves"] = values[:, k.O_PEAK_TO_VALLEY_WAVES].copy()
+        columns[f"{state}_rms_wavefront_paraxial_waves"] = values[:, k.O_RMS_PARAXIAL_WAVES].copy()
         columns[f"{state}_strehl"] = values[:, k.O_STREHL].copy()
         columns[f"{state}_max_strehl"] = values[:, k.O_MAX_STREHL].copy()
         columns[f"{state}_mtf"] = mtf[:, 0 if state == "rest" else 1, 0].copy()

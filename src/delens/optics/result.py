@@ -35,6 +35,43 @@ STATUS_MESSAGES = {
 }
 
 
+#: The wavefront conventions, by name: where the reference sphere (or image plane) of a quantity is.
+CONVENTION_TEXT = {
+    "least_rms_focus": (
+        "reference sphere through the centre of the paraxial exit pupil, centred on the axis at the focus of "
+        "least RMS wavefront error (the lens-design programs' best-focus RMS)"
+    ),
+    "paraxial_focus": "reference sphere centred at the paraxial focus, piston and Zernike defocus fitted out",
+    "max_strehl_focus": "reference sphere centred at the focus of the largest Strehl ratio",
+    "least_rms_spot_plane": "image plane of the least geometric RMS spot radius (rays, no reference sphere)",
+    "paraxial_image_plane": "measured from the paraxial focus (back focal point)",
+}
+#: The convention of every focus-dependent field of :class:`OpticalPerformance`.
+CONVENTIONS = {
+    "rms_wavefront_waves": "least_rms_focus",
+    "peak_to_valley_waves": "least_rms_focus",
+    "zernike": "least_rms_focus",
+    "strehl": "least_rms_focus",
+    "strehl_error": "least_rms_focus",
+    "marechal_strehl": "least_rms_focus",
+    "diffraction_limited": "least_rms_focus",
+    "wavefront_fit_error_waves": "least_rms_focus",
+    "mtf": "least_rms_focus",
+    "ee50_radius_um": "least_rms_focus",
+    "ee80_radius_um": "least_rms_focus",
+    "max_ray_aberration_mm": "least_rms_focus",
+    "ray_fan": "least_rms_focus",
+    "pupil_wavefront": "least_rms_focus",
+    "rms_wavefront_paraxial_waves": "paraxial_focus",
+    "max_strehl": "max_strehl_focus",
+    "rms_spot_radius_um": "least_rms_spot_plane",
+    "longitudinal_spherical_aberration_mm": "paraxial_image_plane",
+    "best_focus_shift_mm": "paraxial_image_plane",
+    "max_strehl_focus_shift_mm": "paraxial_image_plane",
+    "spot_focus_shift_mm": "paraxial_image_plane",
+}
+
+
 def status_name(code: float) -> str:
     return OpticsStatus.text_of(code)
 
@@ -135,6 +172,13 @@ class OpticalPerformance(ResultMixin):
     ray_fan: dict | None = field(default=None, repr=False)
     pupil_wavefront: object = field(default=None, repr=False)
     not_computed: dict = field(default_factory=dict, repr=False)
+
+    @staticmethod
+    def convention(name: str) -> str:
+        """The wavefront convention of the field ``name`` in words (:data:`CONVENTIONS`)."""
+        if name not in CONVENTIONS:
+            raise ValueError(f"{name!r} has no focus convention: one of {', '.join(CONVENTIONS)}")
+        return f"{CONVENTIONS[name]}: {CONVENTION_TEXT[CONVENTIONS[name]]}"
 
     @property
     def converged(self) -> bool:
