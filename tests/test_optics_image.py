@@ -164,8 +164,7 @@ def test_every_wavefront_field_names_its_convention(fig2_states):
 def test_what_is_not_computed_says_why(fig2_states):
     """Opt-in fields are NaN without their option, and an MTF beyond the OTF rule's work limit
     is NaN with that reason, not a number of uncontrolled error."""
-    from delens.optics.image import OTF_MAX_PANELS, derivative_maxima
-    from delens.optics.pupil import PANEL_WAVES
+    from delens.optics.image import OTF_MAX_WAVES, derivative_maxima
 
     o = delens.optical_performance(
         fig2_states[1], lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40, mtf_frequencies_cpmm=(30.0, 100.0)
@@ -175,7 +174,7 @@ def test_what_is_not_computed_says_why(fig2_states):
     assert 0.0 < o.mtf["30_cpmm"] < 0.1 and "mtf_30_cpmm" not in o.not_computed
     # the rule's own bound: the phase difference at 100 cycles/mm changes by more than the limit
     nu = 100.0 * 587.6e-6 / (2.0 * o.numerical_aperture)
-    assert 2.0 * nu * derivative_maxima(o.pupil_wavefront)[1] > OTF_MAX_PANELS * PANEL_WAVES
+    assert 2.0 * nu * derivative_maxima(o.pupil_wavefront)[1] > OTF_MAX_WAVES
     assert math.isnan(o.mtf["100_cpmm"]) and "phase difference" in o.not_computed["mtf_100_cpmm"]
     with pytest.raises(ValueError, match="max_strehl must be True or False"):
         delens.optical_performance(fig2_states[0], lens_radius_mm=3.8, refractive_index=1.4, max_strehl="yes")

@@ -23,10 +23,10 @@ import pyarrow as pa
 
 from delens._core.codes import Status
 from delens.optics import kernel as k
-from delens.optics.image import OTF_MAX_PANELS, MtfStatus
+from delens.optics.image import OTF_MAX_WAVES, MtfStatus
 from delens.optics.liquids import LIQUID_NAMES, liquid
 from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, check_inputs, dispersion_indices, light_vector
-from delens.optics.pupil import MAX_PANELS, PANEL_WAVES
+from delens.optics.pupil import MAX_PANELS
 from delens.optics.result import ALL_STATUS_NAMES, CONVENTION_TEXT
 from delens.optics.wavefront import gauss_pupil
 
@@ -179,7 +179,7 @@ for _state, _where in (("rest", "of the rest lens"), ("failure", "at the failure
             _STATUS,
             f"the MTF {_where}: computed, not_requested (no mtf_cpmm in the scene's optics), not_traced (see "
             f"{_state}_optics_status), over_work_limit (the pupil's phase difference at that frequency changes by more "
-            f"than {OTF_MAX_PANELS * PANEL_WAVES:g} waves: not computed), afocal (a flat membrane)",
+            f"than {OTF_MAX_WAVES:g} waves: not computed), afocal (a flat membrane)",
         ),
         (
             f"{_state}_rms_spot_radius_um",
@@ -260,8 +260,7 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
             light,
             spec.aperture,
             aperture_mm,
-            rho,
-            weights,
+            (rho, weights),
             frequencies,
             bool(spec.max_strehl),
             DEFAULT_FAN_RAYS,

@@ -50,16 +50,16 @@ class MtfStatus(Code):
     COMPUTED = 0
     NOT_REQUESTED = 1  # no frequency asked for (a sweep without mtf_cpmm)
     NOT_TRACED = 2  # the optics did not converge (the optics status says why)
-    OVER_WORK_LIMIT = 3  # the phase difference changes by more than OTF_MAX_PANELS * PANEL_WAVES waves
+    OVER_WORK_LIMIT = 3  # the phase difference changes by more than OTF_MAX_WAVES waves
     AFOCAL = 4  # a flat membrane: no image plane
 
 
-#: Most panels of the OTF rule per side (16 x 16 points each): where the phase difference
-#: changes by more than ``OTF_MAX_PANELS * PANEL_WAVES`` waves across the pupil (a lens tens of
-#: waves from the diffraction limit) the OTF is NaN, not computed (``MtfStatus.OVER_WORK_LIMIT``),
-#: rather than computed with an error that is not controlled; the work is then at most
-#: ``OTF_MAX_PANELS x 1.05 OTF_MAX_PANELS`` panels of 256 points.
-OTF_MAX_PANELS = 64
+#: The OTF rule's work limit: where the phase difference changes by more than ``OTF_MAX_WAVES``
+#: waves across the pupil (a lens tens of waves from the diffraction limit) the OTF is NaN, not
+#: computed (``MtfStatus.OVER_WORK_LIMIT``), rather than computed with an error that is not
+#: controlled or at a cost of seconds; the work is then at most ``OTF_MAX_WAVES / PANEL_WAVES``
+#: panels in ``s`` by ``pi/2`` times that in ``phi``, of 16 x 16 points each.
+OTF_MAX_WAVES = 96.0
 #: Samples of u for the maxima of W' and W'', and the margin on them.
 DERIVATIVE_SAMPLES = 129
 DERIVATIVE_MARGIN = 1.25
@@ -76,9 +76,8 @@ MTF_STATUS_MESSAGES = {
     "not_requested": "not computed: no MTF frequency was asked for (mtf_cpmm in a scene, mtf_frequencies_cpmm in the API)",
     "not_traced": "not computed: the optics did not converge (see the optics status)",
     "over_work_limit": (
-        f"not computed: the pupil's phase difference at this frequency changes by more than "
-        f"{OTF_MAX_PANELS * PANEL_WAVES:g} waves across the pupil (over {OTF_MAX_PANELS} panels a side of the OTF rule; "
-        "a lens tens of waves from the diffraction limit)"
+        f"not computed: the pupil's phase difference at this frequency changes by more than {OTF_MAX_WAVES:g} "
+        "waves across the pupil (the OTF rule's work limit; a lens tens of waves from the diffraction limit)"
     ),
     "afocal": "not computed: a flat membrane has no image plane",
 }
@@ -134,15 +133,15 @@ def _panels(waves):
 def otf(coefficients, nu, hessian):
     """The OTF at the normalised frequency ``0 <= nu <= 1`` (``hessian``: from
     :func:`derivative_maxima`); 0 at and above the cut-off; NaN where it would need more than
-    ``OTF_MAX_PANELS`` panels a side."""
+    ``OTF_MAX_WAVES`` (the work limit)."""
     if nu >= 1.0:
         return 0.0
     if nu <= 0.0:
         return 1.0
     top = math.acos(nu)
     gradient = 2.0 * nu * hessian
-    if gradient > OTF_MAX_PANELS * PANEL_WAVES:
-        return math.nan  # over OTF_MAX_PANELS panels a side: not computed (see OTF_MAX_PANELS)
+    if gradient > OTF_MAX_WAVES:
+        return math.nan  # beyond the work limit: not computed (see OTF_MAX_WAVES)
     panels_s = _panels(gradient)
     panels_phi = _panels(gradient * top)
     total = 0.0

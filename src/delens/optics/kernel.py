@@ -96,22 +96,29 @@ def transverse_aberration(y, t, dy, dt, focus):
     return y + (focus - t) * dy / dt
 
 
+#: Relative tolerance in height of a stationary point: ``W`` is stationary there, so a height
+#: error ``d`` moves it by ``W'' d^2 / 2``, at rounding for ``d`` ~ 1e-8 of the height.
+EXTREME_TOLERANCE = 1e-8
+
+
 @jit
 def stationary_wavefront(r, sag, slope, curvature, low, high, e_low, e_high, index, medium_index, focus, chief_path, vertex):
     """The wave aberration (in length) at an interior extreme between entrance heights ``low``
     and ``high``, where the transverse aberration at the focus changes sign (``e_low``,
     ``e_high``): a ray normal to the reference sphere passes through its centre, so ``dW/dh = 0``
-    exactly there (Malus-Dupin). Illinois method on the traced ray's transverse aberration."""
+    exactly there (Malus-Dupin). Illinois method on the traced ray's transverse aberration, to
+    ``EXTREME_TOLERANCE`` of the height; NaN if a ray is lost."""
     a, fa, b, fb = low, e_low, high, e_high
     side = 0
-    c = b
+    w = math.nan
     for _ in range(EXTREME_ITERATIONS):
         c = b - fb * (b - a) / (fb - fa)
         code, y, t, dy, dt, path = trace_ray(r, sag, slope, curvature, c, index, medium_index)
         if code != Ray.OK:
             return math.nan
+        w = sphere_path(y, t, dy, dt, path, focus, vertex, medium_index) - chief_path
         fc = transverse_aberration(y, t, dy, dt, focus)
-        if fc == 0.0 or abs(c - b) <= 1e-14 * (abs(b) + abs(high)):
+        if fc == 0.0 or abs(c - b) <= EXTREME_TOLERANCE * (abs(b) + abs(high)):
             break
         if (fc > 0.0) == (fb > 0.0):
             b, fb = c, fc
@@ -124,10 +131,7 @@ def stationary_wavefront(r, sag, slope, curvature, low, high, e_low, e_high, ind
             if side == 1:
                 fa *= 0.5
             side = 1
-    code, y, t, dy, dt, path = trace_ray(r, sag, slope, curvature, c, index, medium_index)
-    if code != Ray.OK:
-        return math.nan
-    return sphere_path(y, t, dy, dt, path, focus, vertex, medium_index) - chief_path
+    return w
 
 
 @jit
@@ -138,17 +142,15 @@ def optics_kernel(
     curvature,
     light,
     aperture_radius,
-    gauss_rho,
-    gauss_weights,
+    pupil,
     frequencies,
     scan_focus,
-    out,
-    fan,
-    mtf,
-    mtf_status,
-    coefficients,
+    outputs,
 ):
     """Optics of the biconvex lens of surface ``(r, sag, slope, curvature)`` (mm) into ``out``.
+
+    ``pupil = (gauss_rho, gauss_weights)``, the Gauss pupil rays; ``outputs = (out, fan, mtf,
+    mtf_status, coefficients)``, filled here.
 
     ``light``: the indices and wavelength (layout ``L_*``); ``aperture_radius`` (mm) is the
     clear aperture; ``fan`` has one row per fan ray (columns ``FAN_COLUMNS``, pupil coordinates
@@ -160,6 +162,8 @@ def optics_kernel(
     status is ``CONVERGED``, and then only the Strehl fields (beyond the pupil rule's panels),
     the largest Strehl ratio (not asked for) and the MTF (``mtf_status``) can be NaN.
     """
+    gauss_rho, gauss_weights = pupil
+    out, fan, mtf, mtf_status, coefficients = outputs
     index = light[L_INDEX]
     medium_index = light[L_MEDIUM_INDEX]
     wavelength_mm = light[L_WAVELENGTH_MM]
@@ -421,15 +425,10 @@ def unknowns_kernel(
     light,
     aperture,
     aperture_mm,
-    gauss_rho,
-    gauss_weights,
+    pupil,
     frequencies,
     scan_focus,
-    out,
-    fan,
-    mtf,
-    mtf_status,
-    coefficients,
+    outputs,
 ):
     """Optics of the lens at the unknowns ``(l0, P)``: integrate it (``steps``, ``grading``),
     scale lengths over ``A`` by ``scale`` (mm per A), then :func:`optics_kernel`. The clear
@@ -444,28 +443,13 @@ def unknowns_kernel(
         code = surface_from_unknowns(apex_stretch, pressure, material, steps, grading, scale, r, sag, slope, curvature)
         if code == Surface.OK:
             radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[n - 1]
-            return optics_kernel(
-                r,
-                sag,
-                slope,
-                curvature,
-                light,
-                radius,
-                gauss_rho,
-                gauss_weights,
-                frequencies,
-                scan_focus,
-                out,
-                fan,
-                mtf,
-                mtf_status,
-                coefficients,
-            )
+            return optics_kernel(r, sag, slope, curvature, light, radius, pupil, frequencies, scan_focus, outputs)
         status = (
             OpticsStatus.SURFACE_NOT_SINGLE_VALUED.value
             if code == Surface.NOT_SINGLE_VALUED
             else OpticsStatus.LENS_SHOT_FAILED.value
         )
+    out, _fan, mtf, mtf_status, _coefficients = outputs
     for i in range(OPTICS_FIELDS):
         out[i] = math.nan
     for i in range(mtf.shape[0]):
@@ -487,8 +471,7 @@ def table_kernel(
     light,
     aperture,
     aperture_mm,
-    gauss_rho,
-    gauss_weights,
+    pupil,
     frequencies,
     scan_focus,
     fan_rays,
@@ -502,7 +485,7 @@ def table_kernel(
     ``out[i, 0]`` and ``out[i, 1]`` get the ``O_*`` vectors, ``mtf[i, 0]`` and ``mtf[i, 1]``
     the MTF at ``frequencies`` (``mtf_status`` its codes)."""
     fan = np.empty((fan_rays, 4))
-    coefficients = np.empty(gauss_rho.shape[0])
+    coefficients = np.empty(pupil[0].shape[0])
     for i in range(prestretch.shape[0]):
         for state in range(2):
             l0 = unknowns[i, 2 * state] if valid[i] else math.nan
@@ -516,13 +499,8 @@ def table_kernel(
                 light,
                 aperture,
                 aperture_mm,
-                gauss_rho,
-                gauss_weights,
+                pupil,
                 frequencies,
                 scan_focus,
-                out[i, state],
-                fan,
-                mtf[i, state],
-                mtf_status[i, state],
-                coefficients,
+                (out[i, state], fan, mtf[i, state], mtf_status[i, state], coefficients),
             )

@@ -112,42 +112,20 @@ def light_vector(refractive_index, medium_index, wavelength_nm, colour) -> np.nd
     return light
 
 
-def _trace(
-    arrays,
-    refractive_index,
-    medium_index,
-    radius,
-    wavelength_nm,
-    pupil_rays,
-    fan_rays,
-    colour,
-    frequencies,
-    encircled_energy,
-    max_strehl,
-):
-    """Run the kernel on a surface and wrap it (``state_status``/``voltage`` added by the caller)."""
+def _trace(arrays, light, radius, pupil_rays, fan_rays, frequencies, encircled_energy, max_strehl):
+    """Run the kernel on a surface (``light``: :func:`light_vector`) and the extras asked for:
+    ``(out, fan, extra)`` for :func:`delens.optics.result.from_vector`."""
     out = np.full(k.OPTICS_FIELDS, math.nan)
     fan = np.full((fan_rays, len(k.FAN_COLUMNS)), math.nan)
     mtf = np.full(len(frequencies), math.nan)
     mtf_status = np.full(len(frequencies), math.nan)
     coefficients = np.full(pupil_rays, math.nan)
-    light = light_vector(refractive_index, medium_index, wavelength_nm, colour)
     k.optics_kernel(
-        *arrays,
-        light,
-        radius,
-        *gauss_pupil(pupil_rays),
-        frequencies,
-        bool(max_strehl),
-        out,
-        fan,
-        mtf,
-        mtf_status,
-        coefficients,
+        *arrays, light, radius, gauss_pupil(pupil_rays), frequencies, max_strehl, (out, fan, mtf, mtf_status, coefficients)
     )
     radii = (math.nan, math.nan)
     if encircled_energy and int(out[k.O_STATUS]) == OpticsStatus.CONVERGED and math.isfinite(out[k.O_RMS_SPOT_UM]):
-        scale = out[k.O_NUMERICAL_APERTURE] / (wavelength_nm * 1e-6)  # lambda/NA per mm
+        scale = out[k.O_NUMERICAL_APERTURE] / light[k.L_WAVELENGTH_MM]  # lambda/NA per mm
         found = np.full(len(ENCIRCLED_FRACTIONS), math.nan)
         encircled_energy_radii(coefficients, ENCIRCLED_FRACTIONS, 2.0 * out[k.O_MAX_RAY_ABERRATION_MM] * scale + EE_MARGIN, found)
         radii = tuple(1000.0 * found / scale)
@@ -159,7 +137,7 @@ def _trace(
             mtf_status=mtf_status,
             frequencies=tuple(frequencies),
             coefficients=coefficients,
-            colour=tuple(colour),
+            colour=(float(light[k.L_INDEX_F]), float(light[k.L_INDEX_C])),
             encircled=radii,
             requested=dict(max_strehl=bool(max_strehl), encircled_energy=bool(encircled_energy)),
         ),
@@ -202,19 +180,9 @@ def surface_performance(
     pupil_rays = _count("pupil_rays", pupil_rays, 4, 512)
     fan_rays = _count("fan_rays", fan_rays, 2, 100_000)
     colour = dispersion_indices(refractive_index, dispersion, abbe_number)
-    out, fan, extra = _trace(
-        arrays,
-        refractive_index,
-        medium_index,
-        aperture_radius_mm,
-        wavelength_nm,
-        pupil_rays,
-        fan_rays,
-        colour,
-        _frequencies(mtf_frequencies_cpmm),
-        _flag("encircled_energy", encircled_energy),
-        _flag("max_strehl", max_strehl),
-    )
+    light = light_vector(refractive_index, medium_index, wavelength_nm, colour)
+    flags = _flag("encircled_energy", encircled_energy), _flag("max_strehl", max_strehl)
+    out, fan, extra = _trace(arrays, light, aperture_radius_mm, pupil_rays, fan_rays, _frequencies(mtf_frequencies_cpmm), *flags)
     return from_vector(
         out,
         fan,
@@ -337,18 +305,9 @@ def optical_performance(
         )
         return from_vector(out, fan, state_status=state.status, fan_columns=k.FAN_COLUMNS, **common)
     radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[-1]
+    light = light_vector(refractive_index, medium_index, wavelength_nm, colour)
     out, fan, extra = _trace(
-        (r, sag, slope, curvature),
-        refractive_index,
-        medium_index,
-        radius,
-        wavelength_nm,
-        pupil_rays,
-        fan_rays,
-        colour,
-        frequencies,
-        encircled_energy,
-        max_strehl,
+        (r, sag, slope, curvature), light, radius, pupil_rays, fan_rays, frequencies, encircled_energy, max_strehl
     )
     return from_vector(
         out,

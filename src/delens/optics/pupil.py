@@ -31,7 +31,7 @@ _x, _w = np.polynomial.legendre.leggauss(16)
 PANEL_NODES = 0.5 * (_x + 1.0)
 PANEL_WEIGHTS = 0.5 * _w
 #: Largest change of the wavefront (waves) over one panel, and the most panels.
-PANEL_WAVES = 1.5
+PANEL_WAVES = 2.0
 MAX_PANELS = 8192
 
 
