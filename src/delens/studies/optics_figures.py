@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from delens.design import Design
+from delens.optics.image import OTF_MAX_WAVES
 from delens.optics.performance import optical_performance
 from delens.solver import characteristic_curve, failure_limit
 
@@ -228,18 +229,31 @@ def grid_data(table: pd.DataFrame) -> pd.DataFrame:
         "rest_strehl",
         "failure_strehl",
         "failure_max_strehl",
+        "rest_max_strehl",
         "rest_mtf",
         "failure_mtf",
+        "rest_mtf_status",
+        "failure_mtf_status",
+        "rest_peak_to_valley_waves",
         "failure_peak_to_valley_waves",
+        "rest_rms_spot_radius_um",
         "failure_rms_spot_radius_um",
+        "rest_rms_wavefront_paraxial_waves",
+        "failure_rms_wavefront_paraxial_waves",
     ]
     frame = table[keep].copy()
-    for column in ("status", "mode", "rest_optics_status", "failure_optics_status"):
+    for column in ("status", "mode", "rest_optics_status", "failure_optics_status", "rest_mtf_status", "failure_mtf_status"):
         frame[column] = frame[column].astype(str)
     return frame.sort_values("design_id").reset_index(drop=True)
 
 
-def grid_figure(frame: pd.DataFrame, sizes=(2.0, 3.0, 5.0), lens_radius_mm: float = 3.8, refractive_index: float = ASSUMED_INDEX):
+def grid_figure(
+    frame: pd.DataFrame,
+    sizes=(2.0, 3.0, 5.0),
+    lens_radius_mm: float = 3.8,
+    refractive_index: float = ASSUMED_INDEX,
+    mtf_cpmm: float = 30.0,
+):
     from matplotlib import colors
     from matplotlib.figure import Figure
 
@@ -264,10 +278,19 @@ def grid_figure(frame: pd.DataFrame, sizes=(2.0, 3.0, 5.0), lens_radius_mm: floa
                 ("tuning_range_diopters", "failure-limited tuning range (D)", colors.Normalize(0.0, tuning_max), paraxial[here]),
                 ("failure_rms_wavefront_waves", "RMS wavefront error at failure (waves)", rms_norm, ok[here]),
                 ("failure_strehl", "exact Strehl ratio at failure", strehl_norm, ok[here]),
-                ("failure_mtf", "MTF at 30 cycles/mm at failure", colors.Normalize(0.0, 1.0), ok[here]),
+                ("failure_mtf", f"MTF at {mtf_cpmm:g} cycles/mm at failure", colors.Normalize(0.0, 1.0), ok[here]),
             )
         ):
             values = part[name].where(good.to_numpy()).to_numpy().reshape(len(prestretch), len(volume)).T
+            if name == "failure_mtf":  # grey: traced, but over the OTF rule's work limit (not computed)
+                over = (part.failure_mtf_status == "over_work_limit").to_numpy().reshape(len(prestretch), len(volume)).T
+                axes[row, column].pcolormesh(
+                    prestretch,
+                    volume,
+                    np.where(over, 1.0, np.nan),
+                    cmap=colors.ListedColormap(["0.6"]),
+                    shading="nearest",
+                )
             mesh = axes[row, column].pcolormesh(prestretch, volume, values, norm=norm, cmap="viridis", shading="nearest")
             axes[row, column].set_yscale("log")
             if column == len(sizes) - 1:
@@ -277,11 +300,15 @@ def grid_figure(frame: pd.DataFrame, sizes=(2.0, 3.0, 5.0), lens_radius_mm: floa
             if column == 0:
                 axes[row, column].set_ylabel("volume v/a³")
     counts = frame.failure_optics_status.where(frame.status == "converged").value_counts().to_dict()
+    over = int((frame.failure_mtf_status == "over_work_limit").sum())
     figure.suptitle(
         f"Model output over the grid scene ({len(frame)} designs; {len(sizes)} of its {len(available)} sizes shown): "
         f"a = {lens_radius_mm:g} mm, n = {refractive_index:.2f} assumed, clear aperture 0.9 of the lens radius, 587.6 nm.\n"
         f"White: no failure state (top), or no converged trace at it (below; failure-state optics over the grid: "
-        f"{', '.join(f'{k} {v}' for k, v in counts.items())}: total internal reflection at the largest volumes)",
+        f"{', '.join(f'{k} {v}' for k, v in counts.items())}: total internal reflection at the largest volumes).\n"
+        f"Grey (MTF): traced, but the MTF is over the OTF rule's work limit (phase difference over {OTF_MAX_WAVES:g} waves; "
+        f"{over} designs): "
+        "not computed. Strehl ratio and MTF at the least-RMS focus.",
         fontsize=9,
     )
     return figure
