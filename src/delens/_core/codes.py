@@ -164,6 +164,16 @@ class Surface(Code):
     LENS_SHOT_FAILED = 2
 
 
+class MtfStatus(Code):
+    """How the MTF at one frequency ended (``delens.optics.image``; the sweep's ``*_mtf_status``)."""
+
+    COMPUTED = 0
+    NOT_REQUESTED = 1  # no frequency asked for (a scene without mtf_cpmm)
+    NOT_TRACED = 2  # the optics did not converge (the optics status says why)
+    OVER_WORK_LIMIT = 3  # the phase difference changes by more than the OTF rule's work limit
+    AFOCAL = 4  # a flat membrane: no image plane
+
+
 class Model(Code):
     """The membrane's hyperelastic model (``_core/material.py``; ``delens.materials.MODELS``)."""
 

@@ -21,9 +21,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pyarrow as pa
 
-from delens._core.codes import Status
+from delens._core.codes import MtfStatus, Status
 from delens.optics import kernel as k
-from delens.optics.image import OTF_MAX_WAVES, MtfStatus
+from delens.optics.image import OTF_MAX_WAVES
 from delens.optics.liquids import LIQUID_NAMES, liquid
 from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, check_inputs, dispersion_indices, light_vector
 from delens.optics.pupil import MAX_PANELS

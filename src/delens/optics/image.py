@@ -38,21 +38,9 @@ import math
 
 import numpy as np
 
-from delens._core.codes import Code
 from delens.optics.bessel import bessel_j0
 from delens.optics.compiled import jit
 from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_value, series_values
-
-
-class MtfStatus(Code):
-    """How the MTF at one frequency ended (the sweep's ``*_mtf_status`` columns)."""
-
-    COMPUTED = 0
-    NOT_REQUESTED = 1  # no frequency asked for (a sweep without mtf_cpmm)
-    NOT_TRACED = 2  # the optics did not converge (the optics status says why)
-    OVER_WORK_LIMIT = 3  # the phase difference changes by more than OTF_MAX_WAVES waves
-    AFOCAL = 4  # a flat membrane: no image plane
-
 
 #: The OTF rule's work limit: where the phase difference changes by more than ``OTF_MAX_WAVES``
 #: waves across the pupil (a lens tens of waves from the diffraction limit) the OTF is NaN, not

@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from delens._core.codes import OpticsStatus, Ray, Surface
+from delens._core.codes import MtfStatus, OpticsStatus, Ray, Surface
 from delens._core.material import MaterialParameters
 from delens.optics.compiled import jit
-from delens.optics.image import MtfStatus, derivative_maxima, otf
+from delens.optics.image import derivative_maxima, otf
 from delens.optics.paraxial import seidel_spherical, thick_lens
 from delens.optics.pupil import legendre_series, max_strehl, panel_count, series_value, strehl_error_bound, strehl_ratio
 from delens.optics.raytrace import axis_crossing, trace_ray

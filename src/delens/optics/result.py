@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from delens._core.codes import OpticsStatus
+from delens._core.codes import MtfStatus, OpticsStatus
 from delens.optics import kernel as k
 from delens.optics.pupil import MAX_PANELS, PANEL_WAVES
 from delens.results import ResultMixin
@@ -326,7 +326,7 @@ STREHL_OVER_LIMIT = (
 
 def _not_computed(values, encircled, frequencies, mtf_status, requested) -> dict:
     """The image fields of a converged state left NaN, and why."""
-    from delens.optics.image import MTF_STATUS_MESSAGES, MtfStatus
+    from delens.optics.image import MTF_STATUS_MESSAGES
 
     reasons = {}
     if math.isnan(values[k.O_STREHL]):
