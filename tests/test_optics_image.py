@@ -85,7 +85,9 @@ def test_max_strehl_finds_the_centre_of_a_perfect_spherical_wave():
         distance = math.hypot(y, focus - vertex)
         rays[i] = (y, vertex, -y / distance, (focus - vertex) / distance, 100.0 - n_m * distance)
     chief_path = 100.0 - n_m * (focus - vertex)
-    s, at = pupil.max_strehl(rays, chief_path, focus - 0.7, focus + 0.4, 50.0, vertex, n_m, wavelength, rho, weights)
+    s, at = pupil.max_strehl(
+        rays, chief_path, focus - 0.7, focus + 0.4, 50.0, vertex, n_m, wavelength, rho, weights, focus - 0.7, math.nan
+    )
     assert s == pytest.approx(1.0, abs=1e-12)
     assert abs(at - focus) < 1e-6
     scratch = np.empty(16), np.empty(16)
@@ -178,3 +180,16 @@ def test_what_is_not_computed_says_why(fig2_states):
     assert math.isnan(o.mtf["100_cpmm"]) and "phase difference" in o.not_computed["mtf_100_cpmm"]
     with pytest.raises(ValueError, match="max_strehl must be True or False"):
         delens.optical_performance(fig2_states[0], lens_radius_mm=3.8, refractive_index=1.4, max_strehl="yes")
+
+
+def test_max_strehl_is_never_below_the_strehl_at_the_least_rms_focus():
+    """A lens of 0.4 waves RMS from the grid scene whose Strehl ratio over the focus has its
+    peak between the scan's points: the least-RMS focus is a candidate of the search, so the
+    largest Strehl ratio is at least the one there (the scan alone gave 0.130068 < 0.130235)."""
+    volume = np.geomspace(0.02, 0.5, 40)
+    design = delens.Design(
+        prestretch=np.linspace(1.5, 6.0, 40)[2], volume=float(volume[np.argmin(abs(volume - 0.133492))]), size=3.0
+    )
+    o = delens.optical_performance(delens.rest_state(design), lens_radius_mm=3.8, refractive_index=1.40, max_strehl=True)
+    assert o.status == "converged" and 0.1 < o.strehl < 0.2
+    assert o.max_strehl >= o.strehl

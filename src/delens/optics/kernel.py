@@ -322,7 +322,18 @@ def optics_kernel(
         e = exit_rays[count + fan_count - 1]
         edge_rate = abs(medium_index * sphere_distance(e[0], e[1], e[2], e[3], focus, exit_pupil)[1]) / wavelength_mm
         best, at = max_strehl(
-            gauss_rays, chief_path, low, high, edge_rate, exit_pupil, medium_index, wavelength_mm, gauss_rho, gauss_weights
+            gauss_rays,
+            chief_path,
+            low,
+            high,
+            edge_rate,
+            exit_pupil,
+            medium_index,
+            wavelength_mm,
+            gauss_rho,
+            gauss_weights,
+            focus,
+            strehl,
         )
         out[O_MAX_STREHL] = best
         out[O_MAX_STREHL_FOCUS_SHIFT_MM] = at - paraxial_focus

@@ -191,13 +191,14 @@ def strehl_at_focus(gauss_rays, chief_path, focus, vertex, medium_index, wavelen
 
 
 @jit
-def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights):
+def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value):
     """``(S, focus)``: the largest exact Strehl ratio over foci in ``[low, high]`` and where it is.
 
     A scan at ``SCAN_WAVES / edge_rate`` (``edge_rate``: waves of defocus at the pupil edge per
-    unit of focus shift), then golden-section search between the best scan point's neighbours
-    (the Strehl ratio is flat at its maximum: its value is found to rounding, its focus to
-    about ``sqrt(eps)`` relative)."""
+    unit of focus shift) and the focus ``seed`` (whose Strehl ratio ``seed_value`` is known: the
+    least-RMS focus, so that the result is never below it), then golden-section search within a
+    scan step of the best of them (the Strehl ratio is flat at its maximum: its value is found
+    to rounding, its focus to about ``sqrt(eps)`` relative)."""
     count = rho.shape[0]
     values = np.empty(count)
     coefficients = np.empty(count)
@@ -215,6 +216,9 @@ def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_inde
         if math.isfinite(s) and s > best:
             best = s
             best_focus = focus
+    if math.isfinite(seed_value) and seed_value >= best:
+        best = seed_value
+        best_focus = seed
     if not math.isfinite(best_focus):
         return math.nan, math.nan
     golden = 0.5 * (math.sqrt(5.0) - 1.0)
