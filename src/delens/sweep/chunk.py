@@ -17,6 +17,7 @@ from delens.failure_columns import failure_columns
 from delens.optics import columns as optics_columns
 from delens.refine import failure_batch_to_target
 from delens.solver import classify_states, design_parameters, tension_reading_code
+from delens.sweep import creep as creep_columns
 from delens.sweep.scene import AXES, Scene
 from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _table
 
@@ -37,7 +38,7 @@ TABLE_COLUMNS = (
     "eb_radius",
     "emi_voltage",
     "emi_radius",
-    "error_estimate",
+    "embedded_error",
     "estimated_error",
     "steps",
     "actuator_steps",
@@ -70,13 +71,14 @@ def warm_blocks(shape: tuple[int, ...], ids: np.ndarray, block: int) -> tuple[np
     return labels, ids - inner % block
 
 
-def _design_records(params: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The designs of parameter columns as DESIGN_DTYPE records, and which are valid."""
+def _design_records(params: dict, n: int, material=None) -> tuple[np.ndarray, np.ndarray]:
+    """The designs of parameter columns (and the scene's material) as DESIGN_DTYPE records, and
+    which are valid."""
     designs = nan_records(n, DESIGN_DTYPE)
     valid = np.zeros(n, dtype=np.bool_)
     for i in range(n):
         try:
-            design = Design(**{a: float(params[a][i]) for a in AXES})
+            design = Design(**{a: float(params[a][i]) for a in AXES}, material=material)
         except ValueError:
             continue
         designs[i] = design_parameters(design)
@@ -92,7 +94,7 @@ def _failure_to_target(scene: Scene, ids: np.ndarray, designs, valid, tension_re
     lead = int(ids[0] - first[0]) if len(ids) and scene.settings.warm_block > 0 else 0
     if lead:
         lead_ids = np.arange(ids[0] - lead, ids[0], dtype=np.int64)
-        lead_designs, lead_valid = _design_records(_parameter_columns(scene, lead_ids), lead)
+        lead_designs, lead_valid = _design_records(_parameter_columns(scene, lead_ids), lead, scene.material)
         designs = np.concatenate([lead_designs, designs])
         valid = np.concatenate([lead_valid, valid])
         blocks = np.concatenate([warm_blocks(scene.shape, lead_ids, scene.settings.warm_block)[0], blocks])
@@ -110,7 +112,7 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
     ids = np.arange(start, stop, dtype=np.int64)
     n = len(ids)
     params = _parameter_columns(scene, ids)
-    designs, valid = _design_records(params, n)
+    designs, valid = _design_records(params, n, scene.material)
     settings = scene.settings.kernel_settings()
     tension_reading = tension_reading_code(scene.tension_loss)
     tables = {}
@@ -145,6 +147,18 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
                 )
             )
         tables["table"] = _table("table", columns, chunk)
+
+    if scene.creep is not None:  # the viscoelastic limits (delens.sweep.creep), on the starting mesh
+        creep_designs = [
+            Design(**{a: float(params[a][i]) for a in AXES}, material=scene.material) if valid[i] else None for i in range(n)
+        ]
+        columns = _parameter_columns(scene, ids, repeat=scene.creep.rows)
+        columns.update(
+            creep_columns.compute(
+                scene.creep, creep_designs, valid, phi_fail, failure_status, scene.settings, scene.tension_loss, scene.material
+            )
+        )
+        tables["creep"] = _table("creep", columns, chunk)
 
     def level_settings(level):
         return settings if level == 1 else scene.settings.refined(int(level)).kernel_settings()

@@ -8,6 +8,7 @@ import pyarrow as pa
 from delens._core.codes import STATUS_TEXTS, Mode, Search, Status
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
 from delens.optics import columns as optics_columns
+from delens.sweep import creep as creep_columns
 from delens.sweep.scene import AXES, Scene
 
 STATUS_NAMES = STATUS_TEXTS
@@ -54,7 +55,11 @@ _TABLE = [
         pa.float64(),
         "failure voltage phi = Phi/(H sqrt(mu/eps)); 0 if the rest state has lost tension; last stable voltage for EMI; NaN if the status is a solver failure",
     ),
-    ("radius", pa.float64(), "R/A where the failing condition is met; NaN for EMI and solver failures"),
+    (
+        "radius",
+        pa.float64(),
+        "R/A where the failing condition is met (for EMI: where ds1/dl1 is least, as emi_radius); NaN for solver failures",
+    ),
     (
         "rho0_over_a",
         pa.float64(),
@@ -91,7 +96,7 @@ _TABLE = [
     ),
     ("emi_radius", pa.float64(), "R/A where ds1/dl1 is least at emi_voltage; NaN as emi_voltage"),
     (
-        "error_estimate",
+        "embedded_error",
         pa.float64(),
         f"summed local RK error estimate of the final solve at the failure state (raw, embedded); {_NOT_CONVERGED}",
     ),
@@ -177,7 +182,13 @@ _ACTUATOR = [
     ],
     *_PROFILE_FIELDS,
 ]
-_COLUMNS = {"table": _TABLE, "curves": _CURVES, "lens_profiles": _LENS, "actuator_profiles": _ACTUATOR}
+_COLUMNS = {
+    "table": _TABLE,
+    "curves": _CURVES,
+    "lens_profiles": _LENS,
+    "actuator_profiles": _ACTUATOR,
+    "creep": creep_columns.FIELDS,
+}
 _CHUNK_FIELD = ("chunk", pa.int32(), "index of the chunk (partition) the row was computed in")
 
 
