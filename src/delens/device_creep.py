@@ -18,7 +18,7 @@ import numpy as np
 
 from delens.design import Design
 from delens.device import Device
-from delens.lens_creep import creep, hold_limited_voltage, ramp_failure_voltage
+from delens.lens_creep import HOLD_TIME_STEPS, creep
 from delens.materials import Material
 from delens.optics.paraxial import thick_lens
 from delens.viscoelastic import WANG_2016_VHB4910, ViscousBranches
@@ -94,36 +94,36 @@ def device_hold_limits(
     *,
     material: Material | None = None,
     branches: ViscousBranches | None = None,
-    steps: int = 60,
-    upper_kv: float | None = None,
+    steps: int = HOLD_TIME_STEPS,
 ):
-    """The relaxed (equilibrium network) and the instantaneous (a ramp 1000x faster than the
-    fastest branch) failure voltages and the safe step voltage for each hold time (s), in kV,
-    with the apex radius (mm) at the failure or over the hold: a dict."""
+    """The relaxed (equilibrium network, :func:`delens.failure_limit`) and the instantaneous
+    (every internal variable frozen at rest, :func:`delens.lens_creep.instantaneous_failure`)
+    failure voltages and the safe step voltage for each hold time (s; all holds at once,
+    :func:`delens.lens_creep.hold_limits` on ``steps`` time steps), in kV, with the apex radius
+    (mm) at the failure or at the end of the hold: a dict."""
+    from delens.lens_creep import CREEP_SETTINGS, hold_limits, instantaneous_failure
+    from delens.solver import failure_limit
+
     material = device.material if material is None else material
     scale = kv_per_voltage(device, material)
     design = device_design(device, material)
     array = device_branches(material, branches)
-    elastic = array.copy()
-    elastic[:, 0] = 0.0
-    upper = 2.0 if upper_kv is None else upper_kv / scale
-    relaxed = ramp_failure_voltage(design, 1.0, elastic, upper=upper, steps=400)
-    instantaneous = ramp_failure_voltage(design, 1e3 / min(array[:, 1]), array, upper=upper, steps=400)
-    rows = []
-    for hold in holds:
-        limit = hold_limited_voltage(design, float(hold), array, upper=upper, steps=steps)
-        rows.append(
-            {
-                "hold_s": float(hold),
-                "voltage_kv": limit.voltage * scale,
-                "mode": limit.mode,
-                "apex_radius_mm": limit.rho_min_over_a * device.lens_radius_mm,
-            }
-        )
+    relaxed = failure_limit(design, settings=CREEP_SETTINGS)
+    instantaneous, _shots = instantaneous_failure(design, array, relaxed.voltage)
+    limits = hold_limits(design, [float(h) for h in holds], array, steps=steps, relaxed_voltage=relaxed.voltage)
+    rows = [
+        {
+            "hold_s": hold,
+            "voltage_kv": limits.voltage[k] * scale,
+            "mode": limits.mode[k],
+            "apex_radius_mm": limits.rho_min_over_a[k] * device.lens_radius_mm,
+        }
+        for k, hold in enumerate(limits.holds)
+    ]
     return {
         "relaxed_kv": relaxed.voltage * scale,
         "relaxed_mode": relaxed.mode,
-        "relaxed_apex_radius_mm": relaxed.rho_over_a * device.lens_radius_mm,
+        "relaxed_apex_radius_mm": relaxed.rho_min_over_a * device.lens_radius_mm,
         "instantaneous_kv": instantaneous.voltage * scale,
         "instantaneous_mode": instantaneous.mode,
         "instantaneous_apex_radius_mm": instantaneous.rho_over_a * device.lens_radius_mm,
