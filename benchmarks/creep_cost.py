@@ -130,15 +130,22 @@ def main() -> None:
 
     sweep_rates = {}
     for workers in (1, 2):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         with ThreadPoolExecutor(workers) as pool:
             converged = sum(pool.map(creep_rows, range(len(designs))))
-        sweep_rates[workers] = len(designs) / (time.perf_counter() - start)
+        elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
+        sweep_rates[workers] = len(designs) / elapsed
         print(
             f"creep rows (4 holds, 1 ramp) of {len(designs)} designs on {workers} thread(s): "
-            f"{sweep_rates[workers]:.2f} designs/s ({converged} of {len(designs) * spec.rows} rows converged)"
+            f"{sweep_rates[workers]:.2f} designs/s, {cpu / len(designs) * 1e3:.0f} ms of CPU per design "
+            f"({converged} of {len(designs) * spec.rows} rows converged)"
         )
-    print(f"a 1e4-design creep sweep (4 holds, 1 ramp) on 2 threads: about {1e4 / sweep_rates[2]:.0f} s")
+        if workers == 1:
+            cpu_per_design = cpu / len(designs)
+    print(
+        f"a 1e4-design creep sweep (4 holds, 1 ramp) on 2 threads: about {1e4 / sweep_rates[2]:.0f} s at this load; "
+        f"{1e4 * cpu_per_design / 2:.0f} s on 2 idle cores (the CPU time of one thread, halved)"
+    )
     print(f"load average after: {load()}")
 
 
