@@ -13,7 +13,7 @@ import pytest
 import delens
 from delens.lens_creep import hold_limits, ramp_failure_voltage
 from delens.sweep import run_scene
-from delens.sweep.creep import RAMP_UPPER
+from delens.sweep.creep import DEFAULT_RAMP_STEPS, RAMP_UPPER
 from delens.sweep.scene import parse_scene
 from delens.viscoelastic import WANG_2016_VHB4910, WANG_2016_VHB4910_EQUILIBRIUM_PA
 
@@ -55,7 +55,7 @@ def test_creep_rows_are_the_api_hold_limits_and_ramp_failures(tmp_path):
     assert (good.relaxed_voltage == relaxed).all() and (good.instantaneous_voltage == limits.instantaneous_voltage).all()
     ramp = good[good.program == "ramp"].iloc[0]
     upper = RAMP_UPPER * max(limits.instantaneous_voltage, relaxed)
-    failure = ramp_failure_voltage(design, RATES[0], BRANCHES, upper=upper, steps=40, settings=settings)
+    failure = ramp_failure_voltage(design, RATES[0], BRANCHES, upper=upper, steps=DEFAULT_RAMP_STEPS, settings=settings)
     assert ramp.voltage == failure.voltage and ramp["mode"] == failure.mode and ramp.failure_time == failure.time
     # the physics: a ramp at 0.01/s fails between the relaxed and the instantaneous voltage
     assert relaxed < ramp.voltage < limits.instantaneous_voltage

@@ -14,7 +14,7 @@ two lists), ``branches`` (the Maxwell branches: ``"wang_2016_vhb4910"``, Wang et
 branches, times in s, moduli over the scene's ``[material]``'s mu, or without one over Wang et
 al.'s equilibrium modulus, g_k = G_k / 15.36 kPa: in proportion to the equilibrium network), ``time_steps`` (steps of the shared hold curves, default
 :data:`delens.lens_creep.HOLD_TIME_STEPS`), ``ramp_steps`` (uniform steps of a ramp up to 1.05
-times the instantaneous failure voltage, default 40).
+times the instantaneous failure voltage, default 24; the ramp failure voltage to about 5e-5 relative at 0.01/s, docs/model.md).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ KEYS = ("hold_times", "ramp_rates", "branches", "time_steps", "ramp_steps")
 BRANCH_SETS = {"wang_2016_vhb4910": (WANG_2016_VHB4910, WANG_2016_VHB4910_EQUILIBRIUM_PA)}
 #: A ramp runs up to this multiple of the instantaneous failure voltage.
 RAMP_UPPER = 1.05
-DEFAULT_RAMP_STEPS = 40
+DEFAULT_RAMP_STEPS = 24
 #: The statuses of a creep row: the solver's (a design whose failure search failed keeps its
 #: status), and ``by_bisection`` (a hold limit outside the three curves' band, solved by
 #: bisection instead), ``no_failure`` (a ramp that reached its top voltage intact),
