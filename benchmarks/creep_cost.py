@@ -125,7 +125,7 @@ def main() -> None:
     relaxed = [delens.failure_limit(d, settings=CREEP_SETTINGS).voltage for d in designs]
 
     def creep_rows(i):
-        rows = design_rows(spec, designs[i], relaxed[i], CREEP_SETTINGS, "anywhere", branches)
+        rows = design_rows(spec, designs[i], relaxed[i], spec.settings(CREEP_SETTINGS), "anywhere", branches)
         return sum(row["status"] == "converged" for row in rows)
 
     sweep_rates = {}

@@ -45,7 +45,7 @@ def test_creep_rows_are_the_api_hold_limits_and_ramp_failures(tmp_path):
     assert (good.status == "converged").all(), good.status
     relaxed = float(table.loc[table.prestretch == 1.5, "voltage"].iloc[0])
     design = delens.Design(prestretch=1.5, volume=0.16, size=2.76, jlim=4.5)
-    settings = delens.Settings(rtol=None)
+    settings = delens.Settings(steps=10, actuator_steps=16, rtol=None)  # the creep rows' mesh
     limits = hold_limits(design, HOLDS, BRANCHES, settings=settings, relaxed_voltage=relaxed)
     holds = good[good.program == "hold"]
     assert list(holds.hold_time) == HOLDS and holds.ramp_rate.isna().all()
@@ -70,6 +70,7 @@ def test_creep_rows_are_the_api_hold_limits_and_ramp_failures(tmp_path):
         ({"hold_times": [1.0], "colour": 1}, "unknown key 'colour'"),
         ({"hold_times": [1.0], "branches": "vhb4905"}, "branches: must be one of"),
         ({"hold_times": [1.0], "time_steps": 2}, r"time_steps: must be an integer in \[4, 10000\]"),
+        ({"hold_times": [1.0], "actuator_steps": 1.5}, r"actuator_steps: must be an integer in \[2, 10000\]"),
     ],
 )
 def test_bad_creep_specs_are_refused_naming_the_key(creep, message):
@@ -98,3 +99,27 @@ def test_a_design_that_raises_gets_error_creep_rows():
     rows = error_tables(parse_scene(scene()), 0, 1, "ZeroDivisionError: x")["creep"].to_pandas()
     assert list(rows.program) == ["hold", "hold", "ramp"] and list(rows.hold_time[:2]) == HOLDS
     assert (rows.status == "error").all() and (rows.reason == "ZeroDivisionError: x").all() and rows.voltage.isna().all()
+
+
+@pytest.mark.parametrize(
+    "design", [delens.Design(prestretch=4.0, volume=0.16, size=2.76), delens.Design(prestretch=2.2, volume=0.45, size=3.8)]
+)
+def test_the_creep_mesh_error_is_far_below_the_time_steps(design):
+    """The creep rows' mesh (10/16 steps) moves the hold limits by less than 1e-6 relative from
+    those on 40/64 (measured: 5e-9 and 9e-8), while 24 time steps are 3e-5 from 1024
+    (delens.studies.creep_workprecision): the coarse mesh costs nothing in accuracy."""
+    from delens.sweep.creep import DEFAULT_MESH
+
+    holds = (1.0, 10.0, 60.0, 600.0)
+    fine = delens.Settings(steps=40, actuator_steps=64, rtol=None)
+    relaxed = delens.failure_limit(design, settings=fine).voltage
+    reference = hold_limits(design, holds, BRANCHES, relaxed_voltage=relaxed, settings=fine)
+    coarse = hold_limits(
+        design,
+        holds,
+        BRANCHES,
+        relaxed_voltage=relaxed,
+        settings=delens.Settings(steps=DEFAULT_MESH[0], actuator_steps=DEFAULT_MESH[1], rtol=None),
+    )
+    assert np.allclose(coarse.voltage, reference.voltage, rtol=1e-6, atol=0.0)
+    assert np.allclose(coarse.rho_min_over_a, reference.rho_min_over_a, rtol=1e-5, atol=0.0)

@@ -14,13 +14,15 @@ two lists), ``branches`` (the Maxwell branches: ``"wang_2016_vhb4910"``, Wang et
 branches, times in s, moduli over the scene's ``[material]``'s mu, or without one over Wang et
 al.'s equilibrium modulus, g_k = G_k / 15.36 kPa: in proportion to the equilibrium network), ``time_steps`` (steps of the shared hold curves, default
 :data:`delens.lens_creep.HOLD_TIME_STEPS`), ``ramp_steps`` (uniform steps of a ramp up to 1.05
-times the instantaneous failure voltage, default 24; the ramp failure voltage to about 5e-5 relative at 0.01/s, docs/model.md).
+times the instantaneous failure voltage, default 24; the ramp failure voltage to about 5e-5 relative at 0.01/s, docs/model.md),
+``lens_steps`` and ``actuator_steps`` (the fixed mesh of the creep solves, default 10 and 16:
+its error, below 1e-7 relative in the hold limits against 40/64, is far below the time steps').
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import pyarrow as pa
@@ -29,13 +31,15 @@ from delens._core.codes import STATUS_TEXTS
 from delens.lens_creep import HOLD_TIME_STEPS, hold_limits, instantaneous_failure, ramp_failure_voltage
 from delens.viscoelastic import WANG_2016_VHB4910, WANG_2016_VHB4910_EQUILIBRIUM_PA
 
-KEYS = ("hold_times", "ramp_rates", "branches", "time_steps", "ramp_steps")
+KEYS = ("hold_times", "ramp_rates", "branches", "time_steps", "ramp_steps", "lens_steps", "actuator_steps")
 #: The branch sets a scene names (:class:`delens.viscoelastic.ViscousBranches`, Pa and s) and the
 #: modulus their moduli are taken over when the scene has no material.
 BRANCH_SETS = {"wang_2016_vhb4910": (WANG_2016_VHB4910, WANG_2016_VHB4910_EQUILIBRIUM_PA)}
 #: A ramp runs up to this multiple of the instantaneous failure voltage.
 RAMP_UPPER = 1.05
 DEFAULT_RAMP_STEPS = 24
+#: The creep solves' fixed mesh (lens, actuator steps): half the elastic solver's starting mesh.
+DEFAULT_MESH = (10, 16)
 #: The statuses of a creep row: the solver's (a design whose failure search failed keeps its
 #: status), and ``by_bisection`` (a hold limit outside the three curves' band, solved by
 #: bisection instead), ``no_failure`` (a ramp that reached its top voltage intact),
@@ -54,6 +58,8 @@ class CreepSpec:
     branches: str = "wang_2016_vhb4910"
     time_steps: int = HOLD_TIME_STEPS
     ramp_steps: int = DEFAULT_RAMP_STEPS
+    lens_steps: int = DEFAULT_MESH[0]
+    actuator_steps: int = DEFAULT_MESH[1]
 
     def spec(self) -> dict:
         return asdict(self)
@@ -62,6 +68,10 @@ class CreepSpec:
     def rows(self) -> int:
         """Rows per design: one per hold time, one per ramp rate."""
         return len(self.hold_times) + len(self.ramp_rates)
+
+    def settings(self, settings):
+        """The scene's solver ``settings`` on the creep mesh (fixed steps: no refinement)."""
+        return replace(settings, steps=self.lens_steps, actuator_steps=self.actuator_steps, rtol=None)
 
     def branch_array(self, material=None) -> np.ndarray:
         """The kernels' ``(n, 2)`` branches: moduli over ``material``'s mu (a
@@ -101,7 +111,12 @@ def parse_creep(where: str, value) -> CreepSpec:
     if branches not in BRANCH_SETS:
         raise ValueError(f"scene {where}.branches: must be one of {', '.join(BRANCH_SETS)}, got {branches!r}")
     counts = {}
-    for key, default, low in (("time_steps", HOLD_TIME_STEPS, 4), ("ramp_steps", DEFAULT_RAMP_STEPS, 4)):
+    for key, default, low in (
+        ("time_steps", HOLD_TIME_STEPS, 4),
+        ("ramp_steps", DEFAULT_RAMP_STEPS, 4),
+        ("lens_steps", DEFAULT_MESH[0], 4),
+        ("actuator_steps", DEFAULT_MESH[1], 2),
+    ):
         count = value.get(key, default)
         if isinstance(count, bool) or not isinstance(count, int) or not (low <= count <= 10_000):
             raise ValueError(f"scene {where}.{key}: must be an integer in [{low}, 10000], got {count!r}")
@@ -251,8 +266,9 @@ def compute(
     """The creep output's columns (after the design parameters) for ``designs`` (a list of
     :class:`delens.Design`, None where invalid): ``valid`` per design, ``relaxed_voltages`` and
     ``failure_status`` (names) from the failure table; ``material`` the scene's (the branches'
-    moduli are over its mu)."""
+    moduli are over its mu); the solves run on the spec's mesh (:meth:`CreepSpec.settings`)."""
     branches = spec.branch_array(material)
+    settings = spec.settings(settings)
     rows: list[dict] = []
     for i, design in enumerate(designs):
         if not valid[i]:
