@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 
 from delens._core.codes import Status
-from delens._core.material import jit, locking_status, material_actuator_stresses
+from delens._core.material import jit, jit_inline, locking_status, material_actuator_stresses
 
 ACTUATOR_STATE = 2
 
 
-@jit
+@jit_inline
 def actuator_rhs(radius, y, voltage, material, dy):
     """Eqs (19) and (20) at ``R = radius`` and voltage ``phi``.
 
@@ -35,7 +35,7 @@ def actuator_rhs(radius, y, voltage, material, dy):
     return Status.CONVERGED
 
 
-@jit
+@jit_inline
 def actuator_balance(radius, l1, l2, s1, s2, s11, s12, dy):
     """Eqs (19), (20) at ``R = radius`` given the state's stresses with the Maxwell terms (any
     material: :func:`actuator_rhs`'s, or the creep's, :mod:`delens._core.viscous_shots`)."""
