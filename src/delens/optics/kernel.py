@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from delens._core.codes import MtfStatus, OpticsStatus, Ray, Surface
-from delens._core.material import MaterialParameters
+from delens._core.material import record_material
 from delens.optics.compiled import jit
 from delens.optics.image import derivative_maxima, otf
 from delens.optics.paraxial import seidel_spherical, thick_lens
@@ -503,7 +503,7 @@ def table_kernel(
             unknowns_kernel(
                 l0,
                 unknowns[i, 2 * state + 1],
-                MaterialParameters(materials[i].model, materials[i].parameters),
+                record_material(materials[i]),
                 steps,
                 grading,
                 lens_radius_mm / prestretch[i],
