@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -109,3 +110,85 @@ def test_explore_takes_a_material_and_refuses_a_jlim_beside_it():
         delens.explore(2.5, 0.16, 2.76, jlim=120, material=vhb)
     plain = delens.explore(2.5, 0.16, 2.76, workers=1, progress=False)
     assert plain.jlim.tolist() == [120.0]  # the default without a material
+
+
+PAPER_DEVICE = {"lens_radius_mm": 10.5 / 2.76, "layer_thickness_mm": 0.5}
+
+
+def test_physical_axes_give_the_dimensionless_design_and_the_table_carries_both_forms(tmp_path):
+    """[device] with liquid_volume_ul and frame_radius_mm axes: the designs are the paper's
+    Device's, and the kV and mm columns are its dimensionless columns on the Device's scales."""
+    device = delens.Device.paper()
+    a = device.lens_radius_mm
+    grid = {"prestretch": [4.0], "liquid_volume_ul": [0.16 * a**3, 0.1 * a**3], "frame_radius_mm": [10.5]}
+    data = {**scene({"name": "paper_vhb4905"}, grid), "device": PAPER_DEVICE}
+    frame = pd.read_parquet(run_scene(data, tmp_path / "d.parquet", progress=False)["table"])
+    assert frame.volume.tolist() == pytest.approx([0.16, 0.1], rel=1e-15) and frame["size"].tolist() == pytest.approx(
+        [2.76] * 2, rel=1e-15
+    )
+    assert frame.liquid_volume_ul.tolist() == pytest.approx(grid["liquid_volume_ul"], rel=1e-15)
+    assert frame.frame_radius_mm.tolist() == pytest.approx([10.5, 10.5], rel=1e-15)
+    first = frame.iloc[0]
+    limit = device.failure_limit()  # the paper's device: LT at 6.82 kV
+    assert first.voltage_kv == pytest.approx(limit.voltage_kv, rel=1e-9)
+    assert first.voltage_kv == first.voltage * device.kv_per_voltage
+    assert first.lens_diameter_mm == 2 * first.lens_radius_over_a * a
+    assert first.apex_radius_mm == first.rho_min_over_a * a and first.rest_apex_radius_mm == first.rho0_over_a * a
+    assert np.isnan(first.eb_voltage_kv) == np.isnan(first.eb_voltage)
+    # Doubling the layers doubles every kV exactly; nothing else moves.
+    thick = {**data, "device": {**PAPER_DEVICE, "layer_thickness_mm": 1.0}}
+    doubled = pd.read_parquet(run_scene(thick, tmp_path / "t.parquet", progress=False)["table"])
+    assert doubled.voltage_kv.tolist() == [2 * v for v in frame.voltage_kv]
+    assert doubled.voltage.tolist() == frame.voltage.tolist()
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"device": PAPER_DEVICE}, r"\[device\]: needs a \[material\]"),
+        (
+            {"material": {"name": "paper_vhb4905"}, "device": {"lens_radius_mm": 3.8}},
+            r"\[device\] layer_thickness_mm: is required",
+        ),
+        (
+            {"material": {"name": "paper_vhb4905"}, "device": {**PAPER_DEVICE, "lens_radius_mm": -1}},
+            r"lens_radius_mm: must be in \(0, inf\)",
+        ),
+        (
+            {"material": {"name": "paper_vhb4905"}, "grid": {"prestretch": [3.0], "size": [2.0], "liquid_volume_ul": [1.0]}},
+            "needs a \\[device\\]",
+        ),
+        (
+            {
+                "material": {"name": "paper_vhb4905"},
+                "device": PAPER_DEVICE,
+                "grid": {"prestretch": [3.0], "volume": [0.1], "liquid_volume_ul": [1.0], "size": [2.0]},
+            },
+            "give one of volume and liquid_volume_ul",
+        ),
+        (
+            {
+                "material": {"name": "paper_vhb4905"},
+                "device": PAPER_DEVICE,
+                "grid": {"prestretch": [3.0], "volume": [0.1], "frame_radius_mm": [3.0]},
+            },
+            "must exceed \\[device\\] lens_radius_mm",
+        ),
+    ],
+)
+def test_device_errors_name_the_key(data, message):
+    base = {"scene": {"name": "d"}, "grid": {"prestretch": [3.0], "volume": [0.1], "size": [2.0]}}
+    with pytest.raises(ValueError, match=message):
+        parse_scene({**base, **data})
+
+
+def test_a_design_without_a_result_keeps_its_physical_axes_in_an_error_row():
+    from delens.sweep.isolate import error_tables
+
+    data = {
+        **scene({"name": "paper_vhb4905"}, {"prestretch": [4.0], "liquid_volume_ul": [8.0], "frame_radius_mm": [10.5]}),
+        "device": PAPER_DEVICE,
+    }
+    row = error_tables(parse_scene(data), 0, 0, "test")["table"].to_pandas().iloc[0]
+    assert row.liquid_volume_ul == pytest.approx(8.0, rel=1e-15) and row.frame_radius_mm == pytest.approx(10.5, rel=1e-15)
+    assert np.isnan(row.voltage_kv)

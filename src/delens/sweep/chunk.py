@@ -18,6 +18,7 @@ from delens.optics import columns as optics_columns
 from delens.refine import failure_batch_to_target
 from delens.solver import classify_states, design_parameters, tension_reading_code
 from delens.sweep import creep as creep_columns
+from delens.sweep import physical
 from delens.sweep.scene import AXES, Scene
 from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, _table
 
@@ -140,6 +141,8 @@ def compute_chunk(scene: Scene, chunk: int, start: int, stop: int, parallel: boo
             mode=_dictionary(failure_mode, MODE_VALUES),
             search=_dictionary(list(result["search"]), SEARCH_VALUES),
         )
+        if scene.device is not None:  # the same in kV and mm (delens.sweep.physical)
+            columns.update(physical.columns(scene.device, columns))
         if scene.optics is not None:  # the lens at rest and at the failure limit (delens.optics.columns)
             columns.update(
                 optics_columns.from_failure(

@@ -88,7 +88,7 @@ from delens.sweep.lock import ForeignFile, OutputLocks
 from delens.sweep.manifest import StrayFileWarning
 from delens.sweep.provenance import code_fingerprint
 from delens.sweep.scene import MAX_GRID, Scene, as_scene
-from delens.sweep.schema import schema
+from delens.sweep.schema import scene_schema
 from delens.sweep.store import (
     _MANIFEST,
     _atomic_text,
@@ -738,7 +738,7 @@ def _finish(scene, report, paths, work, directories, manifest, layout, began) ->
     else:
         for key, directory in directories.items():
             pq.write_metadata(
-                schema(key, chunk=True, optics=scene.optics is not None).with_metadata(metadata[key]),
+                scene_schema(scene, key, chunk=True).with_metadata(metadata[key]),
                 directory / "_common_metadata",
             )
         for directory in directories.values():

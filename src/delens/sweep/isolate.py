@@ -18,9 +18,10 @@ import pyarrow.compute as pc
 
 from delens.design import Design
 from delens.sweep import creep as creep_columns
+from delens.sweep import physical
 from delens.sweep.chunk import compute_chunk
 from delens.sweep.scene import AXES, Scene
-from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, schema
+from delens.sweep.schema import MODE_VALUES, SEARCH_VALUES, STATUS_NAMES, _dictionary, _parameter_columns, scene_schema
 
 
 def _rows_per_design(scene: Scene, output: str) -> int:
@@ -40,7 +41,9 @@ def error_tables(scene: Scene, chunk: int, design_id: int, reason: str) -> dict[
     for output in scene.outputs:
         rows = _rows_per_design(scene, output)
         columns = _parameter_columns(scene, ids, repeat=rows)
-        target = schema(output, chunk=True, optics=scene.optics is not None and output == "table")
+        target = scene_schema(scene, output, chunk=True)
+        if output == "table" and scene.device is not None:  # the design's axes in mm and uL
+            columns.update(physical.parameter_columns(scene.device, columns))
         if output == "creep":  # the per-row program columns, and error rows of the creep's own vocabulary
             columns.update(creep_columns.error_columns(scene.creep, 1, "error", reason))
         for field in target:

@@ -67,6 +67,7 @@ import numpy as np
 from delens.design import PARAMETER_DEFAULTS, PARAMETERS, Design
 from delens.optics.columns import OpticsSpec, parse_optics
 from delens.solver import TENSION_READINGS, Settings
+from delens.sweep import physical
 from delens.sweep.creep import CreepSpec, parse_creep
 
 #: Grid axes in design-id order (the last varies fastest): the fields of :class:`delens.Design`.
@@ -80,8 +81,11 @@ AXIS_RANGES = {
     "size": (1.0, False),
     "jlim": (0.0, True),
     "breakdown_field": (0.0, True),
+    # the physical axes of a [device] scene (delens.sweep.physical), each replacing one above
+    "liquid_volume_ul": (0.0, False),
+    "frame_radius_mm": (0.0, False),
 }
-SECTIONS = ("scene", "grid", "solver", "failure", "outputs", "material", "plot")
+SECTIONS = ("scene", "grid", "solver", "failure", "outputs", "material", "device", "plot")
 #: The keys of a ``[material]`` section.
 MATERIAL_KEYS = ("name", "model", "constants", "relative_permittivity", "breakdown_field_v_per_m")
 #: Ranges longer than this are kept lazy (:class:`RangeAxis`); shorter ones are arrays as before
@@ -131,6 +135,7 @@ class Scene:
     path: Path | None = None
     optics: OpticsSpec | None = None  # [outputs] optics: the table's optical columns
     material: Any = None  # [material]: a delens.materials.Material (None: Gent from the jlim axis)
+    device: Any = None  # [device]: a delens.sweep.physical.DeviceSpec (the table's physical columns)
     creep: CreepSpec | None = None  # [outputs] creep: hold-limited and ramp failure voltages
 
     @property
@@ -191,6 +196,7 @@ class Scene:
                 **({} if self.creep is None else {"creep": self.creep.spec()}),
             },
             **({} if self.material is None else {"material": material_spec(self.material)}),
+            **({} if self.device is None else {"device": self.device.spec()}),
         }
 
     def fingerprint(self) -> str:
@@ -451,6 +457,29 @@ def parse_material(section: Any):
     return material
 
 
+def physical_grid(grid: dict, device) -> dict:
+    """``[grid]`` with its physical axes (:data:`delens.sweep.physical.PHYSICAL_AXES`) replaced
+    by the dimensionless ones they give, with the device's lens radius."""
+    grid = dict(grid)
+    for name, target in physical.PHYSICAL_AXES.items():
+        if name not in grid:
+            continue
+        if device is None:
+            _fail(f"[grid] {name}", "is in physical units: it needs a [device] section (lens_radius_mm, layer_thickness_mm)")
+        if target in grid:
+            _fail(f"[grid] {name}", f"replaces the {target} axis: give one of {target} and {name}")
+        values = _axis(name, grid.pop(name))
+        if isinstance(values, RangeAxis):
+            _fail(f"[grid] {name}", f"a physical axis holds at most {LAZY_AXIS} values, got {len(values)}")
+        if name == "frame_radius_mm" and not (values > device.lens_radius_mm).all():
+            _fail(
+                f"[grid] {name}",
+                f"every frame radius must exceed [device] lens_radius_mm = {device.lens_radius_mm}, got {values.min()}",
+            )
+        grid[target] = [float(v) for v in physical.dimensionless_axis(name, values, device)]
+    return grid
+
+
 def material_axes(axes: dict[str, np.ndarray], grid: dict, material) -> dict[str, np.ndarray]:
     """The axes with a material: ``jlim`` its own (``inf`` for a model without one), and the
     breakdown field its own unless the grid gives one."""
@@ -546,7 +575,14 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         _fail("[material]", "given twice: as a table and as a Material object")
     if material is None and "material" in data:
         material = parse_material(data["material"])
-    axes = material_axes(parse_grid(data["grid"]), data["grid"], material)
+    device = None
+    grid = data["grid"]
+    if "device" in data:
+        _check_keys("[device]", data["device"], physical.DEVICE_KEYS)
+        device = physical.parse_device(data["device"], material, _fail, _number)
+    if isinstance(grid, dict) and any(name in grid for name in physical.PHYSICAL_AXES):
+        grid = physical_grid(grid, device)
+    axes = material_axes(parse_grid(grid), grid, material)
 
     settings = parse_solver(data.get("solver", {}))
 
@@ -610,6 +646,7 @@ def parse_scene(data: dict, *, text: str | None = None, path: Path | None = None
         optics=optics,
         creep=creep,
         material=material,
+        device=device,
     )
 
 

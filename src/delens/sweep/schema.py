@@ -9,6 +9,7 @@ from delens._core.codes import STATUS_TEXTS, Mode, Search, Status
 from delens._core.profiles import ACTUATOR_COLUMNS, LENS_COLUMNS
 from delens.optics import columns as optics_columns
 from delens.sweep import creep as creep_columns
+from delens.sweep import physical
 from delens.sweep.scene import AXES, Scene
 
 STATUS_NAMES = STATUS_TEXTS
@@ -192,17 +193,29 @@ _COLUMNS = {
 _CHUNK_FIELD = ("chunk", pa.int32(), "index of the chunk (partition) the row was computed in")
 
 
-def schema(output: str, *, chunk: bool = False, optics: bool = False) -> pa.Schema:
+def _extra(output: str, optics: bool, device: bool) -> list:
+    """The table's optional columns: the physical ones of a ``[device]``, the optical ones of
+    ``[outputs] optics``."""
+    if output != "table":
+        return []
+    return (physical.FIELDS if device else []) + (optics_columns.FIELDS if optics else [])
+
+
+def schema(output: str, *, chunk: bool = False, optics: bool = False, device: bool = False) -> pa.Schema:
     """The Arrow schema of an output (``chunk=True``: with the partition column, as in datasets;
-    ``optics=True``: the table with the optical columns of ``[outputs] optics``)."""
-    extra = optics_columns.FIELDS if optics and output == "table" else []
-    columns = _PARAMETERS + _COLUMNS[output] + extra + ([_CHUNK_FIELD] if chunk else [])
+    ``optics=True``: the table with the optical columns of ``[outputs] optics``; ``device=True``:
+    with the physical columns of a ``[device]``, :mod:`delens.sweep.physical`)."""
+    columns = _PARAMETERS + _COLUMNS[output] + _extra(output, optics, device) + ([_CHUNK_FIELD] if chunk else [])
     return pa.schema([pa.field(n, t, metadata={"description": d}) for n, t, d in columns])
 
 
-def column_descriptions(output: str, optics: bool = False) -> dict[str, str]:
-    extra = optics_columns.FIELDS if optics and output == "table" else []
-    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output] + extra}
+def scene_schema(scene: Scene, output: str, *, chunk: bool = False) -> pa.Schema:
+    """:func:`schema` of a scene's output (its optional columns as the scene asks)."""
+    return schema(output, chunk=chunk, optics=scene.optics is not None, device=scene.device is not None)
+
+
+def column_descriptions(output: str, optics: bool = False, device: bool = False) -> dict[str, str]:
+    return {n: d for n, _t, d in _PARAMETERS + _COLUMNS[output] + _extra(output, optics, device)}
 
 
 def _dictionary(names, values) -> pa.DictionaryArray:
@@ -235,4 +248,5 @@ def _table(output: str, columns: dict, chunk: int) -> pa.Table:
     columns = dict(columns)
     columns["chunk"] = np.full(len(columns["design_id"]), chunk, dtype=np.int32)
     columns.setdefault("reason", pa.nulls(len(columns["design_id"]), pa.string()))
-    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True, optics="rest_optics_status" in columns))
+    optics, device = "rest_optics_status" in columns, "voltage_kv" in columns
+    return pa.Table.from_pydict(columns, schema=schema(output, chunk=True, optics=optics, device=device))

@@ -302,7 +302,7 @@ def _metadata(scene: Scene, output: str, extra: dict) -> dict[bytes, bytes]:
         "failure": {"tension_loss": scene.tension_loss, "both_modes": scene.both_modes},
         "machine": machine(),
         "output": output,
-        "columns": column_descriptions(output, optics=scene.optics is not None),
+        "columns": column_descriptions(output, optics=scene.optics is not None, device=scene.device is not None),
         "nan_policy": "a NaN appears only where the row's status or the column description says why",
     }
     meta.update(extra)
@@ -427,10 +427,11 @@ def _resumed_chunk_size(directories: dict[str, Path], scene: Scene, designs: int
 
 def _merged(directory: Path, output: str, chunks: int, metadata: dict[bytes, bytes]) -> pa.Table:
     files = [directory / chunk_name(c) for c in range(chunks)]
-    optics = "rest_optics_status" in pq.read_schema(files[0]).names
-    table = pa.concat_tables([pq.read_table(f, schema=schema(output, chunk=True, optics=optics)) for f in files])
+    names = pq.read_schema(files[0]).names
+    optics, device = "rest_optics_status" in names, "voltage_kv" in names
+    table = pa.concat_tables([pq.read_table(f, schema=schema(output, chunk=True, optics=optics, device=device)) for f in files])
     table = table.drop_columns(["chunk"]).replace_schema_metadata(metadata)
-    return table.cast(schema(output, optics=optics).with_metadata(metadata))
+    return table.cast(schema(output, optics=optics, device=device).with_metadata(metadata))
 
 
 #: The manifest record of a merged file ``NAME``: ``.NAME.delens-manifest`` beside it.
