@@ -448,6 +448,21 @@ def test_a_lost_scheduler_is_a_one_line_error(tmp_path, scene_file, reference):
     pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
 
 
+def _local_2_sweep_with_two_chunks(scene_file, out):
+    """``delens sweep`` on --scheduler local:2 in its own session, once two chunks are committed."""
+    import subprocess
+
+    command = [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
+    command += ["--scheduler", "local:2", "--chunk-size", "4", "--layout", "dataset"]
+    sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while len(list(out.glob("_manifest/chunk-*.json"))) < 2:
+        assert sweep.poll() is None, sweep.communicate()[1]
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    return sweep
+
+
 @pytest.mark.parametrize("presses", [1, 2])
 def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, scene_file, reference, presses):
     """Issue 24, item 11: a terminal's Ctrl-C (SIGINT to the whole process group) on
@@ -459,14 +474,7 @@ def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, sc
     import subprocess
 
     out = tmp_path / "ctrlc.parquet"
-    command = [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
-    command += ["--scheduler", "local:2", "--chunk-size", "4", "--layout", "dataset"]
-    sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.monotonic() + 300
-    while len(list(out.glob("_manifest/chunk-*.json"))) < 2:
-        assert sweep.poll() is None, sweep.communicate()[1]
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
+    sweep = _local_2_sweep_with_two_chunks(scene_file, out)
     sent = time.monotonic()
     os.killpg(sweep.pid, signal.SIGINT)
     if presses == 2:
@@ -497,14 +505,7 @@ def test_sigterm_on_local_2_stops_the_workers_keeps_the_chunks_and_leaks_nothing
     import subprocess
 
     out = tmp_path / "term.parquet"
-    command = [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
-    command += ["--scheduler", "local:2", "--chunk-size", "4", "--layout", "dataset"]
-    sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.monotonic() + 300
-    while len(list(out.glob("_manifest/chunk-*.json"))) < 2:
-        assert sweep.poll() is None, sweep.communicate()[1]
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
+    sweep = _local_2_sweep_with_two_chunks(scene_file, out)
     sent = time.monotonic()
     sweep.send_signal(signal.SIGTERM)
     _stdout, stderr = sweep.communicate(timeout=120)
