@@ -85,7 +85,9 @@ def test_max_strehl_finds_the_centre_of_a_perfect_spherical_wave():
         distance = math.hypot(y, focus - vertex)
         rays[i] = (y, vertex, -y / distance, (focus - vertex) / distance, 100.0 - n_m * distance)
     chief_path = 100.0 - n_m * (focus - vertex)
-    s, at = pupil.max_strehl(rays, chief_path, focus - 0.7, focus + 0.4, 50.0, vertex, n_m, wavelength, rho, weights)
+    s, at = pupil.max_strehl(
+        rays, chief_path, focus - 0.7, focus + 0.4, 50.0, vertex, n_m, wavelength, rho, weights, focus - 0.7, math.nan
+    )
     assert s == pytest.approx(1.0, abs=1e-12)
     assert abs(at - focus) < 1e-6
     scratch = np.empty(16), np.empty(16)
@@ -120,8 +122,8 @@ def test_exact_strehl_of_the_paper_device_and_its_error_estimate(fig2_states):
     far above the Marechal value, and the largest Strehl over the focus not below it."""
     kwargs = dict(lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40)
     for state in fig2_states:
-        o = delens.optical_performance(state, **kwargs)
-        fine = delens.optical_performance(state, pupil_rays=64, **kwargs)
+        o = delens.optical_performance(state, max_strehl=True, **kwargs)
+        fine = delens.optical_performance(state, pupil_rays=64, max_strehl=True, **kwargs)
         assert abs(o.strehl - fine.strehl) <= o.strehl_error
         assert o.strehl_error < 1e-6
         assert 0.005 < o.strehl < 0.1 and o.marechal_strehl < 1e-8
@@ -142,3 +144,52 @@ def test_optical_performance_result_object(fig2_states):
     big = delens.optical_performance(fig2_states[0], lens_radius_mm=3.8, refractive_index=1.4, aperture_mm=10.0)
     assert not big.success and "larger than the lens" in big.message
     assert "OpticalPerformance(status=" in repr(o)
+
+
+def test_every_wavefront_field_names_its_convention(fig2_states):
+    """Each focus-dependent field of the result has a named convention (least-RMS focus unless
+    said otherwise), and the two usual RMS conventions differ at this aperture."""
+    from dataclasses import fields
+
+    from delens.optics.result import CONVENTION_TEXT, CONVENTIONS, OpticalPerformance
+
+    names = {f.name for f in fields(OpticalPerformance)}
+    assert set(CONVENTIONS) <= names and set(CONVENTIONS.values()) <= set(CONVENTION_TEXT)
+    assert OpticalPerformance.convention("strehl").startswith("least_rms_focus: reference sphere through")
+    assert OpticalPerformance.convention("rms_wavefront_paraxial_waves").startswith("paraxial_focus")
+    with pytest.raises(ValueError, match="power_diopters"):
+        OpticalPerformance.convention("power_diopters")
+    o = delens.optical_performance(fig2_states[1], lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40)
+    assert 0.9 < o.rms_wavefront_paraxial_waves / o.rms_wavefront_waves < 0.97  # 3.49 vs 3.76 waves
+
+
+def test_what_is_not_computed_says_why(fig2_states):
+    """Opt-in fields are NaN without their option, and an MTF beyond the OTF rule's work limit
+    is NaN with that reason, not a number of uncontrolled error."""
+    from delens.optics.image import OTF_MAX_WAVES, derivative_maxima
+
+    o = delens.optical_performance(
+        fig2_states[1], lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.40, mtf_frequencies_cpmm=(30.0, 100.0)
+    )
+    assert math.isnan(o.max_strehl) and o.not_computed["max_strehl"].startswith("not requested")
+    assert math.isnan(o.ee80_radius_um) and "encircled_energy=True" in o.not_computed["ee80_radius_um"]
+    assert 0.0 < o.mtf["30_cpmm"] < 0.1 and "mtf_30_cpmm" not in o.not_computed
+    # the rule's own bound: the phase difference at 100 cycles/mm changes by more than the limit
+    nu = 100.0 * 587.6e-6 / (2.0 * o.numerical_aperture)
+    assert 2.0 * nu * derivative_maxima(o.pupil_wavefront)[1] > OTF_MAX_WAVES
+    assert math.isnan(o.mtf["100_cpmm"]) and "phase difference" in o.not_computed["mtf_100_cpmm"]
+    with pytest.raises(ValueError, match="max_strehl must be True or False"):
+        delens.optical_performance(fig2_states[0], lens_radius_mm=3.8, refractive_index=1.4, max_strehl="yes")
+
+
+def test_max_strehl_is_never_below_the_strehl_at_the_least_rms_focus():
+    """A lens of 0.4 waves RMS from the grid scene whose Strehl ratio over the focus has its
+    peak between the scan's points: the least-RMS focus is a candidate of the search, so the
+    largest Strehl ratio is at least the one there (the scan alone gave 0.130068 < 0.130235)."""
+    volume = np.geomspace(0.02, 0.5, 40)
+    design = delens.Design(
+        prestretch=np.linspace(1.5, 6.0, 40)[2], volume=float(volume[np.argmin(abs(volume - 0.133492))]), size=3.0
+    )
+    o = delens.optical_performance(delens.rest_state(design), lens_radius_mm=3.8, refractive_index=1.40, max_strehl=True)
+    assert o.status == "converged" and 0.1 < o.strehl < 0.2
+    assert o.max_strehl >= o.strehl
