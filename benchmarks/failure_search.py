@@ -11,7 +11,11 @@ both searches at the default settings:
   rho_min/a (issue 11 asks <= 1e-9);
 - single-thread designs/s of each, measured back to back, with the load average beside them;
 - with ``--grid-workers N`` (N > 0) the whole grid scene (16 000 designs) through the sweep
-  driver on N threads, new search only (the issue's target: >= 3000 designs/s on 2 idle cores).
+  driver on N threads, new search only (issue 11's target: >= 3000 designs/s on 2 idle cores;
+  issue 25's: >= 8000);
+- the new search's work on the grid sample in lens-shot equivalents (an actuator shot at its
+  cost relative to a lens shot, measured in this run by ``benchmarks/jacobian_share.py``'s
+  ``shot_costs``; issue 25's target: a median <= 12).
 
 Timings on a shared machine are noisy: compare the ratios and the counts, and rerun on an idle
 machine for the absolute rates.
@@ -99,15 +103,28 @@ def main() -> int:
     sample = [design_parameters(d) for d in grid_sample(args.designs, args.seed)]
     run(failure_kernel, tables[:1])
     run(failure_search, tables[:1])  # compiled / loaded from the cache
+    grid_new = None
     for label, vectors in (("15 table cells", tables), (f"grid sample (seed {args.seed})", sample)):
         for reading, name in ((0, "anywhere"), (1, "outer_edge")):
             old, t_old, load_old = run(failure_kernel, vectors, reading)
             new, t_new, load_new = run(failure_search, vectors, reading)
             compare(f"{label}, tension loss {name}", old, new)
+            if vectors is sample and reading == 0:
+                grid_new = new
             print(
                 f"  single thread: old {len(vectors) / t_old:7.0f} designs/s (load {load_old:.2f}), new "
                 f"{len(vectors) / t_new:7.0f} designs/s (load {load_new:.2f}); ratio new/old {t_old / t_new:.2f}"
             )
+    from jacobian_share import shot_costs
+
+    lens_cost, actuator_cost, _scanned = shot_costs(5)
+    ratio = actuator_cost / lens_cost
+    equivalents = grid_new["lens_shots"] + ratio * grid_new["actuator_shots"]
+    print(
+        f"\n== grid sample, new search: lens-shot equivalents per design (an actuator shot = {ratio:.2f} lens shots, "
+        f"load {os.getloadavg()[0]:.2f}): median {np.median(equivalents):.1f}, mean {equivalents.mean():.1f} "
+        "(issue 25: median <= 12)"
+    )
     if args.grid_workers > 0:
         from delens.scenes import scene_path
         from delens.sweep import execute_scene

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 from delens._core.codes import Status
-from delens._core.material import jit, jit_inline, locking_status, material_actuator_stresses
+from delens._core.material import jit_inline, locking_status, material_actuator_stresses
 
 ACTUATOR_STATE = 2
 
@@ -43,14 +43,14 @@ def actuator_balance(radius, l1, l2, s1, s2, s11, s12, dy):
     dy[1] = (l1 - l2) / radius
 
 
-@jit
+@jit_inline
 def hoop_stress_slope(radius, y, voltage, material, dy):
     """``ds2/dR`` along a solution (``dy`` must hold the RHS at ``y``)."""
     s1, s2, s11, s12, s22, q = material_actuator_stresses(y[0], y[1], voltage, material)
     return s12 * dy[0] + s22 * dy[1]
 
 
-@jit
+@jit_inline
 def field_slope(radius, y, voltage, dy):
     """``de/dR`` for the true field ``e = phi l1 l2`` (``dy`` holds the RHS at ``y``)."""
     return voltage * (dy[0] * y[1] + y[0] * dy[1])

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import math
 
-from delens._core.actuator import field_slope, hoop_stress_slope
+from delens._core.actuator import actuator_rhs, field_slope, hoop_stress_slope
 from delens._core.codes import Status, System
 from delens._core.illinois import illinois_update, secant_point
 from delens._core.lens import apex_series
-from delens._core.material import jit, locking_status, material_actuator_stresses
+from delens._core.material import jit, jit_inline, locking_status, material_actuator_stresses
 from delens._core.rk45 import MAX_STATE, STAGES, integrate, rhs, rk_step
 
 
@@ -82,14 +82,14 @@ def actuator_shot(frame_stretch, prestretch, size, voltage, material, steps, k, 
     return integrate(System.ACTUATOR, size, h, steps, y, voltage, material, k, y_stage, nodes, 0)
 
 
-@jit
+@jit_inline
 def _slope(quantity, radius, y, voltage, material, dy):
     if quantity == 0:
         return hoop_stress_slope(radius, y, voltage, material, dy)
     return -field_slope(radius, y, voltage, dy)  # minimise -e to find the maximum field
 
 
-@jit
+@jit_inline
 def _value(quantity, y, voltage, material):
     if quantity == 0:
         return material_actuator_stresses(y[0], y[1], voltage, material)[1]
@@ -105,7 +105,7 @@ def refine_minimum(quantity, radius, h, y_start, slope_start, slope_end, voltage
     slope with one Dormand-Prince step per trial, so the value keeps the integrator's order.
     Returns ``(value, radius of the minimum)``.
     """
-    rhs(System.ACTUATOR, radius, y_start, voltage, material, k[0])
+    actuator_rhs(radius, y_start, voltage, material, k[0])
     a, fa = 0.0, slope_start
     b, fb = h, slope_end
     side = 0
@@ -116,7 +116,7 @@ def refine_minimum(quantity, radius, h, y_start, slope_start, slope_end, voltage
         code, _err = rk_step(System.ACTUATOR, radius, c, y_start, voltage, material, k, y_stage, y_try)
         if code != Status.CONVERGED:
             break
-        rhs(System.ACTUATOR, radius + c, y_try, voltage, material, dy)
+        actuator_rhs(radius + c, y_try, voltage, material, dy)
         fc = _slope(quantity, radius + c, y_try, voltage, material, dy)
         value = _value(quantity, y_try, voltage, material)
         where = radius + c
@@ -159,7 +159,7 @@ def scan_actuator(nodes, steps, voltage, material, k, y_stage, y_start, y_try, d
             if value < best:
                 best = value
                 where = radius
-            rhs(System.ACTUATOR, radius, y_try, voltage, material, dy)
+            actuator_rhs(radius, y_try, voltage, material, dy)
             slope = _slope(quantity, radius, y_try, voltage, material, dy)
             # Nodes run from the frame inward (R decreasing): a minimum in R lies between
             # nodes j-1 and j where the slope goes from positive (outer) to negative (inner).
