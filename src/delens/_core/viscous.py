@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 
-from delens._core.material import jit, material_actuator_stresses
+from delens._core.material import jit, jit_inline, material_actuator_stresses
 
 #: Internal variables per branch and material point: ``(a1, a2, a3)``.
 BRANCH_STATE = 3
@@ -45,9 +45,11 @@ BRANCH_PARAMETERS = 2
 SERIES_BELOW = 1e-3
 
 
-@jit
-def branch_stresses(l1, l2, state, branches):
-    """Sum of the branches' nominal stresses over mu at fixed internal state.
+@jit_inline
+def branch_stresses_at(l1, l2, states, p, branches):
+    """Sum of the branches' nominal stresses over mu at the internal state ``states[p]`` (an
+    index, not a view: a view of an array is a reference-counted array of its own, and the
+    shots take this at every stage).
 
     Returns ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2)``; ``ds2/dl1 = ds1/dl2`` (one energy).
     """
@@ -61,9 +63,9 @@ def branch_stresses(l1, l2, state, branches):
     s22 = 0.0
     for k in range(branches.shape[0]):
         g = branches[k, 0]
-        a1 = state[k, 0]
-        a2 = state[k, 1]
-        b3 = state[k, 2] * c
+        a1 = states[p, k, 0]
+        a2 = states[p, k, 1]
+        b3 = states[p, k, 2] * c
         s1 += g * (a1 * l1 - b3 * inv_l1)
         s2 += g * (a2 * l2 - b3 * inv_l2)
         s11 += g * (a1 + 3.0 * b3 * inv_l1 * inv_l1)
@@ -73,29 +75,42 @@ def branch_stresses(l1, l2, state, branches):
 
 
 @jit
-def viscous_stresses(l1, l2, voltage, material, state, branches):
-    """The membrane's total nominal stresses over mu at fixed internal ``state``: the
+def branch_stresses(l1, l2, state, branches):
+    """:func:`branch_stresses_at` of one point's ``(branches, 3)`` state."""
+    return branch_stresses_at(l1, l2, state.reshape((1, state.shape[0], state.shape[1])), 0, branches)
+
+
+@jit_inline
+def viscous_stresses_at(l1, l2, voltage, material, states, p, branches):
+    """The membrane's total nominal stresses over mu at the internal state ``states[p]``: the
     equilibrium network (``material``, a :class:`delens._core.material.MaterialParameters`,
     through the elastic solver's dispatch) less the Maxwell terms at ``voltage`` (0 in the
     lens), plus the branches. Returns ``(s1, s2, ds1/dl1, ds1/dl2, ds2/dl2, q)``, ``q`` the
     model's locking margin; with every branch modulus 0 it is
     :func:`delens._core.material.material_actuator_stresses` to the bit."""
     s1, s2, s11, s12, s22, q = material_actuator_stresses(l1, l2, voltage, material)
-    b1, b2, b11, b12, b22 = branch_stresses(l1, l2, state, branches)
+    b1, b2, b11, b12, b22 = branch_stresses_at(l1, l2, states, p, branches)
     return s1 + b1, s2 + b2, s11 + b11, s12 + b12, s22 + b22, q
 
 
 @jit
-def branch_gradient(l1, l2, branches, state_slope):
-    """``(ds1/dA . A_R, ds2/dA . A_R)``: the change of the branches' stresses along R from that of
-    their internal variables ``A_R`` at fixed stretches (a material that varies along R)."""
+def viscous_stresses(l1, l2, voltage, material, state, branches):
+    """:func:`viscous_stresses_at` of one point's ``(branches, 3)`` state."""
+    return viscous_stresses_at(l1, l2, voltage, material, state.reshape((1, state.shape[0], state.shape[1])), 0, branches)
+
+
+@jit_inline
+def branch_gradient(l1, l2, branches, slopes, p):
+    """``(ds1/dA . A_R, ds2/dA . A_R)`` at ``slopes[p]``: the change of the branches' stresses
+    along R from that of their internal variables ``A_R`` at fixed stretches (a material that
+    varies along R)."""
     c = 1.0 / (l1 * l1 * l2 * l2)
     g1 = 0.0
     g2 = 0.0
     for k in range(branches.shape[0]):
         g = branches[k, 0]
-        g1 += g * (state_slope[k, 0] * l1 - state_slope[k, 2] * c / l1)
-        g2 += g * (state_slope[k, 1] * l2 - state_slope[k, 2] * c / l2)
+        g1 += g * (slopes[p, k, 0] * l1 - slopes[p, k, 2] * c / l1)
+        g2 += g * (slopes[p, k, 1] * l2 - slopes[p, k, 2] * c / l2)
     return g1, g2
 
 

@@ -30,11 +30,11 @@ from delens._core import line_search
 from delens._core.actuator import actuator_balance
 from delens._core.codes import Status, System, Tension
 from delens._core.lens import apex_start, lens_balance
-from delens._core.material import jit, locking_status, membrane_stresses
+from delens._core.material import jit, jit_inline, locking_status, membrane_stresses
 from delens._core.newton import _residual, _solve3
 from delens._core.rk45 import MAX_STATE, NODES_C, STAGES, stage_state, state_size, step_result
 from delens._core.shots import lens_mesh
-from delens._core.viscous import branch_gradient, relaxation_weights, viscous_stresses
+from delens._core.viscous import branch_gradient, relaxation_weights, viscous_stresses_at
 
 #: Dormand-Prince's continuous extension (Shampine; the coefficients scipy's RK45 uses):
 #: ``y(R + theta h) = y + h sum_j k_j sum_m DENSE[j, m] theta^(m+1)``; at theta = 1 it is the
@@ -145,24 +145,25 @@ def make_workspace(settings, n_branches):
     )
 
 
-@jit
-def viscous_rhs(system, radius, y, parameter, material, branches, history, history_slope, dy):
+@jit_inline
+def viscous_rhs(system, radius, y, parameter, material, branches, history, history_slope, p, dy):
     """Eqs (17), (18), (1), (2) (lens, ``parameter`` P) or (19), (20) (actuator, phi) with the
     viscous stresses at the material point's history state: the elastic balances
     (:func:`delens._core.lens.lens_balance`, :func:`delens._core.actuator.actuator_balance`)
-    with ``- (ds1/dB . B_R) / s11`` added to ``dl1/dR``."""
+    with ``- (ds1/dB . B_R) / s11`` added to ``dl1/dR``; the point's state is ``history[p]``,
+    ``history_slope[p]``."""
     l1 = y[0]
     if system == System.LENS:
         l2 = y[1] / radius
-        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, 0.0, material, history, branches)
+        s1, s2, s11, s12, s22, q = viscous_stresses_at(l1, l2, 0.0, material, history, p, branches)
     else:
         l2 = y[1]
-        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, parameter, material, history, branches)
+        s1, s2, s11, s12, s22, q = viscous_stresses_at(l1, l2, parameter, material, history, p, branches)
     if not (q > 0.0):
         return locking_status(material) if q > -math.inf else Status.NON_FINITE
     if not (l1 > 0.0 and l2 > 0.0):
         return Status.NON_FINITE
-    g1 = branch_gradient(l1, l2, branches, history_slope)[0]
+    g1 = branch_gradient(l1, l2, branches, history_slope, p)[0]
     if system == System.LENS:
         lens_balance(radius, y, parameter, l2, s1, s2, s11, s12, dy)
     else:
@@ -173,7 +174,7 @@ def viscous_rhs(system, radius, y, parameter, material, branches, history, histo
     return Status.CONVERGED
 
 
-@jit
+@jit_inline
 def viscous_step(system, radius, h, y, parameter, problem, membrane, first_point, work, y_out):
     """One Dormand-Prince step (the stage loop of :func:`delens._core.rk45.rk_step`) whose stage
     ``i`` sees the internal variables of point ``first_point + i``; ``work.k[0]`` must hold f
@@ -190,8 +191,9 @@ def viscous_step(system, radius, h, y, parameter, problem, membrane, first_point
             parameter,
             problem.design.material,
             problem.branches,
-            membrane.history[p],
-            membrane.history_slope[p],
+            membrane.history,
+            membrane.history_slope,
+            p,
             k[stage],
         )
         if code != Status.CONVERGED:
@@ -199,7 +201,7 @@ def viscous_step(system, radius, h, y, parameter, problem, membrane, first_point
     return step_result(h, n, k, work.y_stage, y_out)
 
 
-@jit
+@jit_inline
 def record_step(system, radius, h, parameter, problem, membrane, first_point, work):
     """The stretches and their R-derivatives at the stage points of the step just taken from
     ``work.y_start`` (``work.k`` its stages), from its dense output; into ``membrane.stretch``."""
@@ -222,8 +224,9 @@ def record_step(system, radius, h, parameter, problem, membrane, first_point, wo
             parameter,
             problem.design.material,
             problem.branches,
-            membrane.history[p],
-            membrane.history_slope[p],
+            membrane.history,
+            membrane.history_slope,
+            p,
             work.dy,
         )
         row = membrane.stretch[p]
@@ -254,11 +257,11 @@ def viscous_lens_shot(apex_stretch, pressure, problem, work, recording):
     k = work.k
     graded, junction, h = lens_mesh(problem.settings.steps, problem.settings.grading)
     radius = junction * (1.0 / graded) ** problem.settings.grading
-    s, _, alpha, beta, _, q = viscous_stresses(apex_stretch, apex_stretch, 0.0, material, lens.history[0], problem.branches)
+    s, _, alpha, beta, _, q = viscous_stresses_at(apex_stretch, apex_stretch, 0.0, material, lens.history, 0, problem.branches)
     if not (q > 0.0):
         return (locking_status(material) if q > -math.inf else Status.NON_FINITE), math.inf
     apex_start(radius, apex_stretch, pressure, s, alpha, beta, y)
-    code = viscous_rhs(System.LENS, radius, y, pressure, material, problem.branches, lens.history[0], lens.history_slope[0], k[0])
+    code = viscous_rhs(System.LENS, radius, y, pressure, material, problem.branches, lens.history, lens.history_slope, 0, k[0])
     if code != Status.CONVERGED:
         return code, math.inf
     total = 0.0
@@ -306,8 +309,9 @@ def viscous_actuator_shot(frame_stretch, voltage, problem, work, recording):
         voltage,
         design.material,
         problem.branches,
-        actuator.history[0],
-        actuator.history_slope[0],
+        actuator.history,
+        actuator.history_slope,
+        0,
         k[0],
     )
     if code != Status.CONVERGED:
@@ -338,7 +342,7 @@ def lens_part(apex_stretch, pressure, problem, work, recording):
         return code, math.nan, math.nan, math.nan, math.nan
     last = work.lens.history.shape[0] - 1
     y = work.y
-    s1 = viscous_stresses(y[0], y[1], 0.0, problem.design.material, work.lens.history[last], problem.branches)[0]
+    s1 = viscous_stresses_at(y[0], y[1], 0.0, problem.design.material, work.lens.history, last, problem.branches)[0]
     return Status.CONVERGED, y[1], s1 * math.cos(y[2]), y[4], error
 
 
@@ -350,7 +354,7 @@ def actuator_part(frame_stretch, voltage, problem, work, recording):
         return code, math.nan, math.nan, math.nan
     last = work.actuator.history.shape[0] - 1
     y = work.y
-    s1 = viscous_stresses(y[0], y[1], voltage, problem.design.material, work.actuator.history[last], problem.branches)[0]
+    s1 = viscous_stresses_at(y[0], y[1], voltage, problem.design.material, work.actuator.history, last, problem.branches)[0]
     return Status.CONVERGED, y[1], s1, error
 
 
@@ -529,7 +533,7 @@ def scan(x, voltage, problem, actuator, out):
         radius = design.size + (step + NODES_C[stage]) * h
         l1 = actuator.stretch[p, 0]
         l2 = actuator.stretch[p, 1]
-        s1, s2, s11, s12, s22, q = viscous_stresses(l1, l2, voltage, design.material, actuator.history[p], problem.branches)
+        s1, s2, s11, s12, s22, q = viscous_stresses_at(l1, l2, voltage, design.material, actuator.history, p, problem.branches)
         e = voltage * l1 * l2
         if p == 0:
             out.frame_hoop_stress = s2
@@ -555,7 +559,7 @@ def scan(x, voltage, problem, actuator, out):
 @jit
 def apex_rho(x, problem, lens):
     """``rho/A = s1(l0, l0) / (P l0)`` with the first point's state (eq 17 at R -> 0)."""
-    s = viscous_stresses(x[0], x[0], 0.0, problem.design.material, lens.history[0], problem.branches)[0]
+    s = viscous_stresses_at(x[0], x[0], 0.0, problem.design.material, lens.history, 0, problem.branches)[0]
     return s / (x[1] * x[0])
 
 
