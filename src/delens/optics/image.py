@@ -40,13 +40,14 @@ import numpy as np
 
 from delens.optics.bessel import bessel_j0
 from delens.optics.compiled import jit
-from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_value
+from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_value, series_values
 
-#: Most panels of the OTF rule per side (16 x 16 points each): where the phase difference
-#: changes by more than ``OTF_MAX_PANELS * PANEL_WAVES`` waves across the pupil (a lens tens of
-#: waves from the diffraction limit, whose MTF at that frequency is near 0) the OTF is NaN,
-#: not computed, rather than computed with an error that is not controlled.
-OTF_MAX_PANELS = 64
+#: The OTF rule's work limit: where the phase difference changes by more than ``OTF_MAX_WAVES``
+#: waves across the pupil (a lens tens of waves from the diffraction limit) the OTF is NaN, not
+#: computed (``MtfStatus.OVER_WORK_LIMIT``), rather than computed with an error that is not
+#: controlled or at a cost of seconds; the work is then at most ``OTF_MAX_WAVES / PANEL_WAVES``
+#: panels in ``s`` by ``pi/2`` times that in ``phi``, of 16 x 16 points each.
+OTF_MAX_WAVES = 96.0
 #: Samples of u for the maxima of W' and W'', and the margin on them.
 DERIVATIVE_SAMPLES = 129
 DERIVATIVE_MARGIN = 1.25
@@ -56,6 +57,18 @@ _x, _w = np.polynomial.legendre.leggauss(8)
 EE_NODES = 0.5 * (_x + 1.0)
 EE_WEIGHTS = 0.5 * _w
 ROOT_ITERATIONS = 60
+
+#: What each MTF status means, in words.
+MTF_STATUS_MESSAGES = {
+    "computed": "computed",
+    "not_requested": "not computed: no MTF frequency was asked for (mtf_cpmm in a scene, mtf_frequencies_cpmm in the API)",
+    "not_traced": "not computed: the optics did not converge (see the optics status)",
+    "over_work_limit": (
+        f"not computed: the pupil's phase difference at this frequency changes by more than {OTF_MAX_WAVES:g} "
+        "waves across the pupil (the OTF rule's work limit; a lens tens of waves from the diffraction limit)"
+    ),
+    "afocal": "not computed: a flat membrane has no image plane",
+}
 
 
 @jit
@@ -108,19 +121,24 @@ def _panels(waves):
 def otf(coefficients, nu, hessian):
     """The OTF at the normalised frequency ``0 <= nu <= 1`` (``hessian``: from
     :func:`derivative_maxima`); 0 at and above the cut-off; NaN where it would need more than
-    ``OTF_MAX_PANELS`` panels a side."""
+    ``OTF_MAX_WAVES`` (the work limit)."""
     if nu >= 1.0:
         return 0.0
     if nu <= 0.0:
         return 1.0
     top = math.acos(nu)
     gradient = 2.0 * nu * hessian
-    if gradient > OTF_MAX_PANELS * PANEL_WAVES:
-        return math.nan  # over OTF_MAX_PANELS panels a side: not computed (see OTF_MAX_PANELS)
+    if gradient > OTF_MAX_WAVES:
+        return math.nan  # beyond the work limit: not computed (see OTF_MAX_WAVES)
     panels_s = _panels(gradient)
     panels_phi = _panels(gradient * top)
     total = 0.0
     nodes = PANEL_NODES.shape[0]
+    # One s-panel's two pupil points per node, evaluated together (series_values vectorises).
+    u = np.empty(2 * nodes)
+    w = np.empty(2 * nodes)
+    previous = np.empty(2 * nodes)
+    current = np.empty(2 * nodes)
     for a in range(panels_phi):
         for i in range(nodes):
             phi = (a + PANEL_NODES[i]) * top / panels_phi
@@ -132,10 +150,11 @@ def otf(coefficients, nu, hessian):
                 for j in range(nodes):
                     s = (b + PANEL_NODES[j]) / panels_s
                     y2 = (s * s_phi) ** 2
-                    u1 = c * c + y2
-                    u2 = (c - 2.0 * nu) ** 2 + y2
-                    phase = 2.0 * math.pi * (series_value(coefficients, u1) - series_value(coefficients, u2))
-                    inner += PANEL_WEIGHTS[j] * math.cos(phase)
+                    u[j] = c * c + y2
+                    u[nodes + j] = (c - 2.0 * nu) ** 2 + y2
+                series_values(coefficients, u, w, previous, current)
+                for j in range(nodes):
+                    inner += PANEL_WEIGHTS[j] * math.cos(2.0 * math.pi * (w[j] - w[nodes + j]))
             total += weight_phi * inner / panels_s
     return 4.0 / math.pi * total
 

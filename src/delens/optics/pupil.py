@@ -31,7 +31,7 @@ _x, _w = np.polynomial.legendre.leggauss(16)
 PANEL_NODES = 0.5 * (_x + 1.0)
 PANEL_WEIGHTS = 0.5 * _w
 #: Largest change of the wavefront (waves) over one panel, and the most panels.
-PANEL_WAVES = 1.5
+PANEL_WAVES = 2.0
 MAX_PANELS = 8192
 
 
@@ -57,6 +57,15 @@ def legendre_series(values, rho, weights, out):
             out[k] += (2.0 * k + 1.0) * w * current
 
 
+#: The three-term recurrence ``P_k = A_k x P_{k-1} - B_k P_{k-2}`` (``A_k = (2k - 1)/k``,
+#: ``B_k = (k - 1)/k``) as tables: no division in the evaluation loops.
+RECURRENCE_SIZE = 513
+_k = np.arange(RECURRENCE_SIZE, dtype=np.float64)
+_k[0] = 1.0
+RECURRENCE_A = (2.0 * _k - 1.0) / _k
+RECURRENCE_B = (_k - 1.0) / _k
+
+
 @jit
 def series_value(coefficients, u):
     """The Legendre series at ``u = rho^2`` (forward three-term recurrence)."""
@@ -69,11 +78,34 @@ def series_value(coefficients, u):
     current = x
     total += coefficients[1] * x
     for k in range(2, n):
-        following = ((2.0 * k - 1.0) * x * current - (k - 1.0) * previous) / k
+        following = RECURRENCE_A[k] * x * current - RECURRENCE_B[k] * previous
         previous = current
         current = following
         total += coefficients[k] * current
     return total
+
+
+@jit
+def series_values(coefficients, u, out, previous, current):
+    """``out[j]``: the Legendre series at ``u[j]`` (the recurrence of :func:`series_value`,
+    the points in the inner loop so that it vectorises); ``previous``, ``current``: scratch of
+    ``u``'s size."""
+    n = coefficients.shape[0]
+    m = u.shape[0]
+    for j in range(m):
+        x = 2.0 * u[j] - 1.0
+        previous[j] = 1.0
+        current[j] = x
+        out[j] = coefficients[0] + (coefficients[1] * x if n > 1 else 0.0)
+    for k in range(2, n):
+        a = RECURRENCE_A[k]
+        b = RECURRENCE_B[k]
+        c = coefficients[k]
+        for j in range(m):
+            following = a * (2.0 * u[j] - 1.0) * current[j] - b * previous[j]
+            previous[j] = current[j]
+            current[j] = following
+            out[j] += c * following
 
 
 @jit
@@ -87,9 +119,12 @@ def slope_bound(coefficients):
 
 @jit
 def panel_count(coefficients):
-    """Panels of the pupil rule: at most ``PANEL_WAVES`` of wavefront change per panel."""
-    count = int(math.ceil(slope_bound(coefficients) / PANEL_WAVES))
-    return min(max(count, 1), MAX_PANELS)
+    """Panels of the pupil rule: at most ``PANEL_WAVES`` of wavefront change per panel; 0 where
+    that takes more than ``MAX_PANELS`` (a slope bound over ``MAX_PANELS * PANEL_WAVES`` waves)."""
+    bound = slope_bound(coefficients)
+    if not bound <= MAX_PANELS * PANEL_WAVES:
+        return 0
+    return max(int(math.ceil(bound / PANEL_WAVES)), 1)
 
 
 @jit
@@ -98,10 +133,17 @@ def pupil_mean(coefficients, panels):
     real = 0.0
     imaginary = 0.0
     width = 1.0 / panels
+    nodes = PANEL_NODES.shape[0]
+    u = np.empty(nodes)
+    w = np.empty(nodes)
+    previous = np.empty(nodes)
+    current = np.empty(nodes)
     for p in range(panels):
-        for j in range(PANEL_NODES.shape[0]):
-            u = (p + PANEL_NODES[j]) * width
-            phase = 2.0 * math.pi * series_value(coefficients, u)
+        for j in range(nodes):
+            u[j] = (p + PANEL_NODES[j]) * width
+        series_values(coefficients, u, w, previous, current)
+        for j in range(nodes):
+            phase = 2.0 * math.pi * w[j]
             real += PANEL_WEIGHTS[j] * math.cos(phase)
             imaginary += PANEL_WEIGHTS[j] * math.sin(phase)
     return real * width, imaginary * width
@@ -109,8 +151,12 @@ def pupil_mean(coefficients, panels):
 
 @jit
 def strehl_ratio(coefficients):
-    """The exact Strehl ratio ``|<exp(2 pi i W)>|^2`` of the series (waves)."""
-    real, imaginary = pupil_mean(coefficients, panel_count(coefficients))
+    """The exact Strehl ratio ``|<exp(2 pi i W)>|^2`` of the series (waves); NaN where the rule
+    would need more than ``MAX_PANELS`` panels (not computed)."""
+    panels = panel_count(coefficients)
+    if panels == 0:
+        return math.nan
+    real, imaginary = pupil_mean(coefficients, panels)
     return real * real + imaginary * imaginary
 
 
@@ -145,13 +191,14 @@ def strehl_at_focus(gauss_rays, chief_path, focus, vertex, medium_index, wavelen
 
 
 @jit
-def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights):
+def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value):
     """``(S, focus)``: the largest exact Strehl ratio over foci in ``[low, high]`` and where it is.
 
     A scan at ``SCAN_WAVES / edge_rate`` (``edge_rate``: waves of defocus at the pupil edge per
-    unit of focus shift), then golden-section search between the best scan point's neighbours
-    (the Strehl ratio is flat at its maximum: its value is found to rounding, its focus to
-    about ``sqrt(eps)`` relative)."""
+    unit of focus shift) and the focus ``seed`` (whose Strehl ratio ``seed_value`` is known: the
+    least-RMS focus, so that the result is never below it), then golden-section search within a
+    scan step of the best of them (the Strehl ratio is flat at its maximum: its value is found
+    to rounding, its focus to about ``sqrt(eps)`` relative)."""
     count = rho.shape[0]
     values = np.empty(count)
     coefficients = np.empty(count)
@@ -169,6 +216,9 @@ def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_inde
         if math.isfinite(s) and s > best:
             best = s
             best_focus = focus
+    if math.isfinite(seed_value) and seed_value >= best:
+        best = seed_value
+        best_focus = seed
     if not math.isfinite(best_focus):
         return math.nan, math.nan
     golden = 0.5 * (math.sqrt(5.0) - 1.0)
