@@ -203,3 +203,41 @@ def test_fast_lens_where_rays_miss_some_reference_spheres_still_finds_its_best_f
     for state in (delens.rest_state(design), delens.failure_limit(design)):
         o = delens.optical_performance(state, lens_radius_mm=3.8, refractive_index=1.4)
         assert o.status == "converged" and math.isfinite(o.rms_wavefront_waves) and o.rms_wavefront_waves > 1.0
+
+
+def test_membrane_shells_reduce_to_the_thick_lens_in_their_limits():
+    """The paraxial trace through shell, liquid, shell against Gullstrand's thick lens: shells of
+    the liquid's index make one lens of radius rho + h/2 and thickness 2 w0 + h; shells of the
+    medium's index leave the liquid lens of radius rho - h/2 and thickness 2 w0 - h; no shell
+    is the lens as computed."""
+    from delens.optics.membrane import shell_lens
+    from delens.optics.paraxial import thick_lens
+
+    rho, w0, h, n = 19.4, 0.8, 0.03, 1.40
+    for shell_index, radius, thickness, vertex in (
+        (n, rho + h / 2, 2 * w0 + h, w0 + h / 2),
+        (1.0, rho - h / 2, 2 * w0 - h, w0 - h / 2),
+    ):
+        power, focus = shell_lens(rho, w0, h, n, shell_index, 1.0)
+        expected, _f, back = thick_lens(1.0 / radius, thickness, n, 1.0)
+        assert power == pytest.approx(expected, rel=1e-13) and focus == pytest.approx(vertex + back, rel=1e-13)
+    power, focus = shell_lens(rho, w0, 0.0, n, 1.47, 1.0)
+    expected, _f, back = thick_lens(1.0 / rho, 2 * w0, n, 1.0)
+    assert power == pytest.approx(expected, rel=1e-14) and focus == pytest.approx(w0 + back, rel=1e-14)
+    with pytest.raises(ValueError, match="shell thickness"):
+        shell_lens(rho, w0, 2 * w0, n, 1.47, 1.0)
+
+
+def test_membrane_fields_of_the_paper_device():
+    """With the device's layers (0.5 mm before stretching) the apex shell is 0.5 / l0^2 thick,
+    and the power with the shells stays within 1 % of the membrane as a surface."""
+    state = delens.rest_state(FIG2)
+    o = delens.optical_performance(
+        state, lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.4, membrane_thickness_mm=0.5, membrane_index=1.47
+    )
+    assert o.membrane_shell_thickness_mm == pytest.approx(0.5 / state.apex_stretch**2, rel=1e-15)
+    assert 0.0 < abs(o.membrane_power_diopters / o.power_diopters - 1.0) < 0.01
+    plain = delens.optical_performance(state, lens_radius_mm=FIG2_LENS_RADIUS_MM, refractive_index=1.4)
+    assert math.isnan(plain.membrane_power_diopters) and plain.power_diopters == o.power_diopters
+    with pytest.raises(ValueError, match="together"):
+        delens.optical_performance(state, lens_radius_mm=3.8, refractive_index=1.4, membrane_index=1.47)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -10,6 +11,7 @@ from delens._core.codes import OpticsStatus, Surface
 from delens.optics import kernel as k
 from delens.optics.image import encircled_energy_radii
 from delens.optics.liquids import Liquid, liquid
+from delens.optics.membrane import shell_lens
 from delens.optics.result import OpticalPerformance, from_vector
 from delens.optics.surface import profile_sag, surface_from_nodes, surface_from_unknowns
 from delens.optics.wavefront import gauss_pupil
@@ -249,6 +251,8 @@ def optical_performance(
     mtf_frequencies_cpmm=DEFAULT_MTF_FREQUENCIES_CPMM,
     encircled_energy: bool = False,
     max_strehl: bool = False,
+    membrane_thickness_mm: float | None = None,
+    membrane_index: float | None = None,
 ) -> OpticalPerformance:
     """Power, focal lengths and aberrations of the lens of a solved state (``docs/optics.md``).
 
@@ -271,6 +275,12 @@ def optical_performance(
     (cycles/mm; none by default); ``max_strehl=True``, the largest Strehl ratio over the focus
     (a scan of up to 65 foci); ``encircled_energy=True``, the 50 % and 80 % radii (a PSF
     integration out to twice the largest ray aberration, seconds to minutes at tens of waves).
+
+    ``membrane_thickness_mm`` (each elastomer layer before stretching) and ``membrane_index``
+    (together): the paraxial power and back focus of the lens with its two membrane shells
+    (each computed cap the mid-surface of a shell ``membrane_thickness_mm / l0^2`` thick at the
+    apex; :mod:`delens.optics.membrane`), as ``membrane_power_diopters`` and
+    ``membrane_focus_shift_mm``; the traced fields stay those of the membrane as a surface.
     """
     lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index = check_inputs(
         lens_radius_mm, refractive_index, wavelength_nm, aperture, aperture_mm, medium_index
@@ -285,6 +295,7 @@ def optical_performance(
     frequencies = _frequencies(mtf_frequencies_cpmm)
     encircled_energy = _flag("encircled_energy", encircled_energy)
     max_strehl = _flag("max_strehl", max_strehl)
+    membrane = _membrane(membrane_thickness_mm, membrane_index, medium_index)
     out = np.full(k.OPTICS_FIELDS, math.nan)
     fan = np.full((fan_rays, len(k.FAN_COLUMNS)), math.nan)
     common = dict(
@@ -309,7 +320,7 @@ def optical_performance(
     out, fan, extra = _trace(
         (r, sag, slope, curvature), light, radius, pupil_rays, fan_rays, frequencies, encircled_energy, max_strehl
     )
-    return from_vector(
+    result = from_vector(
         out,
         fan,
         state_status=state.status,
@@ -319,4 +330,34 @@ def optical_performance(
         medium_index=medium_index,
         wavelength_nm=wavelength_nm,
         **extra,
+    )
+    if membrane is None:
+        return result
+    return _with_membrane(result, state.apex_stretch, out, *membrane)
+
+
+def _membrane(membrane_thickness_mm, membrane_index, medium_index):
+    """``None`` or ``(layer thickness, index)``, validated (both or neither)."""
+    if membrane_thickness_mm is None and membrane_index is None:
+        return None
+    if membrane_thickness_mm is None or membrane_index is None:
+        raise ValueError("give membrane_thickness_mm and membrane_index together (the shells' thickness and index)")
+    return _positive("membrane_thickness_mm", membrane_thickness_mm), _positive("membrane_index", membrane_index, medium_index)
+
+
+def _with_membrane(result, apex_stretch, out, layer_thickness_mm, shell_index):
+    """The result with the membrane fields: the apex shell thickness ``H_layer / l0^2`` and the
+    paraxial power and back focus of the lens with both shells (:mod:`delens.optics.membrane`)."""
+    shell = layer_thickness_mm / (apex_stretch * apex_stretch)
+    power, focus = math.nan, math.nan
+    w0 = 0.5 * out[k.O_THICKNESS_MM]
+    if math.isfinite(out[k.O_POWER_DIOPTERS]) and shell < min(2.0 * w0, 2.0 * abs(out[k.O_APEX_RADIUS_MM])):
+        power, focus = shell_lens(out[k.O_APEX_RADIUS_MM], w0, shell, result.refractive_index, shell_index, result.medium_index)
+    shift = focus - (w0 + out[k.O_BACK_FOCAL_LENGTH_MM])
+    return replace(
+        result,
+        membrane_index=float(shell_index),
+        membrane_shell_thickness_mm=float(shell),
+        membrane_power_diopters=1000.0 * power,
+        membrane_focus_shift_mm=float(shift) if math.isfinite(shift) else (0.0 if math.isinf(focus) else math.nan),
     )

@@ -115,6 +115,10 @@ class OpticalPerformance(ResultMixin):
     Colour (NaN without a dispersion): paraxial ``power_f_diopters``, ``power_c_diopters`` at
     the F (486.13 nm) and C (656.27 nm) lines, ``longitudinal_chromatic_aberration_mm`` the
     back focal length at C minus at F; ``index_f``, ``index_c`` the indices used.
+    Membrane (NaN unless ``membrane_thickness_mm`` and ``membrane_index`` are given; paraxial):
+    ``membrane_shell_thickness_mm`` each shell's thickness at the apex, ``membrane_power_diopters``
+    the power of the lens with both shells, ``membrane_focus_shift_mm`` its back focal point minus
+    that of the membrane as a surface.
     ``pupil_wavefront``: the wavefront's Legendre coefficients in ``2 rho^2 - 1`` (waves), for
     :meth:`mtf_at` and :meth:`psf_at`. ``not_computed``: for a converged state, every image
     field left NaN (``max_strehl``, ``ee50_radius_um``, ``mtf_<f>_cpmm``, ...) and why (not
@@ -169,6 +173,10 @@ class OpticalPerformance(ResultMixin):
     power_f_diopters: float = math.nan
     power_c_diopters: float = math.nan
     longitudinal_chromatic_aberration_mm: float = math.nan
+    membrane_index: float = math.nan
+    membrane_shell_thickness_mm: float = math.nan
+    membrane_power_diopters: float = math.nan
+    membrane_focus_shift_mm: float = math.nan
     ray_fan: dict | None = field(default=None, repr=False)
     pupil_wavefront: object = field(default=None, repr=False)
     not_computed: dict = field(default_factory=dict, repr=False)
