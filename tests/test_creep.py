@@ -156,16 +156,17 @@ def test_hold_limited_voltage_between_relaxed_and_instantaneous_failure():
 
 
 def test_hold_limited_grid_rows_and_a_bad_design():
-    from delens.lens_creep import hold_limited_grid
+    from delens.lens_creep import hold_limited_grid, hold_limits
 
     designs = [DESIGN, delens.Design(prestretch=3.0, volume=0.2, size=2.0)]
-    grid = hold_limited_grid(designs, [1.0, 60.0], BRANCHES, upper=0.5, workers=2, xtol=1e-6, steps=30)
+    grid = hold_limited_grid(designs, [1.0, 60.0], BRANCHES, workers=2)
     assert len(grid) == 4 and (grid.status == "converged").all()
-    single = hold_limited_voltage(DESIGN, 60.0, BRANCHES, upper=0.5, xtol=1e-6, steps=30)
-    assert grid.voltage.iloc[1] == single.voltage
+    single = hold_limits(DESIGN, [1.0, 60.0], BRANCHES)
+    assert list(grid.voltage.iloc[:2]) == list(single.voltage)
     assert (grid.voltage.iloc[0] > grid.voltage.iloc[1]) and (grid.voltage.iloc[2] > grid.voltage.iloc[3])
-    survives = hold_limited_grid([DESIGN], [1.0], BRANCHES, upper=0.01)  # 0.01 does not fail: no answer
-    assert survives.status.iloc[0].startswith("upper = 0.01 survives") and math.isnan(survives.voltage.iloc[0])
+    # a design without an answer is a row with its reason (here its rest state gets one Newton iteration)
+    stuck = hold_limited_grid([DESIGN], [1.0], BRANCHES, settings=Settings(rtol=None, max_iterations=1))
+    assert "rest state" in stuck.status.iloc[0] and math.isnan(stuck.voltage.iloc[0])
 
 
 def test_an_arruda_boyce_device_creeps_to_its_equilibrium_network():

@@ -328,45 +328,56 @@ def hold_limited_grid(
     holds,
     branches,
     *,
-    upper: float,
     workers: int = 1,
-    xtol: float = 1e-6,
-    steps: int = 40,
+    steps: int | None = None,
     settings: Settings | None = None,
     tension_loss: str = "anywhere",
 ):
-    """The hold-limited voltage of every design for every hold time: a DataFrame, one row per
-    (design, hold) with the design's parameters, ``hold``, ``voltage``, ``rho_min_over_a``,
-    ``mode``, ``curves`` and ``status`` ("converged", or why the design has no answer: one bad
-    design never stops the grid). The kernels release the GIL: ``workers`` threads share the
-    designs."""
+    """The hold-limited voltage of every design for every hold time (:func:`hold_limits`, all
+    holds of a design from its shared curves): a DataFrame, one row per (design, hold) with the
+    design's parameters, ``hold``, ``voltage``, ``rho_min_over_a``, ``mode``, ``failure_time``,
+    ``curves`` (the design's) and ``status`` ("converged", "converged (by bisection: ...)", or
+    why the design has no answer: one bad design never stops the grid). The kernels release
+    the GIL: ``workers`` threads share the designs."""
     from concurrent.futures import ThreadPoolExecutor
 
     import pandas as pd
 
     designs = list(designs)
     holds = [float(h) for h in holds]
+    steps = HOLD_TIME_STEPS if steps is None else int(steps)
 
     def one(design):
-        rows = []
-        for hold in holds:
-            row = {name: getattr(design, name) for name in ("prestretch", "volume", "size", "jlim", "breakdown_field")}
-            row["hold"] = hold
-            try:
-                limit = hold_limited_voltage(
-                    design, hold, branches, upper=upper, xtol=xtol, steps=steps, settings=settings, tension_loss=tension_loss
+        base = {name: getattr(design, name) for name in ("prestretch", "volume", "size", "jlim", "breakdown_field")}
+        try:
+            limits = hold_limits(design, holds, branches, steps=steps, settings=settings, tension_loss=tension_loss)
+        except ValueError as error:  # a rest state that fails, no failure to bound the band
+            return [
+                dict(
+                    base,
+                    hold=h,
+                    voltage=math.nan,
+                    rho_min_over_a=math.nan,
+                    mode="none",
+                    failure_time=math.nan,
+                    curves=0,
+                    status=str(error),
                 )
-                row.update(
-                    voltage=limit.voltage,
-                    rho_min_over_a=limit.rho_min_over_a,
-                    mode=limit.mode,
-                    curves=limit.curves,
-                    status="converged",
-                )
-            except ValueError as error:  # a rest state that fails, an upper voltage that survives
-                row.update(voltage=math.nan, rho_min_over_a=math.nan, mode="none", curves=0, status=str(error))
-            rows.append(row)
-        return rows
+                for h in holds
+            ]
+        return [
+            dict(
+                base,
+                hold=h,
+                voltage=limits.voltage[k],
+                rho_min_over_a=limits.rho_min_over_a[k],
+                mode=limits.mode[k],
+                failure_time=limits.failure_time[k],
+                curves=limits.curves,
+                status=limits.status[k],
+            )
+            for k, h in enumerate(holds)
+        ]
 
     with ThreadPoolExecutor(max(1, int(workers))) as pool:
         results = list(pool.map(one, designs))
