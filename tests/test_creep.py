@@ -266,3 +266,22 @@ def test_time_step_work_precision_on_the_hold_grid():
         assert np.all(np.diff(part.error) < 0.0) and np.all(np.diff(part.lens_shots) > 0)
         assert 1.6 < fitted_order(frame, quantity) < 2.5, part
     assert frame[(frame.quantity == "hold_voltage") & (frame.steps == 32)].error.iloc[0] < 1e-4
+
+
+def test_device_hold_limits_in_kilovolts_lie_between_the_asymptotes():
+    """The paper's device in VHB 4910 (Arruda-Boyce network and branches): the relaxed failure
+    is the elastic failure search's (to the bit, in kV), the instantaneous one the frozen
+    material's, and the safe voltage falls with the hold from near the instantaneous one to
+    about the relaxed one (within 1e-3 below it: the hoop-stress overshoot)."""
+    from delens.device import Device
+    from delens.device_creep import device_design, device_hold_limits, kv_per_voltage
+
+    device = Device.paper()
+    material = materials.VHB4910_ARRUDA_BOYCE
+    limits = device_hold_limits(device, (1.0, 600.0), material=material)
+    scale = kv_per_voltage(device, material)
+    relaxed = delens.failure_limit(device_design(device, material), settings=CREEP_SETTINGS)
+    assert limits["relaxed_kv"] == relaxed.voltage * scale and limits["relaxed_mode"] == relaxed.mode == "LT"
+    short, long = (row["voltage_kv"] for row in limits["holds"])
+    assert limits["relaxed_kv"] < short < limits["instantaneous_kv"]
+    assert long < short and long == pytest.approx(limits["relaxed_kv"], rel=1e-3)
