@@ -156,16 +156,17 @@ def test_hold_limited_voltage_between_relaxed_and_instantaneous_failure():
 
 
 def test_hold_limited_grid_rows_and_a_bad_design():
-    from delens.lens_creep import hold_limited_grid
+    from delens.lens_creep import hold_limited_grid, hold_limits
 
     designs = [DESIGN, delens.Design(prestretch=3.0, volume=0.2, size=2.0)]
-    grid = hold_limited_grid(designs, [1.0, 60.0], BRANCHES, upper=0.5, workers=2, xtol=1e-6, steps=30)
+    grid = hold_limited_grid(designs, [1.0, 60.0], BRANCHES, workers=2)
     assert len(grid) == 4 and (grid.status == "converged").all()
-    single = hold_limited_voltage(DESIGN, 60.0, BRANCHES, upper=0.5, xtol=1e-6, steps=30)
-    assert grid.voltage.iloc[1] == single.voltage
+    single = hold_limits(DESIGN, [1.0, 60.0], BRANCHES)
+    assert list(grid.voltage.iloc[:2]) == list(single.voltage)
     assert (grid.voltage.iloc[0] > grid.voltage.iloc[1]) and (grid.voltage.iloc[2] > grid.voltage.iloc[3])
-    survives = hold_limited_grid([DESIGN], [1.0], BRANCHES, upper=0.01)  # 0.01 does not fail: no answer
-    assert survives.status.iloc[0].startswith("upper = 0.01 survives") and math.isnan(survives.voltage.iloc[0])
+    # a design without an answer is a row with its reason (here its rest state gets one Newton iteration)
+    stuck = hold_limited_grid([DESIGN], [1.0], BRANCHES, settings=Settings(rtol=None, max_iterations=1))
+    assert "rest state" in stuck.status.iloc[0] and math.isnan(stuck.voltage.iloc[0])
 
 
 def test_an_arruda_boyce_device_creeps_to_its_equilibrium_network():
@@ -265,3 +266,22 @@ def test_time_step_work_precision_on_the_hold_grid():
         assert np.all(np.diff(part.error) < 0.0) and np.all(np.diff(part.lens_shots) > 0)
         assert 1.6 < fitted_order(frame, quantity) < 2.5, part
     assert frame[(frame.quantity == "hold_voltage") & (frame.steps == 32)].error.iloc[0] < 1e-4
+
+
+def test_device_hold_limits_in_kilovolts_lie_between_the_asymptotes():
+    """The paper's device in VHB 4910 (Arruda-Boyce network and branches): the relaxed failure
+    is the elastic failure search's (to the bit, in kV), the instantaneous one the frozen
+    material's, and the safe voltage falls with the hold from near the instantaneous one to
+    about the relaxed one (within 1e-3 below it: the hoop-stress overshoot)."""
+    from delens.device import Device
+    from delens.device_creep import device_design, device_hold_limits, kv_per_voltage
+
+    device = Device.paper()
+    material = materials.VHB4910_ARRUDA_BOYCE
+    limits = device_hold_limits(device, (1.0, 600.0), material=material)
+    scale = kv_per_voltage(device, material)
+    relaxed = delens.failure_limit(device_design(device, material), settings=CREEP_SETTINGS)
+    assert limits["relaxed_kv"] == relaxed.voltage * scale and limits["relaxed_mode"] == relaxed.mode == "LT"
+    short, long = (row["voltage_kv"] for row in limits["holds"])
+    assert limits["relaxed_kv"] < short < limits["instantaneous_kv"]
+    assert long < short and long == pytest.approx(limits["relaxed_kv"], rel=1e-3)
