@@ -2,10 +2,12 @@
 Arruda-Boyce 8-chain model (:mod:`delens._core.material`).
 
 ``L`` is evaluated from its Taylor series (Bernoulli numbers, ten terms) for ``|b| < 1/2`` and
-from ``coth(b) - 1/b`` above; the inverse starts from Cohen's Pade approximant
-``b0 = x (3 - x^2) / (1 - x^2)`` (relative error below 5 % on [0, 1)) and takes Newton steps on
-``L(b) = x`` until the step is below 2 ulp of ``b`` (at most :data:`NEWTON_STEPS`; 3-5 from
-the Pade start). ``docs/model.md`` (Material) has the measured accuracy.
+above from ``coth b = 1 + 2/m``, ``csch^2 b = 4 (1 + m)/m^2`` with ``m = expm1(2|b|)``: one
+exponential gives ``L``, ``L'`` and ``L''``. The inverse starts from Cohen's Pade approximant
+``b0 = x (3 - x^2) / (1 - x^2)`` (relative error below 5 % on [0, 1)) and takes Halley steps on
+``L(b) = x`` until the step is below 2 ulp of ``b`` (at most :data:`NEWTON_STEPS`; 3-4 from the
+Pade start); it returns ``L'`` at the root too, which the stresses' derivatives need.
+``docs/model.md`` (Material) has the measured accuracy.
 """
 
 from __future__ import annotations
@@ -34,59 +36,120 @@ NEWTON_STEPS = 12
 
 
 @jit
+def _series(b2):
+    """``L(b)/b`` from the Taylor series (``|b| < SERIES_LIMIT``)."""
+    poly = _C17 + b2 * _C19
+    poly = _C15 + b2 * poly
+    poly = _C13 + b2 * poly
+    poly = _C11 + b2 * poly
+    poly = _C9 + b2 * poly
+    poly = _C7 + b2 * poly
+    poly = _C5 + b2 * poly
+    poly = _C3 + b2 * poly
+    return _C1 + b2 * poly
+
+
+@jit
+def _series_slope(b2):
+    """``L'(b)`` from the Taylor series (``|b| < SERIES_LIMIT``)."""
+    poly = 17.0 * _C17 + b2 * 19.0 * _C19
+    poly = 15.0 * _C15 + b2 * poly
+    poly = 13.0 * _C13 + b2 * poly
+    poly = 11.0 * _C11 + b2 * poly
+    poly = 9.0 * _C9 + b2 * poly
+    poly = 7.0 * _C7 + b2 * poly
+    poly = 5.0 * _C5 + b2 * poly
+    poly = 3.0 * _C3 + b2 * poly
+    return _C1 + b2 * poly
+
+
+@jit
+def _series_curvature(b):
+    """``L''(b)`` from the Taylor series (``|b| < SERIES_LIMIT``)."""
+    b2 = b * b
+    poly = 17.0 * 16.0 * _C17 + b2 * 19.0 * 18.0 * _C19
+    poly = 15.0 * 14.0 * _C15 + b2 * poly
+    poly = 13.0 * 12.0 * _C13 + b2 * poly
+    poly = 11.0 * 10.0 * _C11 + b2 * poly
+    poly = 9.0 * 8.0 * _C9 + b2 * poly
+    poly = 7.0 * 6.0 * _C7 + b2 * poly
+    poly = 5.0 * 4.0 * _C5 + b2 * poly
+    poly = 3.0 * 2.0 * _C3 + b2 * poly
+    return b * poly
+
+
+@jit
+def _hyperbolic(a):
+    """``(coth a, csch^2 a)`` for ``a >= SERIES_LIMIT`` from one ``m = expm1(2a)`` (``m = inf``
+    for large ``a`` gives ``1, 0``)."""
+    m = math.expm1(2.0 * a)
+    inverse = 1.0 / m
+    return 1.0 + 2.0 * inverse, 4.0 * inverse * (1.0 + inverse)
+
+
+@jit
 def langevin(b):
     """``L(b) = coth(b) - 1/b`` (0 at 0; odd)."""
-    if abs(b) < SERIES_LIMIT:
-        b2 = b * b
-        poly = _C17 + b2 * _C19
-        poly = _C15 + b2 * poly
-        poly = _C13 + b2 * poly
-        poly = _C11 + b2 * poly
-        poly = _C9 + b2 * poly
-        poly = _C7 + b2 * poly
-        poly = _C5 + b2 * poly
-        poly = _C3 + b2 * poly
-        poly = _C1 + b2 * poly
-        return b * poly
-    return 1.0 / math.tanh(b) - 1.0 / b
+    a = abs(b)
+    if a < SERIES_LIMIT:
+        return b * _series(b * b)
+    coth, _csch2 = _hyperbolic(a)
+    value = coth - 1.0 / a
+    return value if b > 0.0 else -value
 
 
 @jit
 def langevin_slope(b):
     """``L'(b) = 1/b^2 - 1/sinh(b)^2`` (1/3 at 0; even; positive)."""
-    if abs(b) < SERIES_LIMIT:
-        b2 = b * b
-        poly = 17.0 * _C17 + b2 * 19.0 * _C19
-        poly = 15.0 * _C15 + b2 * poly
-        poly = 13.0 * _C13 + b2 * poly
-        poly = 11.0 * _C11 + b2 * poly
-        poly = 9.0 * _C9 + b2 * poly
-        poly = 7.0 * _C7 + b2 * poly
-        poly = 5.0 * _C5 + b2 * poly
-        poly = 3.0 * _C3 + b2 * poly
-        return _C1 + b2 * poly
-    s = math.sinh(b)
-    return 1.0 / (b * b) - 1.0 / (s * s)
+    a = abs(b)
+    if a < SERIES_LIMIT:
+        return _series_slope(b * b)
+    _coth, csch2 = _hyperbolic(a)
+    return 1.0 / (a * a) - csch2
+
+
+@jit
+def inverse_langevin_and_slope(x):
+    """``(b, L'(b))`` with ``b = L^-1(x)`` for ``0 <= x < 1`` (Pade start, then Halley steps to
+    2 ulp; the slope at the last iterate, within an ulp's step of ``b``).
+
+    ``x >= 1`` (the chains' locking stretch) gives ``(inf, 0)``; NaN gives NaN.
+    """
+    if not (x < 1.0):
+        return (math.inf, 0.0) if x >= 1.0 else (math.nan, math.nan)
+    if x == 0.0:
+        return 0.0, 1.0 / 3.0
+    x2 = x * x
+    b = x * (3.0 - x2) / (1.0 - x2)
+    slope = 1.0 / 3.0
+    for _ in range(NEWTON_STEPS):
+        if b < SERIES_LIMIT:
+            b2 = b * b
+            value = b * _series(b2)
+            slope = _series_slope(b2)
+            curvature = _series_curvature(b)
+        else:
+            coth, csch2 = _hyperbolic(b)
+            inverse = 1.0 / b
+            value = coth - inverse
+            slope = inverse * inverse - csch2
+            curvature = 2.0 * (coth * csch2 - inverse * inverse * inverse)
+        residual = value - x
+        newton = residual / slope
+        step = newton / (1.0 - 0.5 * newton * curvature / slope)  # Halley
+        b -= step
+        if abs(step) <= 4.4e-16 * abs(b):
+            break
+    return b, slope
 
 
 @jit
 def inverse_langevin(x):
-    """``b = L^-1(x)`` for ``0 <= x < 1`` (Pade start, then Newton to 2 ulp).
+    """``b = L^-1(x)`` for ``0 <= x < 1`` (:func:`inverse_langevin_and_slope`).
 
     ``x >= 1`` (the chains' locking stretch) gives ``inf``; NaN gives NaN.
     """
-    if not (x < 1.0):
-        return math.inf if x >= 1.0 else math.nan
-    if x == 0.0:
-        return 0.0
-    x2 = x * x
-    b = x * (3.0 - x2) / (1.0 - x2)
-    for _ in range(NEWTON_STEPS):
-        step = (langevin(b) - x) / langevin_slope(b)
-        b -= step
-        if abs(step) <= 4.4e-16 * abs(b):
-            break
-    return b
+    return inverse_langevin_and_slope(x)[0]
 
 
 @jit

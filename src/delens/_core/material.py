@@ -26,7 +26,7 @@ from collections import namedtuple
 import numba
 
 from delens._core.codes import Model, Status
-from delens._core.langevin import inverse_langevin, langevin_slope, log_sinhc
+from delens._core.langevin import inverse_langevin, inverse_langevin_and_slope, log_sinhc
 
 #: The decorator of every kernel: cached, GIL released, and ``error_model="numpy"`` so that a
 #: division by zero gives inf/NaN (then a ``non_finite`` status) instead of raising
@@ -217,10 +217,10 @@ def arruda_boyce_stresses(l1, l2, parameters):
     q = 1.0 - x
     if not (q > 0.0):
         return math.nan, math.nan, math.nan, math.nan, math.nan, q
-    b = inverse_langevin(x)
+    b, slope = inverse_langevin_and_slope(x)
     zeta = b / (3.0 * x)
     # d zeta / d I1 = (b'(x) x - b) / (3 x^2) * dx/dI1, b'(x) = 1/L'(b), dx/dI1 = 1/(6 x lambda_L^2)
-    dzeta = (x / langevin_slope(b) - b) / (3.0 * x * x) / (6.0 * x * locking * locking)
+    dzeta = (x / slope - b) / (3.0 * x * x) / (6.0 * x * locking * locking)
     a1 = l1 - c * inv_l1
     a2 = l2 - c * inv_l2
     s1 = g * zeta * a1
