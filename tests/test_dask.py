@@ -519,3 +519,22 @@ def test_sigterm_on_local_2_stops_the_workers_keeps_the_chunks_and_leaks_nothing
     report = execute_scene(scene_file, out, resume=True, progress=False)
     assert report.resumed >= 8
     pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        {"material": {"name": "vhb4910_arruda_boyce"}},
+        {"material": {"model": "mooney_rivlin", "constants": {"c1_pa": 4e4, "c2_pa": 1e4}}},
+        {"material": {"name": "paper_vhb4905"}, "device": {"lens_radius_mm": 3.8, "layer_thickness_mm": 0.5}},
+        {"outputs": {"table": True, "optics": {"lens_radius_mm": 3.8, "refractive_index": 1.4, "max_strehl": True}}},
+    ],
+)
+def test_the_wire_text_of_a_scene_keeps_its_material_device_and_optics(extra):
+    """What a worker parses reproduces the scene's fingerprint (the workers refuse otherwise)."""
+    data = {"scene": {"name": "wire"}, "grid": {"prestretch": [2.5, 3.0], "volume": [0.1], "size": [2.0]}, **extra}
+    scene = parse_scene(data)
+    text = dask_backend.scene_text(scene)
+    again = parse_scene(dask_backend._toml(text))
+    assert again.fingerprint() == scene.fingerprint()
+    assert (again.material is None) == (scene.material is None) and (again.device is None) == (scene.device is None)

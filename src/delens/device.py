@@ -41,12 +41,6 @@ def _positive(name: str, value, low: float = 0.0) -> float:
     return value
 
 
-def kilovolts_per_voltage(material: Material, layer_thickness_mm: float) -> float:
-    """kV of a dimensionless voltage of 1: ``phi = Phi / (H sqrt(mu/eps))`` with ``H`` both
-    layers before prestretch (``2 x layer_thickness_mm``), ``mu``, ``eps`` the material's."""
-    return 2.0 * layer_thickness_mm * 1e-3 * material.field_scale_v_per_m * 1e-3
-
-
 @dataclass(frozen=True)
 class Device:
     """One deformable lens in physical units (see the module docstring).
@@ -162,7 +156,7 @@ class Device:
     @property
     def kv_per_voltage(self) -> float:
         """kV of a dimensionless voltage of 1: ``H sqrt(mu/eps)``."""
-        return kilovolts_per_voltage(self.material, self.layer_thickness_mm)
+        return self.material.kilovolts_per_voltage(self.layer_thickness_mm)
 
     @property
     def reference_lens_radius_mm(self) -> float:

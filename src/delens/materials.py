@@ -175,6 +175,12 @@ class Material:
         """``sqrt(mu/eps)``: the field of dimensionless 1 (the paper's fit: 2.84e7 V/m)."""
         return math.sqrt(self.shear_modulus_pa / self.permittivity_f_per_m)
 
+    def kilovolts_per_voltage(self, layer_thickness_mm: float) -> float:
+        """kV of a dimensionless voltage of 1 in a membrane of two layers of
+        ``layer_thickness_mm`` each before prestretch: ``phi = Phi / (H sqrt(mu/eps))``, ``H``
+        both layers (the one rule of :class:`delens.Device` and a scene's ``[device]``)."""
+        return 2.0 * layer_thickness_mm * 1e-3 * self.field_scale_v_per_m * 1e-3
+
     @property
     def dimensionless_breakdown_field(self) -> float:
         """The breakdown field over ``sqrt(mu/eps)`` (``inf`` if none is known)."""

@@ -146,7 +146,7 @@ def scene_text(scene) -> str:
     """Canonical TOML of what a scene computes (its :meth:`~delens.sweep.scene.Scene.spec`): plain data for the wire."""
     from dataclasses import asdict
 
-    from delens.sweep.scene import AXES, axis_spec, parse_scene, to_toml
+    from delens.sweep.scene import AXES, axis_spec, material_spec, parse_scene, to_toml
 
     outputs: dict = {"table": scene.table}
     if scene.curves is not None:
@@ -156,13 +156,21 @@ def scene_text(scene) -> str:
         outputs["profiles"] = {key: list(scene.profiles.values)}
     if scene.creep is not None:
         outputs["creep"] = {k: list(v) if isinstance(v, tuple) else v for k, v in scene.creep.spec().items()}
+    if scene.optics is not None:
+        outputs["optics"] = {k: v for k, v in scene.optics.spec().items() if v is not None}
+    # with a material the jlim axis is the material's (a scene may not give it)
+    axes = [a for a in AXES if not (a == "jlim" and scene.material is not None)]
     data = {
         "scene": {"name": scene.name},
-        "grid": {a: axis_spec(scene.axes[a]) for a in AXES},
+        "grid": {a: axis_spec(scene.axes[a]) for a in axes},
         "solver": asdict(scene.settings),
         "failure": {"tension_loss": scene.tension_loss, "both_modes": scene.both_modes},
         "outputs": outputs,
     }
+    if scene.material is not None:
+        data["material"] = {k: v for k, v in material_spec(scene.material).items() if v is not None}
+    if scene.device is not None:
+        data["device"] = scene.device.spec()
     text = to_toml(data)
     if parse_scene(_toml(text), text=text).fingerprint() != scene.fingerprint():  # pragma: no cover - a bug guard
         raise RuntimeError(f"scene {scene.name}: its TOML text does not reproduce it")

@@ -15,7 +15,8 @@ free, and then give grid axes in physical units::
 
 The table then carries both forms: the dimensionless axes and columns as always, and
 :data:`FIELDS` beside them (voltages in kV, lengths in mm, the liquid in uL), each computed from
-its dimensionless column with the device's scales (:mod:`delens.device`'s rule), so a physical
+its dimensionless column with the device's scales (``Material.kilovolts_per_voltage``, the
+rule of :class:`delens.Device`), so a physical
 column is NaN exactly where its dimensionless one is.
 """
 
@@ -76,8 +77,6 @@ class DeviceSpec:
 def parse_device(section, material, fail, number) -> DeviceSpec:
     """The :class:`DeviceSpec` of a ``[device]`` table (``fail(where, message)`` raises the
     scene's one-line error, ``number(where, value)`` checks a number)."""
-    from delens.device import kilovolts_per_voltage
-
     if material is None:
         fail("[device]", "needs a [material] (its modulus and permittivity set the kV scale)")
     values = {}
@@ -88,7 +87,7 @@ def parse_device(section, material, fail, number) -> DeviceSpec:
         if not (0.0 < value < math.inf):
             fail(f"[device] {key}", f"must be in (0, inf) mm, got {value}")
         values[key] = value
-    return DeviceSpec(kv_per_voltage=kilovolts_per_voltage(material, values["layer_thickness_mm"]), **values)
+    return DeviceSpec(kv_per_voltage=material.kilovolts_per_voltage(values["layer_thickness_mm"]), **values)
 
 
 def dimensionless_axis(name: str, values: np.ndarray, device: DeviceSpec) -> np.ndarray:
