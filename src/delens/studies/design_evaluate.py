@@ -186,7 +186,8 @@ def _optics(design: Design, limit, settings: Settings, tension_loss: str, margin
         "lens_radius_mm": optics["lens_radius_mm"],
         "refractive_index": optics["refractive_index"],
         "aperture": optics["aperture"],
-        "mtf_frequencies_cpmm": (),  # the objectives read the power and f-number only
+        "mtf_frequencies_cpmm": (),  # the objectives read the power and f-number only:
+        "max_strehl": False,  # the costly image quantities are never asked for
     }
     rest = optical_performance(rest_state(design, settings=settings, tension_loss=tension_loss), settings=settings, **options)
     state = (
