@@ -247,3 +247,15 @@ def test_a_user_material_is_one_call():
         materials.Material("x", "gent", {"shear_modulus_pa": 1e4, "jm": 3}, relative_permittivity=3)
     with pytest.raises(ValueError, match="material must be one of"):
         materials.get("nope")
+
+
+def test_a_material_and_a_design_with_it_pickle_for_worker_processes():
+    import pickle
+
+    import delens
+
+    for material in materials.LIBRARY.values():
+        again = pickle.loads(pickle.dumps(material))
+        assert again == material and hash(again) == hash(material) and again.sources == material.sources
+    design = delens.Design(prestretch=3.0, volume=0.1, size=2.0, material=materials.VHB4910_ARRUDA_BOYCE)
+    assert pickle.loads(pickle.dumps(design)) == design

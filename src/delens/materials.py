@@ -161,6 +161,12 @@ class Material:
     def __hash__(self) -> int:
         return hash((self.name, self.model, tuple(sorted(self.constants.items())), self.relative_permittivity))
 
+    def __reduce__(self):
+        """Pickled by its fields (the read-only mappings are not picklable): worker processes
+        (the scipy baseline's, ``--mechanism process``) receive designs with a material."""
+        fields = (self.name, self.model, dict(self.constants), self.relative_permittivity, self.breakdown_field_v_per_m)
+        return (Material, (*fields, dict(self.sources), self.notes))
+
     @property
     def shear_modulus_pa(self) -> float:
         """The small-strain shear modulus ``mu`` (Pa): the stress scale of the dimensionless model."""
