@@ -309,3 +309,27 @@ def test_a_failure_limit_that_missed_the_accuracy_target_is_not_found_in_the_des
                     assert row[r["operating_status_code"]] == ds.STATUS_CODES[state.status]
                     if state.status == "converged":
                         assert row[r["rho_op_over_rho0"]] == state.rho_over_a / limit.rho0_over_a
+
+
+def test_a_design_search_in_a_material_solves_that_material(tmp_path):
+    """[material] in a design scene (issue 21): the search's optimum is the Arruda-Boyce
+    material's failure limit there (not the Gent one), and J_lim is the material's."""
+    import delens
+    from delens import materials
+
+    data = {**scene(maxiter=4, refine="none"), "material": {"name": "vhb4910_arruda_boyce"}}
+    problem = parse_design_scene(data)
+    assert problem.fixed["jlim"] == math.inf and problem.material == materials.VHB4910_ARRUDA_BOYCE
+    assert problem.fixed["breakdown_field"] == materials.VHB4910_ARRUDA_BOYCE.dimensionless_breakdown_field
+    run = run_design(problem, out_dir=tmp_path, workers=2, plot=False)
+    point = dict(zip(("prestretch", "volume", "size", "jlim", "breakdown_field"), problem.point(run.optimum.x)))
+    design = delens.Design(**point, material=materials.VHB4910_ARRUDA_BOYCE)
+    limit = delens.failure_limit(design, settings=Settings(**SOLVER))
+    assert limit.status == "converged"
+    assert run.optimum.objective == pytest.approx(limit.rho0_over_a / limit.rho_min_over_a, rel=1e-9)
+    gent = delens.failure_limit(delens.Design(**{**point, "jlim": 120.0}), settings=Settings(**SOLVER))
+    assert gent.voltage != limit.voltage
+    with pytest.raises(ValueError, match="jlim.*is the material's"):
+        parse_design_scene({**data, "design": {**data["design"], "fixed": {"volume": 0.1, "jlim": 60.0}}})
+    other = parse_design_scene({k: v for k, v in data.items() if k != "material"})
+    assert other.store_key() != problem.store_key()  # a store of one material is never reused for another

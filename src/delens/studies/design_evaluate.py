@@ -72,6 +72,7 @@ def evaluate_designs(
     workers: int,
     optics: dict | None = None,
     progress=None,
+    material=None,
 ) -> np.ndarray:
     """Failure limit (and, with ``margin > 0``, the equilibrium at ``(1 - margin) phi_fail``) of
     each row of ``points`` (columns :data:`PARAMETERS`): rows in :data:`RESULT_COLUMNS`.
@@ -86,6 +87,8 @@ def evaluate_designs(
     (``lens_radius_mm``, ``refractive_index``, ``aperture``) the device power (diopters) at rest
     and at the operating voltage and the f-number there (:func:`delens.optical_performance`, on
     the failure-limited state, or on the equilibrium at ``phi_op`` when ``margin > 0``).
+    ``material``: the membrane of every design (a :class:`delens.materials.Material`; None: Gent
+    with the ``jlim`` column).
     """
     points = np.atleast_2d(np.asarray(points, dtype=np.float64))
     n = len(points)
@@ -93,7 +96,7 @@ def evaluate_designs(
     valid = np.zeros(n, dtype=np.bool_)
     for i, row in enumerate(points):
         try:
-            designs[i] = design_parameters(Design(*row))
+            designs[i] = design_parameters(Design(*row, material=material))
             valid[i] = True
         except ValueError:
             pass
@@ -117,7 +120,7 @@ def evaluate_designs(
         found = valid[start:stop] & (part["status_code"] == Status.CONVERGED)  # accurate failure limits only
         for k in np.flatnonzero(found):
             i = start + k
-            design = Design(*points[i])
+            design = Design(*points[i], material=material)
             if margin > 0.0:  # the state at phi_op, refined to the same target (delens.equilibrium)
                 state = equilibrium(design, (1.0 - margin) * part["voltage"][k], settings=settings, tension_loss=tension_loss)
                 operating[i] = state.rho_over_a, STATUS_CODES[state.status]

@@ -7,6 +7,7 @@ import importlib.util
 import math
 import re
 from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from delens.design import MAX_PRESTRETCH, MAX_SIZE, MAX_VOLUME
 from delens.solver import TENSION_READINGS, Settings
 from delens.studies.design_evaluate import DEFAULT_FIXED, OBJECTIVES, PARAMETERS, Objective
 from delens.sweep.provenance import code_fingerprint
-from delens.sweep.scene import check_keys
+from delens.sweep.scene import check_keys, material_spec, parse_material
 
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 
@@ -48,6 +49,7 @@ class DesignProblem:
     min_f_number: float = 0.0
     compare: dict[str, dict[str, float]] = field(default_factory=dict)
     text: str = ""
+    material: Any = None  # [material]: a delens.materials.Material (None: Gent, jlim a parameter)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -81,11 +83,15 @@ class DesignProblem:
             "margin": self.margin,
             "optics": self.optics,
             "code_fingerprint": code_fingerprint(),
+            **({} if self.material is None else {"material": material_spec(self.material)}),
         }
 
     def spec(self) -> dict:
-        spec = {k: v for k, v in asdict(self).items() if k not in ("objective", "text")}
+        spec = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("objective", "text", "material")}
+        spec = {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in spec.items()}
         spec["objective"] = self.objective.name
+        if self.material is not None:
+            spec["material"] = material_spec(self.material)
         return spec
 
 
@@ -136,7 +142,7 @@ def _check_parameter(where: str, name: str, value: float, allow_inf: bool = Fals
 
 def parse_design_scene(data: dict, text: str = "") -> DesignProblem:
     """Validate a design scene as ``tomllib`` reads it; ``ValueError`` naming what is wrong."""
-    _keys("file", data, ("scene", "design", "solver", "failure", "plot"))
+    _keys("file", data, ("scene", "design", "solver", "failure", "material", "plot"))
     if "scene" not in data:
         _fail("file", "missing section [scene]")
     head = _keys("[scene]", data["scene"], ("name", "description"))
@@ -190,6 +196,15 @@ def parse_design_scene(data: dict, text: str = "") -> DesignProblem:
         if key in free:
             _fail(f"[design.fixed] {key}", "is also free")
         fixed[key] = _check_parameter(f"[design.fixed] {key}", key, _number(f"[design.fixed] {key}", value), allow_inf=True)
+    material = parse_material(data["material"]) if "material" in data else None
+    if material is not None:  # the membrane's own J_lim (inf for a model without one) and breakdown field
+        if "jlim" in free or "jlim" in fixed:
+            _fail(
+                "[design] jlim", "is the material's with a [material] section: leave it out of [design.free] and [design.fixed]"
+            )
+        fixed["jlim"] = material.jlim if material.model in ("gent", "neo_hookean") else math.inf
+        if "breakdown_field" not in free and "breakdown_field" not in fixed:
+            fixed["breakdown_field"] = material.dimensionless_breakdown_field
     for key in PARAMETERS:
         if key not in free and key not in fixed:
             if key not in DEFAULT_FIXED:
@@ -303,6 +318,7 @@ def parse_design_scene(data: dict, text: str = "") -> DesignProblem:
         min_f_number=min_f_number,
         compare=compare,
         text=text,
+        material=material,
     )
 
 

@@ -36,6 +36,9 @@ Scene format (TOML; every section but ``[scene]``, ``[design]`` and ``[design.fr
     lens_radius_mm = 3.8             # a, the prestretched lens radius in mm
     refractive_index = 1.40          # of the liquid (required: the paper gives none)
     aperture = 0.9                   # clear aperture over the lens radius (default 0.9)
+    [material]                       # the membrane (optional, as in a sweep scene: name = "...",
+    name = "vhb4910_arruda_boyce"    #   or model + constants); jlim is then the material's and
+                                     #   breakdown_field defaults to its own
     [design.units]                   # to convert phi to volts: Phi = phi H sqrt(mu/eps)
     thickness_mm = 1.0               # H, undeformed thickness of the membrane (paper: H = 1 mm)
     sqrt_mu_over_eps = 2.84e7        # V/m (paper's fit)
@@ -246,7 +249,7 @@ def run_design(
     store = EvaluationStore(out_dir / f"{problem.name}_evaluations.parquet", problem.store_key(), resume)
     counter = bar(None, problem.name, progress)
     evaluate = lambda points: evaluate_designs(  # noqa: E731
-        points, problem.settings, problem.tension_loss, problem.margin, workers, problem.optics, counter.update
+        points, problem.settings, problem.tension_loss, problem.margin, workers, problem.optics, counter.update, problem.material
     )
 
     optimum = _search(problem, store, evaluate, "optimum", problem.max_voltage)
