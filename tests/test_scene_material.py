@@ -192,3 +192,16 @@ def test_a_design_without_a_result_keeps_its_physical_axes_in_an_error_row():
     row = error_tables(parse_scene(data), 0, 0, "test")["table"].to_pandas().iloc[0]
     assert row.liquid_volume_ul == pytest.approx(8.0, rel=1e-15) and row.frame_radius_mm == pytest.approx(10.5, rel=1e-15)
     assert np.isnan(row.voltage_kv)
+
+
+def test_the_material_physical_and_creep_modules_are_in_the_code_fingerprint():
+    """A material's constants, the physical and the creep columns come from these modules: a
+    change there must change the results' fingerprint (a resumed sweep must not mix codes)."""
+    from pathlib import Path
+
+    from delens.sweep import provenance
+
+    package = Path(provenance.__file__).resolve().parents[1]
+    covered = {p for pattern in provenance.RESULT_SOURCES for p in package.glob(pattern)}
+    needed = ["materials.py", "sweep/physical.py", "sweep/creep.py", "lens_creep.py", "viscoelastic.py"]
+    assert all(package / name in covered for name in needed), [n for n in needed if package / n not in covered]

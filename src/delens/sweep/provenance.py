@@ -21,6 +21,13 @@ RESULT_SOURCES = (
     "sweep/scene.py",
     "sweep/schema.py",
     "sweep/chunk.py",
+    # the membrane's constants and the physical and creep columns of a table (issues 21, 22)
+    "materials.py",
+    "sweep/physical.py",
+    "sweep/creep.py",
+    "lens_creep.py",
+    "viscoelastic.py",
+    "voltage_program.py",
 )
 
 
