@@ -85,7 +85,7 @@ def test_max_strehl_finds_the_centre_of_a_perfect_spherical_wave():
         distance = math.hypot(y, focus - vertex)
         rays[i] = (y, vertex, -y / distance, (focus - vertex) / distance, 100.0 - n_m * distance)
     chief_path = 100.0 - n_m * (focus - vertex)
-    s, at = pupil.max_strehl(
+    s, at, _evaluations = pupil.max_strehl(
         rays, chief_path, focus - 0.7, focus + 0.4, 50.0, vertex, n_m, wavelength, rho, weights, focus - 0.7, math.nan
     )
     assert s == pytest.approx(1.0, abs=1e-12)

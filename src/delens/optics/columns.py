@@ -262,7 +262,7 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
             aperture_mm,
             (rho, weights),
             frequencies,
-            bool(spec.max_strehl),
+            int(spec.max_strehl),  # kernel.SCAN_RULE or SCAN_NONE
             DEFAULT_FAN_RAYS,
             part,
             part_mtf,

@@ -14,12 +14,15 @@ real and
 with ``x + nu = cos(phi)``, ``y = s sin(phi)``, ``rho_1^2 = cos^2 phi + s^2 sin^2 phi`` and
 ``rho_2^2 = (cos phi - 2 nu)^2 + s^2 sin^2 phi`` (the lens-shaped overlap mapped onto a
 rectangle; the integrand is smooth, no edge singularity). For ``W = 0`` it is
-``(2/pi)(arccos nu - nu sqrt(1 - nu^2))``. Tensor composite 16-point Gauss-Legendre rules in
-``phi`` and ``s``: the phase ``2 pi (W(rho_1^2) - W(rho_2^2))`` changes by at most ``G`` waves
-per unit pupil length, ``G = 2 nu max ||Hessian of W||`` (the Hessian of ``W(x^2 + y^2)`` has
-the eigenvalues ``2 W'`` and ``2 W' + 4 u W''``), so ``ceil(G / PANEL_WAVES)`` panels in ``s``
-and ``ceil(G arccos(nu) / PANEL_WAVES)`` in ``phi`` keep every panel within ``PANEL_WAVES``.
-The derivatives' maxima are sampled at ``DERIVATIVE_SAMPLES`` points of ``u`` (with a margin).
+``(2/pi)(arccos nu - nu sqrt(1 - nu^2))``. The phase ``2 pi (W(rho_1^2) - W(rho_2^2))``
+changes by at most ``G`` waves per unit pupil length, ``G = 2 nu max ||Hessian of W||`` (the
+Hessian of ``W(x^2 + y^2)`` has the eigenvalues ``2 W'`` and ``2 W' + 4 u W''``): by at most
+``G arccos(nu)`` over ``phi`` and, at a given ``phi``, by ``G sin(phi)`` over ``s``. A tensor
+Gauss-Legendre rule, each factor's order following its change
+(:func:`delens.optics.pupil.rule_for`; the ``s`` rule chosen per ``phi`` node). The reference
+rule (:func:`otf_reference`, the check): 16-point panels of at most ``PANEL_WAVES``,
+``ceil(G / PANEL_WAVES)`` in ``s`` by ``ceil(G arccos(nu) / PANEL_WAVES)`` in ``phi``. The
+derivatives' maxima are sampled at ``DERIVATIVE_SAMPLES`` points of ``u`` (with a margin).
 
 **PSF**: the amplitude ``U(r) = 2 int_0^1 P(rho) J0(2 pi r rho) rho d rho`` (Hankel transform;
 ``U(0) = 1`` unaberrated, ``|U(0)|^2`` the Strehl ratio), a composite Gauss rule in ``rho``
@@ -40,13 +43,25 @@ import numpy as np
 
 from delens.optics.bessel import bessel_j0
 from delens.optics.compiled import jit
-from delens.optics.pupil import MAX_PANELS, PANEL_NODES, PANEL_WAVES, PANEL_WEIGHTS, series_value, series_values
+from delens.optics.pupil import (
+    MAX_PANELS,
+    PANEL_NODES,
+    PANEL_WAVES,
+    PANEL_WEIGHTS,
+    RULE_NODES,
+    RULE_ORDERS,
+    RULE_START,
+    RULE_WEIGHTS,
+    rule_for,
+    series_value,
+    series_values,
+)
 
 #: The OTF rule's work limit: where the phase difference changes by more than ``OTF_MAX_WAVES``
 #: waves across the pupil (a lens tens of waves from the diffraction limit) the OTF is NaN, not
 #: computed (``MtfStatus.OVER_WORK_LIMIT``), rather than computed with an error that is not
-#: controlled or at a cost of seconds; the work is then at most ``OTF_MAX_WAVES / PANEL_WAVES``
-#: panels in ``s`` by ``pi/2`` times that in ``phi``, of 16 x 16 points each.
+#: controlled or at a cost of seconds; the work is then at most 512 x 512 points (two 256-point
+#: panels for the ``OTF_MAX_WAVES`` in ``s``, two for ``pi/2`` times that in ``phi``; ``rule_for``).
 OTF_MAX_WAVES = 96.0
 #: Samples of u for the maxima of W' and W'', and the margin on them.
 DERIVATIVE_SAMPLES = 129
@@ -121,7 +136,61 @@ def _panels(waves):
 def otf(coefficients, nu, hessian):
     """The OTF at the normalised frequency ``0 <= nu <= 1`` (``hessian``: from
     :func:`derivative_maxima`); 0 at and above the cut-off; NaN where it would need more than
-    ``OTF_MAX_WAVES`` (the work limit)."""
+    ``OTF_MAX_WAVES`` (the work limit).
+
+    The phase difference changes by at most ``G = 2 nu hessian`` waves per unit pupil length:
+    by at most ``G arccos(nu)`` over ``phi`` (``|d(x, y)/d phi| <= 1``) and, at a node ``phi``,
+    by at most ``G sin(phi)`` over ``s`` (``y = s sin(phi)``); each of the two rules is the one
+    of :func:`delens.optics.pupil.rule_for` for its change (the ``s`` rule chosen per ``phi``
+    node)."""
+    if nu >= 1.0:
+        return 0.0
+    if nu <= 0.0:
+        return 1.0
+    top = math.acos(nu)
+    gradient = 2.0 * nu * hessian
+    if gradient > OTF_MAX_WAVES:
+        return math.nan  # beyond the work limit: not computed (see OTF_MAX_WAVES)
+    rule_phi, panels_phi = rule_for(gradient * top)
+    nodes_phi = RULE_ORDERS[rule_phi]
+    start_phi = RULE_START[rule_phi]
+    width_phi = top / panels_phi
+    widest, _panels = rule_for(gradient)
+    size = 2 * RULE_ORDERS[widest]
+    # One s-panel's two pupil points per node, evaluated together (series_values vectorises).
+    u = np.empty(size)
+    w = np.empty(size)
+    previous = np.empty(size)
+    current = np.empty(size)
+    total = 0.0
+    for a in range(panels_phi):
+        for i in range(nodes_phi):
+            phi = (a + RULE_NODES[start_phi + i]) * width_phi
+            c = math.cos(phi)
+            s_phi = math.sin(phi)
+            weight_phi = RULE_WEIGHTS[start_phi + i] * width_phi * s_phi * s_phi
+            rule_s, panels_s = rule_for(gradient * s_phi)
+            nodes = RULE_ORDERS[rule_s]
+            start = RULE_START[rule_s]
+            inner = 0.0
+            for b in range(panels_s):
+                for j in range(nodes):
+                    s = (b + RULE_NODES[start + j]) / panels_s
+                    y2 = (s * s_phi) ** 2
+                    u[j] = c * c + y2
+                    u[nodes + j] = (c - 2.0 * nu) ** 2 + y2
+                series_values(coefficients, u[: 2 * nodes], w[: 2 * nodes], previous[: 2 * nodes], current[: 2 * nodes])
+                for j in range(nodes):
+                    inner += RULE_WEIGHTS[start + j] * math.cos(2.0 * math.pi * (w[j] - w[nodes + j]))
+            total += weight_phi * inner / panels_s
+    return 4.0 / math.pi * total
+
+
+@jit
+def otf_reference(coefficients, nu, hessian):
+    """:func:`otf` by the reference rule: 16-point panels of at most ``PANEL_WAVES`` of change of
+    the phase difference, ``ceil(G / PANEL_WAVES)`` in ``s`` and ``ceil(G arccos(nu) / PANEL_WAVES)``
+    in ``phi`` (``G`` its gradient bound); the check of :func:`otf`."""
     if nu >= 1.0:
         return 0.0
     if nu <= 0.0:

@@ -123,7 +123,7 @@ def _trace(arrays, light, radius, pupil_rays, fan_rays, frequencies, encircled_e
     mtf_status = np.full(len(frequencies), math.nan)
     coefficients = np.full(pupil_rays, math.nan)
     k.optics_kernel(
-        *arrays, light, radius, gauss_pupil(pupil_rays), frequencies, max_strehl, (out, fan, mtf, mtf_status, coefficients)
+        *arrays, light, radius, gauss_pupil(pupil_rays), frequencies, int(max_strehl), (out, fan, mtf, mtf_status, coefficients)
     )
     radii = (math.nan, math.nan)
     if encircled_energy and int(out[k.O_STATUS]) == OpticsStatus.CONVERGED and math.isfinite(out[k.O_RMS_SPOT_UM]):

@@ -4,12 +4,16 @@ Legendre series in ``u = rho^2`` and the exact Strehl ratio ``|<exp(2 pi i W)>|^
 ``W`` (waves) is known at the Gauss-Legendre pupil rays (:func:`delens.optics.wavefront.gauss_pupil`,
 nodes in ``u``). Its interpolant there is the Legendre series of degree ``N - 1`` in
 ``x = 2u - 1``, the coefficients by the discrete projection (exact for a polynomial of degree
-below ``N``). The pupil average of ``exp(2 pi i W)`` is a composite 16-point Gauss-Legendre rule
-in ``u`` over ``K`` equal panels, ``K`` chosen from an upper bound of the slope
-``|dW/du| <= sum_k |c_k| k (k + 1)`` so that the phase changes by at most ``PANEL_WAVES`` waves
-over a panel; a 16-point rule integrates ``exp(2 pi i a u)`` over a panel with a 2-wave change to
-~5e-16 (4 waves: 6e-11), so the quadrature error is at rounding and the error of the Strehl
-ratio is that of the interpolant (:func:`strehl_error_bound`).
+below ``N``). The pupil average of ``exp(2 pi i W)`` is a Gauss-Legendre rule in ``u`` whose
+order follows the phase's change: from an upper bound ``M`` of the change of ``W`` over (0, 1)
+(the slope bound ``|dW/du| <= sum_k |c_k| k (k + 1)``), the lowest order of ``RULE_ORDERS``
+whose capacity ``RULE_WAVES`` holds ``M`` waves, or equal panels of the highest order beyond it
+(:func:`rule_for`). The capacities (about 3.4 nodes per wave for the high orders, against 8 for
+16-point panels of 2 waves) are where a rule integrates ``exp(2 pi i p)`` for random polynomials
+``p`` of degree up to 15 whose slope bound is the capacity to ~1e-13 (the high orders) and below
+the 16-point panels' error at the same change (the low orders); checked against the 16-point,
+2-wave panels (:func:`pupil_mean`, the reference rule) on the pupils of strongly aberrated
+lenses (``tests/test_optics_rules.py``, ``docs/optics.md``).
 
 The Strehl ratio defined this way is the scalar one of a uniformly illuminated entrance pupil
 (pupil coordinate ``rho = h / h_max``, uniform amplitude; the pupil's distortion and
@@ -26,13 +30,35 @@ import numpy as np
 from delens.optics.compiled import jit
 from delens.optics.wavefront import aberrations
 
-#: The panel rule: 16-point Gauss-Legendre on (0, 1), weights summing to 1.
+#: The reference rule: 16-point Gauss-Legendre panels on (0, 1), weights summing to 1, at most
+#: ``PANEL_WAVES`` waves of change per panel, at most ``MAX_PANELS`` panels.
 _x, _w = np.polynomial.legendre.leggauss(16)
 PANEL_NODES = 0.5 * (_x + 1.0)
 PANEL_WEIGHTS = 0.5 * _w
-#: Largest change of the wavefront (waves) over one panel, and the most panels.
 PANEL_WAVES = 2.0
 MAX_PANELS = 8192
+#: The most change of the wavefront (waves, the slope bound) a pupil integral is computed for.
+MAX_WAVES = MAX_PANELS * PANEL_WAVES
+#: The rules whose order follows the phase's change: Gauss-Legendre of ``RULE_ORDERS[i]`` points
+#: integrates at most ``RULE_WAVES[i]`` waves of change (the lowest keeps the reference panel's
+#: 2 waves); beyond the last, equal panels of the last. Nodes on (0, 1), weights summing to 1,
+#: concatenated (rule ``i`` from ``RULE_START[i]``).
+RULE_ORDERS = np.array([16, 32, 48, 64, 96, 128, 192, 256], dtype=np.int64)
+RULE_WAVES = np.array([2.0, 5.0, 9.0, 14.0, 24.0, 36.0, 56.0, 76.0])
+RULE_START = np.concatenate(([0], np.cumsum(RULE_ORDERS)))
+RULE_NODES = np.concatenate([0.5 * (np.polynomial.legendre.leggauss(int(n))[0] + 1.0) for n in RULE_ORDERS])
+RULE_WEIGHTS = np.concatenate([0.5 * np.polynomial.legendre.leggauss(int(n))[1] for n in RULE_ORDERS])
+
+
+@jit
+def rule_for(waves):
+    """``(rule, panels)``: the lowest-order rule of the table for a phase change of at most
+    ``waves`` waves over the interval, or ``panels`` equal panels of the highest order."""
+    last = RULE_ORDERS.shape[0] - 1
+    for i in range(last + 1):
+        if waves <= RULE_WAVES[i]:
+            return i, 1
+    return last, int(math.ceil(waves / RULE_WAVES[last]))
 
 
 @jit
@@ -119,17 +145,19 @@ def slope_bound(coefficients):
 
 @jit
 def panel_count(coefficients):
-    """Panels of the pupil rule: at most ``PANEL_WAVES`` of wavefront change per panel; 0 where
-    that takes more than ``MAX_PANELS`` (a slope bound over ``MAX_PANELS * PANEL_WAVES`` waves)."""
+    """Panels of the reference rule: at most ``PANEL_WAVES`` of wavefront change per panel; 0
+    where that takes more than ``MAX_PANELS`` (a slope bound over ``MAX_WAVES`` waves: the pupil
+    integral is not computed)."""
     bound = slope_bound(coefficients)
-    if not bound <= MAX_PANELS * PANEL_WAVES:
+    if not bound <= MAX_WAVES:
         return 0
     return max(int(math.ceil(bound / PANEL_WAVES)), 1)
 
 
 @jit
 def pupil_mean(coefficients, panels):
-    """``(Re, Im)`` of the area average ``<exp(2 pi i W)> = int_0^1 exp(2 pi i W(u)) du``."""
+    """``(Re, Im)`` of the area average ``<exp(2 pi i W)> = int_0^1 exp(2 pi i W(u)) du`` by the
+    reference rule (``panels`` 16-point panels)."""
     real = 0.0
     imaginary = 0.0
     width = 1.0 / panels
@@ -150,9 +178,45 @@ def pupil_mean(coefficients, panels):
 
 
 @jit
+def rule_mean(coefficients, rule, panels):
+    """``(Re, Im)`` of ``int_0^1 exp(2 pi i W(u)) du`` by ``panels`` equal panels of the rule
+    ``rule`` (:func:`rule_for`)."""
+    start = RULE_START[rule]
+    nodes = RULE_ORDERS[rule]
+    real = 0.0
+    imaginary = 0.0
+    width = 1.0 / panels
+    u = np.empty(nodes)
+    w = np.empty(nodes)
+    previous = np.empty(nodes)
+    current = np.empty(nodes)
+    for p in range(panels):
+        for j in range(nodes):
+            u[j] = (p + RULE_NODES[start + j]) * width
+        series_values(coefficients, u, w, previous, current)
+        for j in range(nodes):
+            phase = 2.0 * math.pi * w[j]
+            real += RULE_WEIGHTS[start + j] * math.cos(phase)
+            imaginary += RULE_WEIGHTS[start + j] * math.sin(phase)
+    return real * width, imaginary * width
+
+
+@jit
 def strehl_ratio(coefficients):
-    """The exact Strehl ratio ``|<exp(2 pi i W)>|^2`` of the series (waves); NaN where the rule
-    would need more than ``MAX_PANELS`` panels (not computed)."""
+    """The exact Strehl ratio ``|<exp(2 pi i W)>|^2`` of the series (waves), by the rule of the
+    slope bound (:func:`rule_for`); NaN where the bound exceeds ``MAX_WAVES`` (not computed)."""
+    bound = slope_bound(coefficients)
+    if not bound <= MAX_WAVES:
+        return math.nan
+    rule, panels = rule_for(bound)
+    real, imaginary = rule_mean(coefficients, rule, panels)
+    return real * real + imaginary * imaginary
+
+
+@jit
+def strehl_ratio_reference(coefficients):
+    """The exact Strehl ratio by the reference rule (16-point panels of ``PANEL_WAVES``): the
+    check of :func:`strehl_ratio`."""
     panels = panel_count(coefficients)
     if panels == 0:
         return math.nan
@@ -171,34 +235,51 @@ def strehl_error_bound(strehl, wavefront_error):
 #: Steps of the focus scan for the largest Strehl ratio: at most ``SCAN_WAVES`` of defocus at the
 #: pupil edge between scan points, but at most ``MAX_SCAN`` points (a bracket of more than 32
 #: waves of edge defocus, a lens with several waves of aberration, is scanned more coarsely and
-#: a narrow peak between the points can be missed); then golden-section iterations.
+#: a narrow peak between the points can be missed); then Brent's search (the reference:
+#: golden-section iterations).
 SCAN_WAVES = 0.5
 MAX_SCAN = 65
 GOLDEN_ITERATIONS = 50
+BRENT_ITERATIONS = 100
+#: Brent's focus tolerance in waves of defocus at the pupil edge: near its maximum the Strehl
+#: ratio falls as ``(pi^2 / 3) d^2`` for a defocus of ``d`` waves (the unaberrated pupil's
+#: ``sinc^2``), so ``1e-7`` waves leave it within ~3e-14 of the maximum.
+FOCUS_TOLERANCE_WAVES = 1e-7
+_GOLDEN_STEP = 0.5 * (3.0 - math.sqrt(5.0))
 
 
 @jit
-def strehl_at_focus(gauss_rays, chief_path, focus, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients):
+def focus_strehl(
+    gauss_rays, chief_path, focus, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, reference
+):
     """The exact Strehl ratio against the reference sphere centred at ``focus`` (NaN if a ray
-    misses that sphere); ``values`` and ``coefficients`` are scratch of the pupil's size."""
+    misses that sphere), by the rule (:func:`strehl_ratio`) or, ``reference``, the reference
+    rule; ``values`` and ``coefficients`` are scratch of the pupil's size."""
     aberrations(gauss_rays, chief_path, focus, vertex, medium_index, values)
     for i in range(values.shape[0]):
         values[i] /= wavelength_mm
         if not math.isfinite(values[i]):
             return math.nan
     legendre_series(values, rho, weights, coefficients)
+    if reference:
+        return strehl_ratio_reference(coefficients)
     return strehl_ratio(coefficients)
 
 
 @jit
-def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value):
-    """``(S, focus)``: the largest exact Strehl ratio over foci in ``[low, high]`` and where it is.
+def strehl_at_focus(gauss_rays, chief_path, focus, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients):
+    """:func:`focus_strehl` by the rule."""
+    return focus_strehl(
+        gauss_rays, chief_path, focus, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, False
+    )
 
-    A scan at ``SCAN_WAVES / edge_rate`` (``edge_rate``: waves of defocus at the pupil edge per
-    unit of focus shift) and the focus ``seed`` (whose Strehl ratio ``seed_value`` is known: the
-    least-RMS focus, so that the result is never below it), then golden-section search within a
-    scan step of the best of them (the Strehl ratio is flat at its maximum: its value is found
-    to rounding, its focus to about ``sqrt(eps)`` relative)."""
+
+@jit
+def _focus_scan(
+    gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value, reference
+):
+    """``(S, focus, step, evaluations)``: the best of the scan (and of the seed, whose Strehl
+    ratio ``seed_value`` is known)."""
     count = rho.shape[0]
     values = np.empty(count)
     coefficients = np.empty(count)
@@ -210,8 +291,8 @@ def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_inde
     best_focus = math.nan
     for j in range(points):
         focus = low + j * step
-        s = strehl_at_focus(
-            gauss_rays, chief_path, focus, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients
+        s = focus_strehl(
+            gauss_rays, chief_path, focus, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, reference
         )
         if math.isfinite(s) and s > best:
             best = s
@@ -219,32 +300,128 @@ def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_inde
     if math.isfinite(seed_value) and seed_value >= best:
         best = seed_value
         best_focus = seed
+    return best, best_focus, step, points
+
+
+@jit
+def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value):
+    """``(S, focus, evaluations)``: the largest exact Strehl ratio over foci in ``[low, high]``,
+    where it is, and the pupil integrals it took.
+
+    A scan at ``SCAN_WAVES / edge_rate`` (``edge_rate``: waves of defocus at the pupil edge per
+    unit of focus shift) and the focus ``seed`` (whose Strehl ratio ``seed_value`` is known: the
+    least-RMS focus, so that the result is never below it), then Brent's search (parabolic steps,
+    golden-section ones where they fail) within a scan step of the best of them, to
+    ``FOCUS_TOLERANCE_WAVES`` of edge defocus: the value is found to ~3e-14, the focus to
+    ~1e-7 waves of edge defocus."""
+    best, x, step, evaluations = _focus_scan(
+        gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value, False
+    )
+    if not math.isfinite(x):
+        return math.nan, math.nan, evaluations
+    count = rho.shape[0]
+    values = np.empty(count)
+    coefficients = np.empty(count)
+    tolerance = FOCUS_TOLERANCE_WAVES / edge_rate if edge_rate > 0.0 and math.isfinite(edge_rate) else 0.0
+    a = max(low, x - step)
+    b = min(high, x + step)
+    # Brent's method on -S (R. P. Brent, Algorithms for Minimization without Derivatives, 1973).
+    fx = -best
+    w, fw, v, fv = x, fx, x, fx
+    d = 0.0
+    e = 0.0
+    for _ in range(BRENT_ITERATIONS):
+        middle = 0.5 * (a + b)
+        tol1 = 1e-15 * abs(x) + tolerance
+        tol2 = 2.0 * tol1
+        if abs(x - middle) <= tol2 - 0.5 * (b - a):
+            break
+        golden = True
+        if abs(e) > tol1:
+            r = (x - w) * (fx - fv)
+            q = (x - v) * (fx - fw)
+            p = (x - v) * q - (x - w) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            previous = e
+            e = d
+            if abs(p) < abs(0.5 * q * previous) and p > q * (a - x) and p < q * (b - x):
+                d = p / q
+                golden = False
+                if (x + d) - a < tol2 or b - (x + d) < tol2:
+                    d = tol1 if middle >= x else -tol1
+        if golden:
+            e = (a - x) if x >= middle else (b - x)
+            d = _GOLDEN_STEP * e
+        u = x + d if abs(d) >= tol1 else x + (tol1 if d > 0.0 else -tol1)
+        s = focus_strehl(
+            gauss_rays, chief_path, u, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, False
+        )
+        evaluations += 1
+        fu = -s if math.isfinite(s) else math.inf
+        if fu <= fx:
+            if u >= x:
+                a = x
+            else:
+                b = x
+            v, fv = w, fw
+            w, fw = x, fx
+            x, fx = u, fu
+        else:
+            if u < x:
+                a = u
+            else:
+                b = u
+            if fu <= fw or w == x:
+                v, fv = w, fw
+                w, fw = u, fu
+            elif fu <= fv or v == x or v == w:
+                v, fv = u, fu
+    return -fx, x, evaluations
+
+
+@jit
+def max_strehl_reference(
+    gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value
+):
+    """:func:`max_strehl` by the reference path (the scan, then golden-section search to
+    ``1e-13`` relative, every pupil integral by the reference rule): its check."""
+    best, best_focus, step, evaluations = _focus_scan(
+        gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value, True
+    )
     if not math.isfinite(best_focus):
-        return math.nan, math.nan
+        return math.nan, math.nan, evaluations
+    count = rho.shape[0]
+    values = np.empty(count)
+    coefficients = np.empty(count)
     golden = 0.5 * (math.sqrt(5.0) - 1.0)
     a = max(low, best_focus - step)
     b = min(high, best_focus + step)
     c = b - golden * (b - a)
     d = a + golden * (b - a)
-    fc = strehl_at_focus(gauss_rays, chief_path, c, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients)
-    fd = strehl_at_focus(gauss_rays, chief_path, d, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients)
+    fc = focus_strehl(gauss_rays, chief_path, c, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, True)
+    fd = focus_strehl(gauss_rays, chief_path, d, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, True)
+    evaluations += 2
     for _ in range(GOLDEN_ITERATIONS):
         if not (abs(b - a) > 1e-13 * (abs(a) + abs(b))):
             break
         if fc > fd or not math.isfinite(fd):
             b, d, fd = d, c, fc
             c = b - golden * (b - a)
-            fc = strehl_at_focus(
-                gauss_rays, chief_path, c, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients
+            fc = focus_strehl(
+                gauss_rays, chief_path, c, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, True
             )
         else:
             a, c, fc = c, d, fd
             d = a + golden * (b - a)
-            fd = strehl_at_focus(
-                gauss_rays, chief_path, d, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients
+            fd = focus_strehl(
+                gauss_rays, chief_path, d, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, True
             )
+        evaluations += 1
     for focus, s in ((c, fc), (d, fd)):
         if math.isfinite(s) and s > best:
             best = s
             best_focus = focus
-    return best, best_focus
+    return best, best_focus, evaluations

@@ -1,0 +1,131 @@
+"""The image columns' quadrature rules (order following the phase's change) and the focus search
+against their reference paths (16-point panels of 2 waves; the scan and golden-section search) and
+independent quadrature, on strongly aberrated lenses (0.2 to over 15 waves RMS)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+import delens
+from delens.optics import kernel as k
+from delens.optics import pupil
+from delens.optics.image import derivative_maxima, otf, otf_reference
+from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, _trace, light_vector, state_surface
+
+LENS_RADIUS_MM = 3.8
+#: Lenses from the grid scene's range with 0.2 to over 15 waves RMS at aperture 0.9, at rest or
+#: at the failure limit ((prestretch, volume, size), state).
+LENSES = [
+    ((4.0, 0.16, 2.76), "rest"),
+    ((4.0, 0.16, 2.76), "failure"),
+    ((2.0, 0.07, 2.76), "failure"),
+    ((1.5, 0.3, 6.0), "rest"),
+    ((3.0, 0.22, 2.76), "failure"),
+    ((2.5, 0.4, 4.0), "rest"),
+]
+
+
+def _mean(phase, order, panels):
+    """``int_0^1 exp(2 pi i phase(u)) du`` by ``panels`` equal panels of Gauss-Legendre ``order``."""
+    x, w = np.polynomial.legendre.leggauss(int(order))
+    return sum(np.sum(0.5 * w / panels * np.exp(2j * math.pi * phase((p + 0.5 * (x + 1.0)) / panels))) for p in range(panels))
+
+
+def test_each_rule_integrates_its_capacity():
+    """Each rule up to its capacity in waves: a linear phase (the change all in the slope) to
+    1e-13, and phases of random polynomials of degree up to 15 with decaying Legendre
+    coefficients (the shape of a lens wavefront), scaled to that slope bound, within 3x the
+    reference rule's (16-point panels of 2 waves) largest error on them or 3e-13 (both are at
+    rounding from 48 points up; at the low orders both reach 1e-9 on the worst of these)."""
+    rng = np.random.default_rng(7)
+    grid = np.linspace(0.0, 1.0, 4001)
+    phases = []
+    for _ in range(100):
+        degree = int(rng.integers(2, 16))
+        c = rng.normal(size=degree + 1) * np.exp(-(0.5 + 2.5 * rng.random()) * np.arange(degree + 1))
+        p = np.polynomial.Legendre(c, domain=[0.0, 1.0])
+        phases.append(lambda u, p=p, s=np.max(np.abs(p.deriv()(grid))): p(u) / s)
+    for capacity in pupil.RULE_WAVES:
+        for waves in (0.5 * capacity, 0.8 * capacity, capacity, 1.7 * capacity):
+            rule, panels = pupil.rule_for(waves)
+            order = pupil.RULE_ORDERS[rule]
+            assert pupil.RULE_WAVES[rule] * panels >= waves
+            exact = np.sinc(waves) * np.exp(1j * math.pi * waves)
+            assert abs(_mean(lambda u: waves * u, order, panels) - exact) < 1e-13
+            rule_error = reference_error = 0.0
+            for phase in phases:
+                f = lambda u: waves * phase(u)  # noqa: E731
+                value = _mean(f, 600, 1)
+                rule_error = max(rule_error, abs(_mean(f, order, panels) - value))
+                reference_error = max(reference_error, abs(_mean(f, 16, max(math.ceil(waves / 2.0), 1)) - value))
+            assert rule_error <= max(3e-13, 3.0 * reference_error)
+
+
+def test_the_rule_never_takes_more_nodes_than_the_reference():
+    for waves in np.concatenate((np.linspace(0.0, 100.0, 401), np.geomspace(100.0, pupil.MAX_WAVES, 50))):
+        rule, panels = pupil.rule_for(waves)
+        reference = 16 * max(math.ceil(waves / pupil.PANEL_WAVES), 1)
+        assert pupil.RULE_ORDERS[rule] * panels <= reference
+        assert pupil.RULE_WAVES[rule] * panels >= waves
+
+
+@pytest.fixture(scope="module")
+def lenses():
+    """``(rms, out, coefficients, arrays, radius)`` of each lens, traced with the reference search."""
+    light = light_vector(1.40, 1.0, 587.6, (math.nan, math.nan))
+    found = []
+    for (prestretch, volume, size), which in LENSES:
+        design = delens.Design(prestretch, volume, size)
+        state = delens.rest_state(design) if which == "rest" else delens.failure_limit(design)
+        code, *arrays = state_surface(state, LENS_RADIUS_MM)
+        assert code == 0
+        radius = 0.9 * arrays[0][-1]
+        traced = {}
+        for mode in (k.SCAN_RULE, k.SCAN_REFERENCE):
+            traced[mode] = _trace(arrays, light, radius, DEFAULT_PUPIL_RAYS, DEFAULT_FAN_RAYS, np.array([]), False, mode)
+        out = traced[k.SCAN_RULE][0]
+        assert int(out[k.O_STATUS]) == 0
+        found.append((out[k.O_RMS_WAVES], out, traced[k.SCAN_REFERENCE][0], traced[k.SCAN_RULE][2]["coefficients"]))
+    rms = [f[0] for f in found]
+    assert min(rms) < 0.3 and max(rms) > 15.0  # the range the rules are checked on
+    return found
+
+
+def test_strehl_rule_against_the_reference_rule_and_adaptive_quadrature(lenses):
+    """The exact Strehl ratio by the rule within 1e-13 of the reference rule and of scipy's
+    adaptive quadrature of the same series, far inside its stated error estimate."""
+    for _rms, out, _reference, c in lenses:
+        s = pupil.strehl_ratio(c)
+        assert abs(s - pupil.strehl_ratio_reference(c)) < 1e-13
+        w = lambda u: pupil.series_value(c, u)  # noqa: E731
+        options = dict(limit=5000, epsabs=1e-14, epsrel=1e-13)
+        real = integrate.quad(lambda u: math.cos(2 * math.pi * w(u)), 0.0, 1.0, **options)[0]
+        imaginary = integrate.quad(lambda u: math.sin(2 * math.pi * w(u)), 0.0, 1.0, **options)[0]
+        assert abs(s - (real * real + imaginary * imaginary)) < 1e-12
+        assert abs(s - out[k.O_STREHL]) == 0.0
+        assert 1e-12 < 1e-2 * out[k.O_STREHL_ERROR]
+
+
+def test_max_strehl_search_against_the_reference_path(lenses):
+    """Brent's search (after the same scan) finds the reference path's maximum (golden-section
+    search to 1e-13 relative, every pupil integral by the reference rule) within 1e-12."""
+    for _rms, out, reference, _c in lenses:
+        assert abs(out[k.O_MAX_STREHL] - reference[k.O_MAX_STREHL]) < 1e-12
+        assert out[k.O_MAX_STREHL] >= out[k.O_STREHL]
+
+
+@pytest.mark.parametrize("frequency_cpmm", [10.0, 30.0, 50.0, 120.0])
+def test_otf_rule_against_the_reference_rule(lenses, frequency_cpmm):
+    """The MTF by the rule within 1e-11 of the reference rule (16-point panels of 2 waves, at
+    rounding), and NaN (over the work limit) exactly where the reference is."""
+    for _rms, out, _reference, c in lenses:
+        hessian = derivative_maxima(c)[1]
+        nu = frequency_cpmm * 587.6e-6 / (2.0 * out[k.O_NUMERICAL_APERTURE])
+        value, reference = otf(c, nu, hessian), otf_reference(c, nu, hessian)
+        assert math.isnan(value) == math.isnan(reference)
+        if not math.isnan(value):
+            assert abs(value - reference) < 1e-11
