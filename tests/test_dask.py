@@ -366,15 +366,21 @@ def test_a_failing_task_names_its_chunk(cluster):
     assert any("chunk 1 (designs 288..295)" in note for note in caught.value.__notes__)
 
 
-def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
+def test_unreachable_scheduler_is_a_clear_error(tmp_path):
     import socket
 
     with socket.socket() as probe:  # a loopback port nobody listens on
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    monkeypatch.setattr(dask_backend, "CONNECT_TIMEOUT", 1)
-    with pytest.raises(ValueError, match=f"could not connect to tcp://127.0.0.1:{port}"):
-        execute_scene(GRID, tmp_path / "x.parquet", progress=False, scheduler=f"tcp://127.0.0.1:{port}")
+    import dask
+
+    # Dask's own setting (its default is 30 s: patching CONNECT_TIMEOUT, the fallback, waited 30 s).
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert dask_backend.connect_timeout() == 1.0
+        began = time.monotonic()
+        with pytest.raises(ValueError, match=f"could not connect to tcp://127.0.0.1:{port}"):
+            execute_scene(GRID, tmp_path / "x.parquet", progress=False, scheduler=f"tcp://127.0.0.1:{port}")
+    print(f"unreachable scheduler: refused after {time.monotonic() - began:.1f} s (load {os.getloadavg()[0]:.2f})")
 
 
 def _wait_for_file(path: Path, process, seconds: float = 120.0) -> None:
@@ -448,12 +454,38 @@ def test_a_lost_scheduler_is_a_one_line_error(tmp_path, scene_file, reference):
     pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
 
 
+#: The signal tests' grid: 1152 designs in chunks of one, so that the sweep is still running when
+#: the signal arrives (288 designs in chunks of 4 finished first on the idle machine).
+SIGNAL_GRID = {
+    **GRID,
+    "scene": {"name": "signalgrid"},
+    "grid": {**GRID["grid"], "prestretch": {"linspace": [2.0, 6.0, 12]}, "size": {"linspace": [1.6, 4.0, 16]}},
+}
+SIGNAL_CHUNK = 1
+
+
+@pytest.fixture(scope="module")
+def signal_scene(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scene") / "signalgrid.toml"
+    path.write_text(to_toml(SIGNAL_GRID))
+    return path
+
+
+@pytest.fixture(scope="module")
+def signal_reference(tmp_path_factory, signal_scene):
+    """The signal tests' grid by the local driver, serial, in one process."""
+    out = tmp_path_factory.mktemp("reference") / "signalgrid.parquet"
+    frame = sorted_rows(run_scene(signal_scene, out, progress=False)["table"])
+    assert len(frame) == 1152
+    return frame
+
+
 def _local_2_sweep_with_two_chunks(scene_file, out):
     """``delens sweep`` on --scheduler local:2 in its own session, once two chunks are committed."""
     import subprocess
 
     command = [sys.executable, "-m", "delens", "sweep", str(scene_file), "--out", str(out), "--no-progress"]
-    command += ["--scheduler", "local:2", "--chunk-size", "4", "--layout", "dataset"]
+    command += ["--scheduler", "local:2", "--chunk-size", str(SIGNAL_CHUNK), "--layout", "dataset"]
     sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 300
     while len(list(out.glob("_manifest/chunk-*.json"))) < 2:
@@ -464,7 +496,7 @@ def _local_2_sweep_with_two_chunks(scene_file, out):
 
 
 @pytest.mark.parametrize("presses", [1, 2])
-def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, scene_file, reference, presses):
+def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, signal_scene, signal_reference, presses):
     """Issue 24, item 11: a terminal's Ctrl-C (SIGINT to the whole process group) on
     --scheduler local:2: the workers ignore it (they printed KeyboardInterrupt tracebacks), the
     driver keeps its chunks and exits 130 (the measured time is printed); --resume gives the
@@ -474,7 +506,7 @@ def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, sc
     import subprocess
 
     out = tmp_path / "ctrlc.parquet"
-    sweep = _local_2_sweep_with_two_chunks(scene_file, out)
+    sweep = _local_2_sweep_with_two_chunks(signal_scene, out)
     sent = time.monotonic()
     os.killpg(sweep.pid, signal.SIGINT)
     if presses == 2:
@@ -493,19 +525,19 @@ def test_ctrl_c_on_local_2_stops_the_driver_and_its_workers_quietly(tmp_path, sc
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     assert ("chunks kept" in stderr or "chunks are kept" in stderr) and "rerun with --resume" in stderr
     assert took < 30  # a hang guard (the issue asks ~2 s; the measured time is printed)
-    report = execute_scene(scene_file, out, resume=True, progress=False)
-    assert report.chunk_size == 4 and report.resumed >= 8
-    pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
+    report = execute_scene(signal_scene, out, resume=True, progress=False)
+    assert report.chunk_size == SIGNAL_CHUNK and report.resumed >= 2
+    pd.testing.assert_frame_equal(sorted_rows(out), signal_reference, check_exact=True)
 
 
-def test_sigterm_on_local_2_stops_the_workers_keeps_the_chunks_and_leaks_nothing(tmp_path, scene_file, reference):
+def test_sigterm_on_local_2_stops_the_workers_keeps_the_chunks_and_leaks_nothing(tmp_path, signal_scene, signal_reference):
     """Issue 24, item 11: SIGTERM to the driver alone (``kill PID``: the workers get no signal)
     on --scheduler local:2: exit 143 with the chunks kept, the worker processes gone with the
     driver, no leaked semaphore; --resume gives the local driver's rows."""
     import subprocess
 
     out = tmp_path / "term.parquet"
-    sweep = _local_2_sweep_with_two_chunks(scene_file, out)
+    sweep = _local_2_sweep_with_two_chunks(signal_scene, out)
     sent = time.monotonic()
     sweep.send_signal(signal.SIGTERM)
     _stdout, stderr = sweep.communicate(timeout=120)
@@ -516,9 +548,9 @@ def test_sigterm_on_local_2_stops_the_workers_keeps_the_chunks_and_leaks_nothing
     while subprocess.run(["pgrep", "-s", str(sweep.pid)], capture_output=True).returncode == 0:
         assert time.monotonic() < deadline, "worker processes outlived the driver"
         time.sleep(0.1)
-    report = execute_scene(scene_file, out, resume=True, progress=False)
-    assert report.resumed >= 8
-    pd.testing.assert_frame_equal(sorted_rows(out), reference, check_exact=True)
+    report = execute_scene(signal_scene, out, resume=True, progress=False)
+    assert report.resumed >= 2
+    pd.testing.assert_frame_equal(sorted_rows(out), signal_reference, check_exact=True)
 
 
 @pytest.mark.parametrize(
