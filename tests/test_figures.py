@@ -178,12 +178,15 @@ def test_cap_deviation_sees_a_non_spherical_profile():
     assert deviation.apex_height_over_A.iloc[0] == pytest.approx(height, rel=1e-5)
 
 
-def test_physical_scales_of_the_experiment():
-    scale = figures.physical_scales(4.0, 2.76)  # B = 5.25 mm read as the outer diameter
-    assert scale["a_mm"] == pytest.approx(4.0 * 2.625 / 2.76)
-    assert scale["kv_per_phi"] == pytest.approx(28.4)
-    with pytest.raises(ValueError, match="thickness_mm"):
-        figures.physical_scales(4.0, 2.76, thickness_mm=0.0)
+def test_fig2_is_drawn_from_the_papers_device():
+    """Issue 21: Fig. 2's mm and kV are the paper's Device (B = 5.25 mm read as the outer diameter)."""
+    from delens.device import Device
+
+    scale = figures.device_scales("paper", 4.0, 2.76, 0.16)
+    assert scale["a_mm"] == Device.paper().lens_radius_mm == pytest.approx(4.0 * 2.625 / 2.76, rel=1e-15)
+    assert scale["kv_per_phi"] == pytest.approx(28.4, rel=1e-12) and scale["outer_radius_mm"] == pytest.approx(2.625, rel=1e-15)
+    with pytest.raises(ValueError, match="prestretch"):
+        figures.device_scales("paper", 3.0, 2.76, 0.16)
 
 
 def test_unknown_kind_and_missing_columns_are_value_errors():

@@ -164,22 +164,29 @@ def _curve_value(curve: pd.DataFrame, column: str, voltage: float) -> float:
 # ----------------------------------------------------------------------------------------------
 
 
-def physical_scales(
-    prestretch: float, size: float, *, outer_diameter_mm: float = 5.25, thickness_mm: float = 1.0, field_scale: float = 2.84e7
-) -> dict:
-    """Lengths and voltage in physical units (docs/model.md, "Physical units"): the reference outer
-    radius ``B`` is half ``outer_diameter_mm``; ``A = B/(B/A)``, ``a = (b/B) A``;
-    ``Phi = phi H sqrt(mu/eps)`` with ``H = thickness_mm`` (both layers)."""
-    for name, value in (("outer_diameter_mm", outer_diameter_mm), ("thickness_mm", thickness_mm), ("field_scale", field_scale)):
-        if not (math.isfinite(value) and value > 0.0):
-            raise ValueError(f"{name} must be in (0, inf), got {value}")
-    outer_radius = 0.5 * outer_diameter_mm
-    reference_lens_radius = outer_radius / size
+def device_scales(device: str, prestretch: float, size: float, volume: float) -> dict:
+    """Lengths and voltage of Fig. 2 from a device (a shipped name such as ``"paper"`` or a device
+    file; :class:`delens.device.Device`): ``a`` is its mounted lens radius, ``Phi = phi H
+    sqrt(mu/eps)``. The table's design must be the device's (ValueError otherwise)."""
+    from delens.device import load_device
+
+    chosen, _ = load_device(device)
+    design = chosen.design()
+    for name, ours, theirs in (
+        ("prestretch", prestretch, design.prestretch),
+        ("size", size, design.size),
+        ("volume", volume, design.volume),
+    ):
+        if not math.isclose(ours, theirs, rel_tol=1e-12):
+            raise ValueError(
+                f"[plot] device {device!r} has {name} {theirs:.12g}, the table's design {ours:.12g}: they must be the same design"
+            )
     return dict(
-        outer_radius_mm=outer_radius,
-        reference_lens_radius_mm=reference_lens_radius,
-        a_mm=prestretch * reference_lens_radius,
-        kv_per_phi=field_scale * thickness_mm * 1e-3 / 1e3,
+        device=chosen,
+        outer_radius_mm=chosen.frame_radius_mm / chosen.prestretch,
+        reference_lens_radius_mm=chosen.reference_lens_radius_mm,
+        a_mm=chosen.lens_radius_mm,
+        kv_per_phi=chosen.kv_per_voltage,
     )
 
 
@@ -187,24 +194,23 @@ def fig2(
     table: pd.DataFrame,
     curves: pd.DataFrame,
     *,
-    outer_diameter_mm: float = 5.25,
-    thickness_mm: float = 1.0,
-    field_scale: float = 2.84e7,
+    device: str = "paper",
     tension_loss: str = "anywhere",
     **_options,
 ) -> Figure:
-    """Fig. 2: lens diameter against voltage in physical units, LT (dot) and EB (cross) marked;
-    beyond the first failure (flat membrane in compression, not valid) dashed grey."""
+    """Fig. 2: lens diameter against voltage in physical units (from ``device``, by default the
+    paper's :meth:`delens.device.Device.paper`), LT (dot) and EB (cross) marked; beyond the first
+    failure (flat membrane in compression, not valid) dashed grey."""
     _require(
         table, "table", ("prestretch", "size", "volume", "mode", "voltage", "lens_radius_over_a", "lt_voltage", "eb_voltage")
     )
     _require(curves, "curves", ("voltage", "lens_radius_over_a", "status"))
     row = _one(_single_design(table, "table"), "table")
     curve = _single_design(curves, "curves").sort_values("voltage")
-    scale = physical_scales(
-        row.prestretch, row["size"], outer_diameter_mm=outer_diameter_mm, thickness_mm=thickness_mm, field_scale=field_scale
-    )
+    scale = device_scales(device, row.prestretch, row["size"], row.volume)
     a_mm, kv = scale["a_mm"], scale["kv_per_phi"]
+    thickness_mm, field_scale = scale["device"].thickness_mm, scale["device"].material.field_scale_v_per_m
+    outer_diameter_mm = 2.0 * scale["outer_radius_mm"]
     solved = curve[curve.status.isin(SOLVED)]
     fail = row.voltage if row.status == "converged" else math.inf
     valid = solved[solved.voltage <= fail]
