@@ -1,6 +1,6 @@
 """The cost of a design per material model, against Gent, in one run (issue 21).
 
-    python benchmarks/material_cost.py [--repeats 3]
+    python benchmarks/material_cost.py [--repeats 3] [--models NAME ...]
 
 A 1000-design grid (b/B 1.5-5 x v/a^3 0.02-1 x B/A 1.5-8, 10 values each, geometric in v/a^3
 and B/A) solved to the default accuracy target on one thread by :func:`delens.explore` for
@@ -57,15 +57,19 @@ def solve(material):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument(
+        "--models", nargs="+", choices=list(MODELS), default=list(MODELS), help="the models to time (Gent first, always)"
+    )
     args = parser.parse_args()
+    chosen = {name: MODELS[name] for name in MODELS if name in args.models or name == "gent (jlim 120)"}
     print(machine_line())
-    for material in MODELS.values():  # compile every model's kernels before timing
+    for material in chosen.values():  # compile every model's kernels before timing
         delens.explore(2.0, 0.1, 2.0, material=material, workers=1, progress=False)
     header = f"{'model':26s} {'s/1000':>7s} {'x gent':>7s}  " + "  ".join(f"{c:>18s}" for c in COUNTS) + "  statuses"
     print(f"1000 designs per model, one thread, CPU time, best of {args.repeats}")
     print(header, flush=True)
     gent, gent_seconds = None, None
-    for name, material in MODELS.items():
+    for name, material in chosen.items():
         best = float("inf")
         for _ in range(args.repeats):
             frame, seconds = solve(material)

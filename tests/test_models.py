@@ -15,7 +15,7 @@ import pytest
 from delens import materials
 from delens._core import material as m
 from delens._core.codes import Model
-from delens._core.langevin import inverse_langevin, langevin, langevin_slope, log_sinhc
+from delens._core.langevin import inverse_langevin, inverse_langevin_and_slope, langevin, langevin_slope, log_sinhc
 
 STRETCHES = [(1.0, 1.0), (1.3, 0.9), (2.0, 3.0), (4.0, 4.0), (0.7, 1.9), (3.2, 1.1), (5.5, 4.5)]
 
@@ -178,14 +178,23 @@ def _inverse_decimal(x):
 
 
 def test_inverse_langevin_to_machine_precision():
-    xs = [1e-12, 1e-6, 1e-3, 0.01, 0.1, 0.3, 0.5, 0.7, 0.9, 0.95, 0.99, 0.999, 0.9999]
+    """Against 60-digit values at the double x: within 12 ulp where ``coth b - 1/b`` cancels
+    (b near 1/2, x near 0.17), and within 2 ulp from x = 0.95 on, where ``1/(1 - x)`` is the
+    inverse to an ulp (the Halley loop before it had 1.7e-13 at 0.9999)."""
+    xs = [1e-12, 1e-6, 1e-3, 0.01, 0.1, 0.165, 0.17, 0.3, 0.45, 0.5, 0.7, 0.9 - 1e-12, 0.9, 0.93, 0.95 - 1e-12, 0.95]
+    xs += [0.97, 0.99, 0.999, 0.9999, 0.99999]
     for x in xs:
         exact = _inverse_decimal(x)
         error = abs(float((Decimal(inverse_langevin(x)) - exact) / exact))
-        # the problem's own condition: near x = 1, b ~ 1/(1 - x) and an ulp of x moves b by
-        # ulp/(1 - x) relative (measured: below 2e-15 up to x = 0.99, 1.7e-13 at 0.9999)
-        assert error <= max(2e-15, 4e-16 / (1.0 - x)), (x, error)
+        assert error <= (4.5e-16 if x >= 0.95 else 3e-15), (x, error)
     assert inverse_langevin(0.0) == 0.0 and inverse_langevin(1.0) == math.inf and math.isnan(inverse_langevin(math.nan))
+    assert inverse_langevin(1e-300) == 3e-300
+
+
+def test_inverse_langevin_slope_is_the_slope_at_the_root():
+    for x in (1e-6, 0.1, 0.17, 0.5, 0.89, 0.9, 0.94, 0.95, 0.999):
+        b, slope = inverse_langevin_and_slope(x)
+        assert slope == pytest.approx(langevin_slope(b), rel=1e-14), x
 
 
 def test_langevin_pieces_against_decimal():

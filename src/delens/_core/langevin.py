@@ -3,11 +3,14 @@ Arruda-Boyce 8-chain model (:mod:`delens._core.material`).
 
 ``L`` is evaluated from its Taylor series (Bernoulli numbers, ten terms) for ``|b| < 1/2`` and
 above from ``coth b = 1 + 2/m``, ``csch^2 b = 4 (1 + m)/m^2`` with ``m = expm1(2|b|)``: one
-exponential gives ``L``, ``L'`` and ``L''``. The inverse starts from Cohen's Pade approximant
-``b0 = x (3 - x^2) / (1 - x^2)`` (relative error below 5 % on [0, 1)) and takes Halley steps on
-``L(b) = x`` until the step is below 2 ulp of ``b`` (at most :data:`NEWTON_STEPS`; 3-4 from the
-Pade start); it returns ``L'`` at the root too, which the stresses' derivatives need.
-``docs/model.md`` (Material) has the measured accuracy.
+exponential gives ``L``, ``L'`` and ``L''``. The inverse starts from a piecewise Chebyshev
+approximation of ``g = L^-1(x) (1 - x^2) / x`` in ``u = x^2`` (four pieces of degree 8 on
+``x < 0.9``; above, ``b0 = 1/(1 - x)``, whose error ``~2 b e^(-2b)/(1 - x)`` is below 5e-8
+there), within 1.2e-9 relative of ``L^-1`` (fitted and checked against 40-digit values), and takes
+one Halley step on ``L(b) = x`` (cubic convergence: the step leaves an error far below an ulp);
+from ``x = 0.95`` (b = 20) on, ``1/(1 - x)`` is exact to an ulp and is returned as it is;
+``L'`` at the root is the start's slope moved by the step (``L' + L'' db``, second order in the
+step). ``docs/model.md`` (Material) has the measured accuracy.
 """
 
 from __future__ import annotations
@@ -31,8 +34,53 @@ _C17 = 87734.0 / 38979295480125.0
 _C19 = -349222.0 / 1531329465290625.0
 #: Below this ``|b|`` the series is used (ten terms: truncation below 1e-16 relative).
 SERIES_LIMIT = 0.5
-#: Most Newton steps of the inverse (it converges in 3-5 from the Pade start).
-NEWTON_STEPS = 12
+#: The start of the inverse: Chebyshev coefficients (degree 8) of ``g(u) = L^-1(x) (1 - u) / x``,
+#: ``u = x^2``, on the :data:`START_PIECES` equal pieces of ``[0, START_U_MAX]`` (piece after
+#: piece; fitted to 40-digit values of ``L^-1`` at the Chebyshev points of each piece).
+#: From here on ``1/(1 - x)`` is ``L^-1(x)`` to an ulp (its error ``2 b e^(-2b)`` is below 1.7e-16
+#: at b = 20) and is returned without a step.
+EXACT_START = 0.95
+START_PIECES = 4
+START_U_MAX = 0.81
+START_DEGREE = 8
+_START = (
+    2.8771430275008476,
+    -0.12326444197890125,
+    -0.00037729766154366465,
+    3.267005777605334e-05,
+    2.6381275367548636e-06,
+    1.4615302442640992e-07,
+    6.46369117435665e-09,
+    1.9880038884856418e-10,
+    -4.202282501101296e-13,
+    2.62952910874082,
+    -0.1237130274942626,
+    0.0003954882634632586,
+    0.00010788726081865235,
+    7.3122461179824646e-06,
+    3.008715379478526e-07,
+    -1.3149306707530423e-09,
+    -1.7570781785047172e-09,
+    -2.0908660025558576e-10,
+    2.390966171545853,
+    -0.11310005311361915,
+    0.0024903054896723465,
+    0.00023364509154550608,
+    2.813975669177856e-06,
+    -1.5564736249646707e-06,
+    -1.9667552125563175e-07,
+    -6.463182613571441e-09,
+    1.5551998527254775e-09,
+    2.191822665216182,
+    -0.08467237223399078,
+    0.004055624638426219,
+    -7.035135002938348e-05,
+    -2.7726608606375744e-05,
+    2.7428163187902944e-06,
+    5.282499989749621e-07,
+    -7.104474443389865e-08,
+    -1.8019437177093332e-08,
+)
 
 
 @jit
@@ -109,9 +157,26 @@ def langevin_slope(b):
 
 
 @jit
+def _start(x):
+    """``L^-1(x)`` within 1.2e-9 relative for ``0 < x < 1`` (the module docstring)."""
+    if x >= 0.9:
+        return 1.0 / (1.0 - x)
+    u = x * x
+    width = START_U_MAX / START_PIECES
+    piece = min(int(u / width), START_PIECES - 1)
+    t = (2.0 * u - (2 * piece + 1) * width) / width
+    first = piece * (START_DEGREE + 1)
+    b1 = 0.0
+    b2 = 0.0
+    for k in range(START_DEGREE, 0, -1):  # Clenshaw
+        b1, b2 = 2.0 * t * b1 - b2 + _START[first + k], b1
+    return x * (t * b1 - b2 + _START[first]) / (1.0 - u)
+
+
+@jit
 def inverse_langevin_and_slope(x):
-    """``(b, L'(b))`` with ``b = L^-1(x)`` for ``0 <= x < 1`` (Pade start, then Halley steps to
-    2 ulp; the slope at the last iterate, within an ulp's step of ``b``).
+    """``(b, L'(b))`` with ``b = L^-1(x)`` for ``0 <= x < 1`` (the start, then one Halley step;
+    the slope at the root to second order in the step).
 
     ``x >= 1`` (the chains' locking stretch) gives ``(inf, 0)``; NaN gives NaN.
     """
@@ -119,28 +184,23 @@ def inverse_langevin_and_slope(x):
         return (math.inf, 0.0) if x >= 1.0 else (math.nan, math.nan)
     if x == 0.0:
         return 0.0, 1.0 / 3.0
-    x2 = x * x
-    b = x * (3.0 - x2) / (1.0 - x2)
-    slope = 1.0 / 3.0
-    for _ in range(NEWTON_STEPS):
-        if b < SERIES_LIMIT:
-            b2 = b * b
-            value = b * _series(b2)
-            slope = _series_slope(b2)
-            curvature = _series_curvature(b)
-        else:
-            coth, csch2 = _hyperbolic(b)
-            inverse = 1.0 / b
-            value = coth - inverse
-            slope = inverse * inverse - csch2
-            curvature = 2.0 * (coth * csch2 - inverse * inverse * inverse)
-        residual = value - x
-        newton = residual / slope
-        step = newton / (1.0 - 0.5 * newton * curvature / slope)  # Halley
-        b -= step
-        if abs(step) <= 4.4e-16 * abs(b):
-            break
-    return b, slope
+    b = _start(x)
+    if x >= EXACT_START:  # 1/(1 - x) to an ulp: a step would only add the rounding of L(b) - x
+        return b, langevin_slope(b)
+    if b < SERIES_LIMIT:
+        b2 = b * b
+        value = b * _series(b2)
+        slope = _series_slope(b2)
+        curvature = _series_curvature(b)
+    else:
+        coth, csch2 = _hyperbolic(b)
+        inverse = 1.0 / b
+        value = coth - inverse
+        slope = inverse * inverse - csch2
+        curvature = 2.0 * (coth * csch2 - inverse * inverse * inverse)
+    newton = (value - x) / slope
+    step = newton / (1.0 - 0.5 * newton * curvature / slope)  # Halley
+    return b - step, slope - curvature * step
 
 
 @jit
