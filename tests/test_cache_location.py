@@ -62,3 +62,36 @@ def test_the_locator_claims_only_registered_trees(tmp_path):
     locator = core.SourceTreeLocator.from_function(core.material.gent_stresses.py_func, core.material.__file__)
     assert locator.get_cache_path() == str(core.cache_directory())
     assert locator.get_source_stamp() == core.SOURCE_HASH
+
+
+def test_two_saves_at_once_of_two_signatures_keep_each_its_own_code(tmp_path, monkeypatch):
+    """numba saves an index, then a data file named after the first free number: two processes
+    compiling two signatures of one kernel at once both took number 1, and one signature's entry
+    then pointed at the other's code. Under delens's cache lock the saves take turns. (Threads
+    stand for the processes: on Linux a flock taken through two open() calls excludes also within
+    one process.)"""
+    import threading
+    import time
+
+    from numba.core import caching
+
+    directory = tmp_path / "core-test"
+    directory.mkdir()
+    monkeypatch.setitem(core.SourceTreeLocator.trees, str(tmp_path / "tree"), (directory, "stamp"))
+    read_index = caching.IndexDataCacheFile._load_index
+
+    def slow_read(self):  # both saves read the index before either writes it
+        overloads = read_index(self)
+        time.sleep(0.3)
+        return overloads
+
+    monkeypatch.setattr(caching.IndexDataCacheFile, "_load_index", slow_read)
+    files = [caching.IndexDataCacheFile(str(directory), "kernel-1", "stamp") for _ in range(2)]
+    saves = [threading.Thread(target=f.save, args=(key, code)) for f, key, code in zip(files, ("a", "b"), ("code a", "code b"))]
+    for save in saves:
+        save.start()
+    for save in saves:
+        save.join()
+    assert caching.IndexDataCacheFile.save is core._save_locked
+    assert [files[0].load("a"), files[1].load("b")] == ["code a", "code b"]
+    assert sorted(p.name for p in directory.glob("*.nbc")) == ["kernel-1.1.nbc", "kernel-1.2.nbc"]

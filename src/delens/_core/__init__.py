@@ -31,6 +31,11 @@ import sys
 import threading
 from pathlib import Path
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: numba's unlocked cache files
+    fcntl = None
+
 import numba
 from numba.core import caching, event
 
@@ -123,6 +128,42 @@ class SourceTreeLocator(caching._CacheLocator):
         return locator
 
 
+def _cache_lock(cache_file):
+    """An exclusive lock on the cache directory of ``cache_file`` (a numba ``IndexDataCacheFile``)
+    if it is one of :class:`SourceTreeLocator`'s, else no lock."""
+    if fcntl is None or cache_file._cache_path not in {str(directory) for directory, _ in SourceTreeLocator.trees.values()}:
+        return contextlib.nullcontext()
+    return _locked(Path(cache_file._cache_path) / ".delens-cache.lock")
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _save_locked(self, key, data):
+    """numba's index-then-data save as one step: two processes saving different signatures of one
+    kernel at once both took the first free data file name, so one signature's index entry
+    pointed at the other's machine code (numba issues 4807, 10128; seen as heap corruption)."""
+    with _cache_lock(self):
+        return _NUMBA_SAVE(self, key, data)
+
+
+def _load_locked(self, key):
+    """numba's index-then-data load, never between another process's index and data writes."""
+    with _cache_lock(self):
+        return _NUMBA_LOAD(self, key)
+
+
+_NUMBA_SAVE = caching.IndexDataCacheFile.save
+_NUMBA_LOAD = caching.IndexDataCacheFile.load
+
+
 @contextlib.contextmanager
 def kernel_cache(source_directory: Path, directory: Path, stamp: str):
     """Cache the kernels of ``source_directory`` decorated inside this block (and any decorated
@@ -130,6 +171,8 @@ def kernel_cache(source_directory: Path, directory: Path, stamp: str):
     SourceTreeLocator.trees[str(Path(source_directory).resolve())] = (Path(directory), stamp)
     if SourceTreeLocator not in caching.CacheImpl._locator_classes:
         caching.CacheImpl._locator_classes.insert(0, SourceTreeLocator)
+    caching.IndexDataCacheFile.save = _save_locked
+    caching.IndexDataCacheFile.load = _load_locked
     previous = numba.config.CACHE_DIR
     # numba reads CACHE_DIR when a kernel is decorated: the fallback if NUMBA_CACHE_LOCATOR_CLASSES
     # overrides the locators (then the subdirectory depends on the install path again)
