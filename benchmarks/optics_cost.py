@@ -14,6 +14,8 @@ issue 23 (commit ``BEFORE``, exported with ``git archive`` and run in a subproce
 designs), interleaved, fastest of each, for the default columns (exact Strehl ratio at the
 least-RMS focus, continuous peak-to-valley, spot, colour) and for the full set (with the opt-in
 ``max_strehl = true`` and ``mtf_cpmm = 30``); the ratios and the load are printed in the same run.
+``--against REV``: only that ratio for the full set at ``REV`` (e.g. ``main``) and now, and now's
+default columns, ``max_strehl`` alone and ``mtf_cpmm`` alone (what each part adds).
 """
 
 from __future__ import annotations
@@ -155,12 +157,63 @@ def against_before(name: str, designs: int | None, repeats: int, rounds: int = 2
     )
 
 
+def against_revision(revision: str, name: str, designs: int | None, repeats: int, rounds: int = 2) -> str:
+    """Issue 23's ratio (the full set over the optical columns of ``BEFORE``) at ``revision``
+    (e.g. ``main``) and now, in one run: ``BEFORE``'s default columns, ``revision``'s full set
+    and this tree's full set, each by :func:`components` (the other trees from a ``git archive``
+    in a subprocess), interleaved, fastest of ``rounds``."""
+    with tempfile.TemporaryDirectory() as scratch:
+        codes = {}
+        for label, tree, optics in (("before", BEFORE, None), ("revision", revision, "FULL")):
+            root = Path(scratch) / label
+            root.mkdir()
+            archive = root / "tree.tar"
+            subprocess.run(["git", "-C", str(_ROOT), "archive", "-o", str(archive), tree, "src", "benchmarks"], check=True)
+            with tarfile.open(archive) as tar:
+                tar.extractall(root, filter="data")
+            extra = "" if optics is None else ", optics_cost.FULL"
+            code = (
+                f"import sys; sys.path.insert(0, {str(root / 'benchmarks')!r}); import optics_cost; "
+                f"print(optics_cost.components({name!r}, {designs!r}, {repeats!r}{extra}))"
+            )
+            codes[label] = (code, dict(os.environ, PYTHONPATH=str(root / "src")))
+        for code, environment in codes.values():  # compile (or load the cache)
+            subprocess.run([sys.executable, "-c", code], env=environment, check=True, capture_output=True)
+        found = {"before": [], "revision": [], "now": [], "default": [], "max_strehl": [], "mtf": []}
+        for _ in range(rounds):
+            for label, (code, environment) in codes.items():
+                run = subprocess.run([sys.executable, "-c", code], env=environment, check=True, capture_output=True, text=True)
+                found[label].append(_optics_ms(run.stdout))
+            found["now"].append(_optics_ms(components(name, designs, repeats, FULL)))
+            for label, optics in (
+                ("default", OPTICS),
+                ("max_strehl", {**OPTICS, "max_strehl": True}),
+                ("mtf", {**OPTICS, "mtf_cpmm": 30.0}),
+            ):
+                found[label].append(_optics_ms(components(name, designs, repeats, optics)))
+    best = {k: min(v) for k, v in found.items()}
+    return (
+        f"{name}: optical columns before issue 23 ({BEFORE}) {best['before']:.4f} ms/design; full set "
+        f"(max_strehl = true, mtf_cpmm = 30) at {revision} {best['revision']:.4f} ms/design: ratio "
+        f"{best['revision'] / best['before']:.2f}; now {best['now']:.4f} ms/design: ratio {best['now'] / best['before']:.2f} "
+        f"({best['revision'] / best['now']:.2f}x faster than {revision}); now by part: default columns "
+        f"{best['default']:.4f} ms/design (ratio {best['default'] / best['before']:.2f}), max_strehl adds "
+        f"{best['max_strehl'] - best['default']:.4f}, mtf_cpmm = 30 adds {best['mtf'] - best['default']:.4f} ms/design "
+        f"(fastest of {rounds} interleaved runs; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores)"
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--designs", type=int, default=400)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--before-only", action="store_true", help="only the comparison with the optics before issue 23")
+    parser.add_argument("--against", metavar="REV", help="only the full set now against the full set at REV (e.g. main)")
     args = parser.parse_args()
+    if args.against:
+        print(against_revision(args.against, "tables", None, 3 * args.repeats))
+        print(against_revision(args.against, "grid", args.designs, args.repeats))
+        return 0
     if args.before_only:
         print(against_before("tables", None, 3 * args.repeats))
         print(against_before("grid", args.designs, args.repeats))

@@ -3,8 +3,8 @@ sample of the grid scene (at rest and at the failure limit; n = 1.40, a = 3.8 mm
 
 ``python benchmarks/optics_rules.py [--stride N]``: for every traced state, the exact Strehl
 ratio (:func:`delens.optics.pupil.strehl_ratio` against the reference rule, 16-point panels of 2
-waves), the largest Strehl ratio over the focus (the scan and Brent's search against the scan
-and golden-section search, every pupil integral by the reference rule) and the MTF at 10, 30
+waves), the largest Strehl ratio over the focus (the scan, golden-section steps to 0.1 waves and
+Brent's search against the scan and golden-section search, every pupil integral by the reference rule) and the MTF at 10, 30
 and 50 cycles/mm (:func:`delens.optics.image.otf` against :func:`otf_reference`): the largest
 differences, by the state's RMS wavefront error, beside the Strehl ratio's stated error
 estimate; and the CPU time of each (``time.thread_time``, the same states, interleaved), with the
@@ -106,6 +106,7 @@ def main() -> int:
                 strehl_error=out[k.O_STREHL_ERROR],
                 max_strehl=out[k.O_MAX_STREHL],
                 max_strehl_diff=out[k.O_MAX_STREHL] - reference_out[k.O_MAX_STREHL],
+                max_strehl_relative=(out[k.O_MAX_STREHL] - reference_out[k.O_MAX_STREHL]) / reference_out[k.O_MAX_STREHL],
                 focus_diff=out[k.O_MAX_STREHL_FOCUS_SHIFT_MM] - reference_out[k.O_MAX_STREHL_FOCUS_SHIFT_MM],
                 mtf_diff=max((abs(a - b) for a, b in mtf if math.isfinite(a) or math.isfinite(b)), default=0.0),
                 mtf_nan_agree=all(math.isfinite(a) == math.isfinite(b) for a, b in mtf),
@@ -133,7 +134,8 @@ def main() -> int:
         print(
             f"RMS {low:g}-{high:g} waves, {len(chosen)} states: strehl |rule - reference| max "
             f"{max(r['strehl_diff'] for r in chosen):.2e} (at most {ratio:.1e} of its error estimate); max_strehl "
-            f"rule - reference min {min(r['max_strehl_diff'] for r in chosen):.2e} max {max(r['max_strehl_diff'] for r in chosen):.2e}, "
+            f"rule - reference min {min(r['max_strehl_diff'] for r in chosen):.2e} max {max(r['max_strehl_diff'] for r in chosen):.2e} "
+            f"(relative {min(r['max_strehl_relative'] for r in chosen):.2e} .. {max(r['max_strehl_relative'] for r in chosen):.2e}), "
             f"focus difference max {max(abs(r['focus_diff']) for r in chosen):.2e} mm; MTF (10/30/50 cpmm) |rule - reference| max "
             f"{max(r['mtf_diff'] for r in chosen):.2e}; NaN (over the work limit) alike: {all(r['mtf_nan_agree'] for r in chosen)}"
         )

@@ -1,9 +1,10 @@
 """The image columns' quadrature rules (order following the phase's change) and the focus search
 against their reference paths (16-point panels of 2 waves; the scan and golden-section search) and
-independent quadrature, on strongly aberrated lenses (0.2 to over 15 waves RMS)."""
+independent quadrature, on lenses of 0.02 to over 15 waves RMS."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -15,23 +16,30 @@ from delens.optics import kernel as k
 from delens.optics import pupil
 from delens.optics.image import derivative_maxima, otf, otf_reference
 from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, _trace, light_vector, state_surface
+from delens.optics.wavefront import gauss_pupil
 
 LENS_RADIUS_MM = 3.8
-#: Lenses from the grid scene's range with 0.2 to over 15 waves RMS at aperture 0.9, at rest or
+#: Lenses from the grid scene's range with 0.02 to over 15 waves RMS at aperture 0.9, at rest or
 #: at the failure limit ((prestretch, volume, size), state).
 LENSES = [
-    ((4.0, 0.16, 2.76), "rest"),
-    ((4.0, 0.16, 2.76), "failure"),
-    ((2.0, 0.07, 2.76), "failure"),
-    ((1.5, 0.3, 6.0), "rest"),
-    ((3.0, 0.22, 2.76), "failure"),
-    ((2.5, 0.4, 4.0), "rest"),
+    ((4.0, 0.05, 2.76), "rest"),  # 0.023 waves RMS
+    ((2.0, 0.07, 2.76), "failure"),  # 0.39
+    ((4.0, 0.16, 2.76), "rest"),  # 0.71 (the paper's device)
+    ((4.0, 0.16, 2.76), "failure"),  # 3.75
+    ((3.0, 0.22, 2.76), "failure"),  # 9.3
+    ((6.0, 0.3, 6.0), "failure"),  # 11.9 (42 waves P-V)
+    ((4.0, 0.3, 6.0), "failure"),  # 21.9 (81 waves P-V)
 ]
+
+
+@functools.cache
+def _gauss(order):
+    return np.polynomial.legendre.leggauss(order)
 
 
 def _mean(phase, order, panels):
     """``int_0^1 exp(2 pi i phase(u)) du`` by ``panels`` equal panels of Gauss-Legendre ``order``."""
-    x, w = np.polynomial.legendre.leggauss(int(order))
+    x, w = _gauss(int(order))
     return sum(np.sum(0.5 * w / panels * np.exp(2j * math.pi * phase((p + 0.5 * (x + 1.0)) / panels))) for p in range(panels))
 
 
@@ -55,10 +63,10 @@ def test_each_rule_integrates_its_capacity():
             order = pupil.RULE_ORDERS[rule]
             assert pupil.RULE_WAVES[rule] * panels >= waves
             exact = np.sinc(waves) * np.exp(1j * math.pi * waves)
-            assert abs(_mean(lambda u: waves * u, order, panels) - exact) < 1e-13
+            assert abs(_mean(lambda u, waves=waves: waves * u, order, panels) - exact) < 1e-13
             rule_error = reference_error = 0.0
             for phase in phases:
-                f = lambda u: waves * phase(u)  # noqa: E731
+                f = lambda u, waves=waves, phase=phase: waves * phase(u)  # noqa: E731
                 value = _mean(f, 600, 1)
                 rule_error = max(rule_error, abs(_mean(f, order, panels) - value))
                 reference_error = max(reference_error, abs(_mean(f, 16, max(math.ceil(waves / 2.0), 1)) - value))
@@ -91,7 +99,7 @@ def lenses():
         assert int(out[k.O_STATUS]) == 0
         found.append((out[k.O_RMS_WAVES], out, traced[k.SCAN_REFERENCE][0], traced[k.SCAN_RULE][2]["coefficients"]))
     rms = [f[0] for f in found]
-    assert min(rms) < 0.3 and max(rms) > 15.0  # the range the rules are checked on
+    assert min(rms) < 0.05 and max(rms) > 15.0  # the range the rules are checked on
     return found
 
 
@@ -101,21 +109,78 @@ def test_strehl_rule_against_the_reference_rule_and_adaptive_quadrature(lenses):
     for _rms, out, _reference, c in lenses:
         s = pupil.strehl_ratio(c)
         assert abs(s - pupil.strehl_ratio_reference(c)) < 1e-13
-        w = lambda u: pupil.series_value(c, u)  # noqa: E731
+        w = lambda u, c=c: pupil.series_value(c, u)  # noqa: E731
         options = dict(limit=5000, epsabs=1e-14, epsrel=1e-13)
-        real = integrate.quad(lambda u: math.cos(2 * math.pi * w(u)), 0.0, 1.0, **options)[0]
-        imaginary = integrate.quad(lambda u: math.sin(2 * math.pi * w(u)), 0.0, 1.0, **options)[0]
+        real = integrate.quad(lambda u, w=w: math.cos(2 * math.pi * w(u)), 0.0, 1.0, **options)[0]
+        imaginary = integrate.quad(lambda u, w=w: math.sin(2 * math.pi * w(u)), 0.0, 1.0, **options)[0]
         assert abs(s - (real * real + imaginary * imaginary)) < 1e-12
         assert abs(s - out[k.O_STREHL]) == 0.0
         assert 1e-12 < 1e-2 * out[k.O_STREHL_ERROR]
 
 
+def _aberrated_sphere(waves):
+    """Exit rays aimed at t = 25 mm with ``waves`` of ``rho^4 - rho^2/2`` added to optical paths of
+    ~100 mm (the kernel's magnitudes), and the arguments of the searches."""
+    focus, vertex, n_m, wavelength = 25.0, 2.0, 1.0, 587.6e-6
+    rho, weights = gauss_pupil(16)
+    rays = np.empty((16, 5))
+    for i, y in enumerate(2.5 * rho):
+        distance = math.hypot(y, focus - vertex)
+        extra = waves * wavelength * (rho[i] ** 4 - 0.5 * rho[i] ** 2)
+        rays[i] = (y, vertex, -y / distance, (focus - vertex) / distance, 100.0 - n_m * distance + extra)
+    chief_path = 100.0 - n_m * (focus - vertex)
+    return rays, chief_path, focus, vertex, n_m, wavelength, rho, weights
+
+
+def test_the_strehl_ratio_over_the_focus_carries_rounding_noise():
+    """``S(focus)`` near its maximum scatters about a quadratic fit by ~5e-13 (the wavefront from
+    optical paths of ~100 mm, ulp ~2e-11 waves): the floor of any two searches' agreement."""
+    rays, chief_path, focus, vertex, n_m, wavelength, rho, weights = _aberrated_sphere(0.05)
+    scratch = np.empty(16), np.empty(16)
+    s, at, _evaluations = pupil.max_strehl(
+        rays, chief_path, focus - 0.7, focus + 0.4, 50.0, vertex, n_m, wavelength, rho, weights, focus - 0.7, math.nan
+    )
+    shifts = np.linspace(-1e-7, 1e-7, 201)
+    values = np.array(
+        [pupil.strehl_at_focus(rays, chief_path, at + d, vertex, n_m, wavelength, rho, weights, *scratch) for d in shifts]
+    )
+    scatter = np.abs(values - np.polyval(np.polyfit(shifts, values, 2), shifts)).max()
+    assert 1e-14 < scatter < MAX_STREHL_AGREEMENT / 2.0
+    assert values.max() <= s + scatter
+
+
+#: The agreement of two searches of ``S(focus)`` for the largest Strehl ratio: each returns the
+#: best of its own evaluations of a function that scatters by up to ~2e-12 at ``S ~ 1`` (test
+#: above; the scatter goes as ``sqrt(S)`` times the wavefront's rounding), within ~1e-6 waves of
+#: edge defocus of the peak where ``S`` is flat to that, so they differ by up to about twice the
+#: scatter: observed up to 4.3e-12 (lenses here, Fig. 2's ramp; the search always slightly
+#: below the reference, the best of its ~50 golden-section samples at the peak; from a focus
+#: tolerance of 1e-7 to 1e-8 waves the gap went from 2.8e-12 to 2.1e-12, at the floor).
+MAX_STREHL_AGREEMENT = 1e-11
+
+
 def test_max_strehl_search_against_the_reference_path(lenses):
-    """Brent's search (after the same scan) finds the reference path's maximum (golden-section
-    search to 1e-13 relative, every pupil integral by the reference rule) within 1e-12."""
+    """The search (golden-section steps as the reference's to a bracket of 0.1 waves of edge
+    defocus, then Brent's) finds the reference path's maximum (golden-section search to 1e-13
+    relative, every pupil integral by the reference rule) within ``MAX_STREHL_AGREEMENT``, on
+    every lens (a coarse scan's bracket can hold several peaks: Brent's search from the
+    bracket's best point alone found 0.006376 against 0.006560 on the lens of 9.3 waves RMS)."""
+    worst = 0.0
     for _rms, out, reference, _c in lenses:
-        assert abs(out[k.O_MAX_STREHL] - reference[k.O_MAX_STREHL]) < 1e-12
         assert out[k.O_MAX_STREHL] >= out[k.O_STREHL]
+        worst = max(worst, abs(out[k.O_MAX_STREHL] - reference[k.O_MAX_STREHL]))
+    assert worst < MAX_STREHL_AGREEMENT
+
+
+def test_max_strehl_search_takes_fewer_integrals_than_the_reference():
+    """On the aberrated sphere: the same maximum within the agreement, in fewer pupil integrals."""
+    args = _aberrated_sphere(0.05)
+    rays, chief_path, focus, vertex, n_m, wavelength, rho, weights = args
+    call = (rays, chief_path, focus - 0.7, focus + 0.4, 50.0, vertex, n_m, wavelength, rho, weights, focus - 0.7, math.nan)
+    s, _at, evaluations = pupil.max_strehl(*call)
+    s_reference, _at, evaluations_reference = pupil.max_strehl_reference(*call)
+    assert abs(s - s_reference) < MAX_STREHL_AGREEMENT
+    assert evaluations < evaluations_reference - 20
 
 
 @pytest.mark.parametrize("frequency_cpmm", [10.0, 30.0, 50.0, 120.0])

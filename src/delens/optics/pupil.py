@@ -235,16 +235,24 @@ def strehl_error_bound(strehl, wavefront_error):
 #: Steps of the focus scan for the largest Strehl ratio: at most ``SCAN_WAVES`` of defocus at the
 #: pupil edge between scan points, but at most ``MAX_SCAN`` points (a bracket of more than 32
 #: waves of edge defocus, a lens with several waves of aberration, is scanned more coarsely and
-#: a narrow peak between the points can be missed); then Brent's search (the reference:
-#: golden-section iterations).
+#: a narrow peak between the points can be missed); then golden-section steps and Brent's search
+#: (:func:`max_strehl`; the reference: golden-section steps to ``1e-13`` relative).
 SCAN_WAVES = 0.5
 MAX_SCAN = 65
 GOLDEN_ITERATIONS = 50
 BRENT_ITERATIONS = 100
 #: Brent's focus tolerance in waves of defocus at the pupil edge: near its maximum the Strehl
 #: ratio falls as ``(pi^2 / 3) d^2`` for a defocus of ``d`` waves (the unaberrated pupil's
-#: ``sinc^2``), so ``1e-7`` waves leave it within ~3e-14 of the maximum.
-FOCUS_TOLERANCE_WAVES = 1e-7
+#: ``sinc^2``), so ``1e-8`` waves leave it within ~3e-16 of the maximum: below the rounding of
+#: ``S`` as a function of the focus itself (the wavefront from optical paths of ~100 mm, whose
+#: ulp is ~2e-11 waves: ``S`` scatters by ~5e-13 RMS, up to ~2e-12, about a quadratic fit near its
+#: maximum, ``tests/test_optics_rules.py``).
+FOCUS_TOLERANCE_WAVES = 1e-8
+#: The bracket width (waves of edge defocus) below which the search leaves golden-section steps
+#: for Brent's: ``S`` as a function of the edge defocus ``d`` is ``|int_0^1 P(u) exp(2 pi i d u)
+#: du|^2`` to first order, the transform of a pupil on (0, 1) squared, band-limited to 1 cycle
+#: per wave of ``d``, so its peaks are about half a wave apart and a bracket of 0.1 waves holds one.
+HANDOFF_WAVES = 0.1
 _GOLDEN_STEP = 0.5 * (3.0 - math.sqrt(5.0))
 
 
@@ -310,34 +318,67 @@ def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_inde
 
     A scan at ``SCAN_WAVES / edge_rate`` (``edge_rate``: waves of defocus at the pupil edge per
     unit of focus shift) and the focus ``seed`` (whose Strehl ratio ``seed_value`` is known: the
-    least-RMS focus, so that the result is never below it), then Brent's search (parabolic steps,
-    golden-section ones where they fail) within a scan step of the best of them, to
-    ``FOCUS_TOLERANCE_WAVES`` of edge defocus: the value is found to ~3e-14, the focus to
-    ~1e-7 waves of edge defocus."""
+    least-RMS focus, so that the result is never below it); then, within a scan step of the best
+    of them, the reference path's golden-section steps (the same brackets: on a coarse scan the
+    bracket can hold several peaks, and these steps pick the reference's) until the bracket is
+    at most ``HANDOFF_WAVES`` of edge defocus wide, then Brent's search (parabolic steps,
+    golden-section ones where they fail) in it to ``FOCUS_TOLERANCE_WAVES``."""
     best, x, step, evaluations = _focus_scan(
         gauss_rays, chief_path, low, high, edge_rate, vertex, medium_index, wavelength_mm, rho, weights, seed, seed_value, False
     )
     if not math.isfinite(x):
         return math.nan, math.nan, evaluations
+    scan_focus = x
     count = rho.shape[0]
     values = np.empty(count)
     coefficients = np.empty(count)
-    tolerance = FOCUS_TOLERANCE_WAVES / edge_rate if edge_rate > 0.0 and math.isfinite(edge_rate) else 0.0
+    rate = edge_rate if edge_rate > 0.0 and math.isfinite(edge_rate) else 0.0
+    tolerance = FOCUS_TOLERANCE_WAVES / rate if rate > 0.0 else 0.0
+    handoff = HANDOFF_WAVES / rate if rate > 0.0 else 0.0
     a = max(low, x - step)
     b = min(high, x + step)
-    # Brent's method on -S (R. P. Brent, Algorithms for Minimization without Derivatives, 1973).
-    fx = -best
-    w, fw, v, fv = x, fx, x, fx
-    d = 0.0
+    # The reference's golden-section steps (max_strehl_reference) down to the hand-off width.
+    golden = 0.5 * (math.sqrt(5.0) - 1.0)
+    c = b - golden * (b - a)
+    d = a + golden * (b - a)
+    fc = focus_strehl(gauss_rays, chief_path, c, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, False)
+    fd = focus_strehl(gauss_rays, chief_path, d, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, False)
+    evaluations += 2
+    for _ in range(GOLDEN_ITERATIONS):
+        if not (abs(b - a) > handoff and abs(b - a) > 1e-13 * (abs(a) + abs(b))):
+            break
+        if fc > fd or not math.isfinite(fd):
+            b, d, fd = d, c, fc
+            c = b - golden * (b - a)
+            fc = focus_strehl(
+                gauss_rays, chief_path, c, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, False
+            )
+        else:
+            a, c, fc = c, d, fd
+            d = a + golden * (b - a)
+            fd = focus_strehl(
+                gauss_rays, chief_path, d, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, False
+            )
+        evaluations += 1
+    # Brent's method on -S in [a, b] from the better of c, d (R. P. Brent, Algorithms for
+    # Minimization without Derivatives, 1973, ch. 5).
+    fc = -fc if math.isfinite(fc) else math.inf
+    fd = -fd if math.isfinite(fd) else math.inf
+    if fc <= fd:
+        x, fx, w, fw = c, fc, d, fd
+    else:
+        x, fx, w, fw = d, fd, c, fc
+    v, fv = w, fw
     e = 0.0
+    step_taken = 0.0
     for _ in range(BRENT_ITERATIONS):
         middle = 0.5 * (a + b)
         tol1 = 1e-15 * abs(x) + tolerance
         tol2 = 2.0 * tol1
         if abs(x - middle) <= tol2 - 0.5 * (b - a):
             break
-        golden = True
-        if abs(e) > tol1:
+        golden_step = True
+        if abs(e) > tol1 and math.isfinite(fx) and math.isfinite(fw) and math.isfinite(fv):
             r = (x - w) * (fx - fv)
             q = (x - v) * (fx - fw)
             p = (x - v) * q - (x - w) * r
@@ -346,16 +387,16 @@ def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_inde
                 p = -p
             q = abs(q)
             previous = e
-            e = d
+            e = step_taken
             if abs(p) < abs(0.5 * q * previous) and p > q * (a - x) and p < q * (b - x):
-                d = p / q
-                golden = False
-                if (x + d) - a < tol2 or b - (x + d) < tol2:
-                    d = tol1 if middle >= x else -tol1
-        if golden:
+                step_taken = p / q
+                golden_step = False
+                if (x + step_taken) - a < tol2 or b - (x + step_taken) < tol2:
+                    step_taken = tol1 if middle >= x else -tol1
+        if golden_step:
             e = (a - x) if x >= middle else (b - x)
-            d = _GOLDEN_STEP * e
-        u = x + d if abs(d) >= tol1 else x + (tol1 if d > 0.0 else -tol1)
+            step_taken = _GOLDEN_STEP * e
+        u = x + step_taken if abs(step_taken) >= tol1 else x + (tol1 if step_taken > 0.0 else -tol1)
         s = focus_strehl(
             gauss_rays, chief_path, u, vertex, medium_index, wavelength_mm, rho, weights, values, coefficients, False
         )
@@ -379,7 +420,9 @@ def max_strehl(gauss_rays, chief_path, low, high, edge_rate, vertex, medium_inde
                 w, fw = u, fu
             elif fu <= fv or v == x or v == w:
                 v, fv = u, fu
-    return -fx, x, evaluations
+    if math.isfinite(fx) and -fx > best:
+        return -fx, x, evaluations
+    return best, scan_focus, evaluations
 
 
 @jit
