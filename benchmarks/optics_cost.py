@@ -168,7 +168,11 @@ def against_revision(revision: str, name: str, designs: int | None, repeats: int
             root = Path(scratch) / label
             root.mkdir()
             archive = root / "tree.tar"
-            subprocess.run(["git", "-C", str(_ROOT), "archive", "-o", str(archive), tree, "src", "benchmarks"], check=True)
+            listed = subprocess.run(
+                ["git", "-C", str(_ROOT), "ls-tree", "--name-only", tree], check=True, capture_output=True, text=True
+            ).stdout.split()
+            paths = [p for p in ("src", "benchmarks", "sweeps") if p in listed]  # sweeps: the scenes, where shipped
+            subprocess.run(["git", "-C", str(_ROOT), "archive", "-o", str(archive), tree, *paths], check=True)
             with tarfile.open(archive) as tar:
                 tar.extractall(root, filter="data")
             extra = "" if optics is None else ", optics_cost.FULL"

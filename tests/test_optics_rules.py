@@ -155,7 +155,9 @@ def test_the_strehl_ratio_over_the_focus_carries_rounding_noise():
 #: edge defocus of the peak where ``S`` is flat to that, so they differ by up to about twice the
 #: scatter: observed up to 4.3e-12 (lenses here, Fig. 2's ramp; the search always slightly
 #: below the reference, the best of its ~50 golden-section samples at the peak; from a focus
-#: tolerance of 1e-7 to 1e-8 waves the gap went from 2.8e-12 to 2.1e-12, at the floor).
+#: tolerance of 1e-7 to 1e-8 waves the gap went from 2.8e-12 to 2.1e-12, at the floor). On the
+#: 343 states of ``benchmarks/optics_rules.py`` the gap reaches 1.5e-11, either sign, on weak
+#: lenses of long focus (the paths' rounding grows with them).
 MAX_STREHL_AGREEMENT = 1e-11
 
 
