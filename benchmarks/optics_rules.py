@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 import delens
+from delens._core.codes import FocusScan
 from delens.optics import kernel as k
 from delens.optics.image import derivative_maxima, otf, otf_reference
 from delens.optics.performance import DEFAULT_FAN_RAYS, DEFAULT_PUPIL_RAYS, _solved, _trace, light_vector, state_surface
@@ -68,7 +69,7 @@ def main() -> int:
     light = light_vector(INDEX, 1.0, WAVELENGTH_NM, (math.nan, math.nan))
     frequencies = np.array(FREQUENCIES_CPMM)
     found = states(args.stride)
-    for mode in (k.SCAN_NONE, k.SCAN_RULE, k.SCAN_REFERENCE):  # compile (or load) before timing
+    for mode in (FocusScan.NONE, FocusScan.SEARCH, FocusScan.REFERENCE):  # compile (or load) before timing
         warm = _trace(found[0][1], light, found[0][2], DEFAULT_PUPIL_RAYS, DEFAULT_FAN_RAYS, np.array([]), False, mode)
     c = warm[2]["coefficients"]
     strehl_ratio(c), strehl_ratio_reference(c), otf(c, 0.1, 1.0), otf_reference(c, 0.1, 1.0)
@@ -76,10 +77,10 @@ def main() -> int:
     seconds = {"strehl": [0.0, 0.0], "max_strehl": [0.0, 0.0], "mtf": [0.0, 0.0]}
     for label, arrays, radius in found:
         traced = {}
-        for mode in (k.SCAN_RULE, k.SCAN_REFERENCE):  # the kernel with each search (the rest is the same)
+        for mode in (FocusScan.SEARCH, FocusScan.REFERENCE):  # the kernel with each search (the rest is the same)
             traced[mode] = _trace(arrays, light, radius, DEFAULT_PUPIL_RAYS, DEFAULT_FAN_RAYS, np.array([]), False, mode)
-        out, _fan, extra = traced[k.SCAN_RULE]
-        reference_out = traced[k.SCAN_REFERENCE][0]
+        out, _fan, extra = traced[FocusScan.SEARCH]
+        reference_out = traced[FocusScan.REFERENCE][0]
         if int(out[k.O_STATUS]) != 0:
             continue
         c = extra["coefficients"]
@@ -114,12 +115,12 @@ def main() -> int:
         )
     # The searches alone, timed on the kernel (the same states again, each mode in turn).
     for _label, arrays, radius in found:
-        for slot, mode in ((0, k.SCAN_RULE), (1, k.SCAN_REFERENCE)):
+        for slot, mode in ((0, FocusScan.SEARCH), (1, FocusScan.REFERENCE)):
             _value, with_scan = timed(
                 _trace, arrays, light, radius, DEFAULT_PUPIL_RAYS, DEFAULT_FAN_RAYS, np.array([]), False, mode
             )
             _value, without = timed(
-                _trace, arrays, light, radius, DEFAULT_PUPIL_RAYS, DEFAULT_FAN_RAYS, np.array([]), False, k.SCAN_NONE
+                _trace, arrays, light, radius, DEFAULT_PUPIL_RAYS, DEFAULT_FAN_RAYS, np.array([]), False, FocusScan.NONE
             )
             seconds["max_strehl"][slot] += max(with_scan - without, 0.0)
     rms = np.array([r["rms"] for r in rows])

@@ -12,6 +12,7 @@ import pytest
 from scipy import integrate
 
 import delens
+from delens._core.codes import FocusScan
 from delens.optics import kernel as k
 from delens.optics import pupil
 from delens.optics.image import derivative_maxima, otf, otf_reference
@@ -93,11 +94,11 @@ def lenses():
         assert code == 0
         radius = 0.9 * arrays[0][-1]
         traced = {}
-        for mode in (k.SCAN_RULE, k.SCAN_REFERENCE):
+        for mode in (FocusScan.SEARCH, FocusScan.REFERENCE):
             traced[mode] = _trace(arrays, light, radius, DEFAULT_PUPIL_RAYS, DEFAULT_FAN_RAYS, np.array([]), False, mode)
-        out = traced[k.SCAN_RULE][0]
+        out = traced[FocusScan.SEARCH][0]
         assert int(out[k.O_STATUS]) == 0
-        found.append((out[k.O_RMS_WAVES], out, traced[k.SCAN_REFERENCE][0], traced[k.SCAN_RULE][2]["coefficients"]))
+        found.append((out[k.O_RMS_WAVES], out, traced[FocusScan.REFERENCE][0], traced[FocusScan.SEARCH][2]["coefficients"]))
     rms = [f[0] for f in found]
     assert min(rms) < 0.05 and max(rms) > 15.0  # the range the rules are checked on
     return found

@@ -174,6 +174,16 @@ class MtfStatus(Code):
     AFOCAL = 4  # a flat membrane: no image plane
 
 
+class FocusScan(Code):
+    """What the optics kernel's ``scan_focus`` asks for (``delens.optics.kernel``): no largest
+    Strehl ratio over the focus, the search (``delens.optics.pupil.max_strehl``), or its
+    reference path (``max_strehl_reference``, the check)."""
+
+    NONE = 0
+    SEARCH = 1
+    REFERENCE = 2
+
+
 class Model(Code):
     """The membrane's hyperelastic model (``_core/material.py``; ``delens.materials.MODELS``)."""
 

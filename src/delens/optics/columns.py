@@ -262,7 +262,7 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
             aperture_mm,
             (rho, weights),
             frequencies,
-            int(spec.max_strehl),  # kernel.SCAN_RULE or SCAN_NONE
+            int(spec.max_strehl),  # FocusScan.SEARCH or FocusScan.NONE
             DEFAULT_FAN_RAYS,
             part,
             part_mtf,

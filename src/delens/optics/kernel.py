@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from delens._core.codes import MtfStatus, OpticsStatus, Ray, Surface
+from delens._core.codes import FocusScan, MtfStatus, OpticsStatus, Ray, Surface
 from delens._core.material import record_material
 from delens.optics.compiled import jit
 from delens.optics.image import derivative_maxima, otf
@@ -81,11 +81,6 @@ OPTICS_FIELDS = 33
 #: liquid's indices at the F and C lines (NaN: no colour fields).
 (L_INDEX, L_MEDIUM_INDEX, L_WAVELENGTH_MM, L_INDEX_F, L_INDEX_C) = range(5)
 LIGHT_FIELDS = 5
-#: What ``scan_focus`` asks for: no largest Strehl ratio over the focus, the search
-#: (:func:`delens.optics.pupil.max_strehl`), or its reference path (the check).
-SCAN_NONE = 0
-SCAN_RULE = 1
-SCAN_REFERENCE = 2
 #: Illinois iterations for a stationary point of the wavefront (a ray through the focus).
 EXTREME_ITERATIONS = 100
 #: Columns of the fan output: pupil coordinate, entrance height (mm), axis crossing minus the
@@ -169,8 +164,8 @@ def optics_kernel(
     clear aperture; ``fan`` has one row per fan ray (columns ``FAN_COLUMNS``, pupil coordinates
     uniform on [0, 1]) and at least 2 rows. ``mtf[j]``: the MTF at ``frequencies[j]``
     (cycles/mm), ``mtf_status[j]`` its :class:`MtfStatus` code; ``scan_focus``: compute the
-    largest Strehl ratio over the focus (``SCAN_RULE``; ``SCAN_REFERENCE``: by the reference
-    path, the check; ``SCAN_NONE``: NaN); ``coefficients``: the Legendre series of the
+    largest Strehl ratio over the focus (a :class:`FocusScan` code: ``SEARCH``; ``REFERENCE``, by
+    the reference path, the check; ``NONE``: NaN); ``coefficients``: the Legendre series of the
     wavefront at the least-RMS focus (:mod:`delens.optics.pupil`; the size of the Gauss pupil).
     Paraxial fields are set whenever the surface is valid; the traced fields are NaN unless the
     status is ``CONVERGED``, and then only the Strehl fields (beyond the pupil rule's panels),
@@ -335,7 +330,7 @@ def optics_kernel(
     else:
         e = exit_rays[count + fan_count - 1]
         edge_rate = abs(medium_index * sphere_distance(e[0], e[1], e[2], e[3], focus, exit_pupil)[1]) / wavelength_mm
-        if scan_focus == SCAN_REFERENCE:
+        if scan_focus == FocusScan.REFERENCE:
             best, at, _evaluations = max_strehl_reference(
                 gauss_rays, chief_path, low, high, edge_rate, exit_pupil, medium_index, wavelength_mm,
                 gauss_rho, gauss_weights, focus, strehl,
