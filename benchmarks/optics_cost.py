@@ -82,7 +82,7 @@ def components(name: str, designs: int | None, repeats: int, optics: dict = OPTI
     """The two parts alone, min of ``repeats`` interleaved rounds: the failure batch (what a
     table row costs) and the optical columns from its records (what optics adds; ``optics``
     the scene's optics table)."""
-    from delens._core.batch import failure_batch
+    from delens._core.batch import failure_batch, no_starts
     from delens._core.records import DESIGN_DTYPE, FAILURE_DTYPE, nan_records
     from delens.design import Design
     from delens.optics.columns import from_failure
@@ -103,7 +103,14 @@ def components(name: str, designs: int | None, repeats: int, optics: dict = OPTI
     for _ in range(repeats):
         began = time.perf_counter()
         failure_batch(
-            records, valid, np.arange(len(records)), tension_reading_code(plain.tension_loss), plain.both_modes, settings, failure
+            records,
+            valid,
+            np.arange(len(records)),
+            no_starts(len(records)),
+            tension_reading_code(plain.tension_loss),
+            plain.both_modes,
+            settings,
+            failure,
         )
         times["failure"].append(time.perf_counter() - began)
         began = time.perf_counter()

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import delens
-from delens._core.batch import curve_batch, failure_batch, failure_batch_parallel
+from delens._core.batch import curve_batch, failure_batch, failure_batch_parallel, no_starts
 from delens._core.codes import STATUS_TEXTS, Mode, Status
 from delens._core.continuation import MAX_CONTINUATION_STEPS
 from delens._core.newton import NEWTON_BUDGET
@@ -60,8 +60,8 @@ def test_parallel_batch_is_bit_identical_to_serial_and_to_single_calls():
     settings = delens.Settings().kernel_settings()
     serial = np.empty(len(designs), FAILURE_DTYPE)
     parallel = np.empty(len(designs), FAILURE_DTYPE)
-    failure_batch(records, valid, np.arange(len(designs)), 0, False, settings, serial)
-    failure_batch_parallel(records, valid, np.arange(len(designs)), 0, False, settings, parallel)
+    failure_batch(records, valid, np.arange(len(designs)), no_starts(len(designs)), 0, False, settings, serial)
+    failure_batch_parallel(records, valid, np.arange(len(designs)), no_starts(len(designs)), 0, False, settings, parallel)
     assert _same(serial, parallel)
     for i in range(3):
         assert _same(serial[i : i + 1], failure_record(designs[i])[None])
@@ -144,7 +144,14 @@ def test_extreme_designs_end_with_a_named_status(size, volume):
     designs[0] = (4.0, volume * 64.0, size, 1.0 / 120.0, 7.042, delens.Design(4.0, 0.16, 2.76).kernel_material)
     out = np.empty(1, FAILURE_DTYPE)
     failure_batch(
-        designs, np.ones(1, dtype=np.bool_), np.zeros(1, dtype=np.int64), 0, False, delens.Settings().kernel_settings(), out
+        designs,
+        np.ones(1, dtype=np.bool_),
+        np.zeros(1, dtype=np.int64),
+        no_starts(1),
+        0,
+        False,
+        delens.Settings().kernel_settings(),
+        out,
     )
     assert out[0]["status"] == Status.NON_FINITE
 

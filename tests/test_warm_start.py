@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import delens
-from delens._core.batch import failure_batch, failure_batch_parallel, nearest_solved
+from delens._core.batch import failure_batch, failure_batch_parallel, nearest_solved, no_starts
 from delens._core.codes import Condition, Mode
 from delens._core.direct import clear_warm_start, failure_search, failure_search_from
 from delens._core.newton import make_workspace
@@ -117,19 +117,19 @@ def test_same_bits_on_any_number_of_threads(sub_grid):
     settings = replace(delens.Settings(rtol=None), warm_block=16).kernel_settings()
     blocks = np.arange(len(designs)) // 16  # 10 blocks
     serial = np.empty(len(designs), FAILURE_DTYPE)
-    failure_batch(designs, valid, blocks, 0, False, settings, serial)
+    failure_batch(designs, valid, blocks, no_starts(len(designs)), 0, False, settings, serial)
     threads = numba.get_num_threads()
     try:
         for count in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
             numba.set_num_threads(count)
             parallel = np.empty(len(designs), FAILURE_DTYPE)
-            failure_batch_parallel(designs, valid, blocks, 0, False, settings, parallel)
+            failure_batch_parallel(designs, valid, blocks, no_starts(len(designs)), 0, False, settings, parallel)
             assert_bits(serial, parallel)
     finally:
         numba.set_num_threads(threads)
     # Warm starts ran (fewer shots than cold), and the blocks matter only in the last digits.
     cold = np.empty(len(designs), FAILURE_DTYPE)
-    failure_batch(designs, valid, blocks, 0, False, settings._replace(warm_block=0), cold)
+    failure_batch(designs, valid, blocks, no_starts(len(designs)), 0, False, settings._replace(warm_block=0), cold)
     assert serial["lens_shots"].sum() < 0.8 * cold["lens_shots"].sum()
     assert_agree(cold, serial)
 
@@ -190,7 +190,16 @@ def test_cold_path_unchanged():
     valid = np.ones(len(cells), dtype=np.bool_)
     settings = delens.Settings(rtol=None, warm_block=64)
     batch = np.empty(len(cells), FAILURE_DTYPE)
-    failure_batch(designs, valid, np.arange(len(designs)), 0, False, replace(settings, warm_block=0).kernel_settings(), batch)
+    failure_batch(
+        designs,
+        valid,
+        np.arange(len(designs)),
+        no_starts(len(designs)),
+        0,
+        False,
+        replace(settings, warm_block=0).kernel_settings(),
+        batch,
+    )
     single = np.empty(len(cells), FAILURE_DTYPE)
     for i in range(len(cells)):
         failure_search(design_parameters(cells[i]), 0, False, settings.kernel_settings(), single[i])

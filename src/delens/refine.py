@@ -91,8 +91,9 @@ class LevelResult:
     ``converged`` (bool), ``mode`` (int), ``quantities`` ((n, 3): rho0, phi_fail, rho_min in any
     fixed scale), ``embedded`` (the embedded error estimate; NaN where not converged) and
     ``numerical`` (bool: a failure that a finer mesh may cure, :data:`NUMERICAL_FAILURES`;
-    ``None`` counts none as such) and ``reach`` (the voltage the search got to: the ramp's end
-    voltage; NaN where unknown)."""
+    ``None`` counts none as such), ``reach`` (the voltage the search got to: the ramp's end
+    voltage; NaN where unknown) and ``work`` (the integrator steps the level's solve spent:
+    shots times their mesh; ``None``: not counted)."""
 
     converged: np.ndarray
     mode: np.ndarray
@@ -100,6 +101,7 @@ class LevelResult:
     embedded: np.ndarray
     numerical: np.ndarray | None = None
     reach: np.ndarray | None = None
+    work: np.ndarray | None = None
 
 
 def relative_difference(coarse: np.ndarray, fine: np.ndarray) -> np.ndarray:
@@ -145,21 +147,33 @@ def estimate(
 @dataclass
 class Plan:
     """The outcome of :func:`refine` per design: the mesh factor it stopped at, its estimate,
-    whether it met the target, and the factors that were solved (for the cost)."""
+    whether it met the target, the factors that were solved (for the cost), and whether its
+    refinement was cut by the design's work budget (``exhausted``: it would have gone on)."""
 
     factor: np.ndarray
     estimate: np.ndarray
     accurate: np.ndarray
     solved_levels: np.ndarray  # number of levels solved per design
+    exhausted: np.ndarray | None = None
 
 
 def refine(
-    solve, n: int, rtol: float, max_refinement: int, safety: float = SAFETY, difference_factor: float = DIFFERENCE_FACTOR
+    solve,
+    n: int,
+    rtol: float,
+    max_refinement: int,
+    safety: float = SAFETY,
+    difference_factor: float = DIFFERENCE_FACTOR,
+    budget: float = math.inf,
 ) -> Plan:
     """Drive the refinement: ``solve(factor, rows)`` solves the designs ``rows`` (an index
     array) at ``factor`` times the starting mesh, keeps the full outputs itself and returns a
     :class:`LevelResult` for those rows. Returns the :class:`Plan`; the caller then takes each
-    design's output at ``plan.factor``."""
+    design's output at ``plan.factor``. ``budget``: the integrator steps a design may spend
+    over its levels (:data:`DESIGN_STEP_BUDGET`; counted from ``LevelResult.work``): one that
+    has spent them and whose last level failed is not refined further (``plan.exhausted``)."""
+    spent = np.zeros(n)
+    exhausted = np.zeros(n, dtype=np.bool_)
     factor = np.ones(n, dtype=np.int64)
     best = np.full(n, math.inf)
     accurate = np.zeros(n, dtype=np.bool_)
@@ -167,6 +181,8 @@ def refine(
     rows = np.arange(n)
     level = solve(1, rows)
     solved[rows] += 1
+    if level.work is not None:
+        spent[rows] += level.work
     est = estimate(level, None, safety, difference_factor, rtol)
     best[rows] = est
     accurate[rows] = est <= rtol
@@ -184,6 +200,8 @@ def refine(
         current *= 2
         level = solve(current, rows)
         solved[rows] += 1
+        if level.work is not None:
+            spent[rows] += level.work
         est = estimate(level, previous, safety, difference_factor, rtol, earlier=earlier)
         # A level that fails after a coarser one converged does not replace it: the design
         # reports its finest converged level (inaccurate, numbers kept) unless a finer one converges.
@@ -200,11 +218,15 @@ def refine(
         if current >= NUMERICAL_CAP:
             stop = stop | ~level.converged
         pending[rows] = ~accurate[rows] & ~stop
+        if current * 2 <= max_refinement:  # the budget cuts what the ladder would go on with
+            over = pending[rows] & ~level.converged & (spent[rows] >= budget)
+            exhausted[rows[over]] = True
+            pending[rows[over]] = False
         failed_before = ~level.converged
         ever_converged = ever_converged | level.converged
         earlier = previous
         previous = level
-    return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved)
+    return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved, exhausted=exhausted)
 
 
 def _progressing(level: LevelResult, previous: LevelResult, current: int) -> np.ndarray:
@@ -227,13 +249,39 @@ def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
     return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep], numerical, reach)
 
 
+#: The integrator steps (shots times their mesh, over every level solved) after which a design
+#: whose last level failed is not refined further (:func:`refine`'s ``budget``): about 2 s of
+#: one thread at ~0.3 us a step. It ends ``work_limit`` if no level converged, else
+#: ``inaccurate`` at its finest converged level.
+DESIGN_STEP_BUDGET = 6_000_000
+#: A refinement level above the starting mesh may spend this many Newton iterations (the
+#: kernels' budget at that mesh, ``newton.iteration_budget``; nominal steps: 3 lens and 2
+#: actuator shots an iteration), and at most LEVEL_STEPS integrator steps, or
+#: CONVERGED_LEVEL_STEPS for a design whose last level converged (it starts from that level's
+#: solution; where that start fails its checks, a cold search may need more). Census
+#: (``benchmarks/hard_designs.py``): the first level that converges after failed ones took
+#: 15-200 iterations (design 1422: 197 at 16x, 3.4 M nominal steps; its 32x ramp 91, 6.1 M),
+#: the failed ones 3 000-10 000 before the kernels' own budget (25 M steps) ended them.
+LEVEL_ITERATIONS = 500
+LEVEL_STEPS = 4_000_000
+CONVERGED_LEVEL_STEPS = 10_000_000
+
+
+def level_budget(steps: int, actuator_steps: int, converged_before: bool) -> int:
+    """The kernels' step budget of a refinement level (mesh ``steps``/``actuator_steps``):
+    :data:`LEVEL_ITERATIONS` iterations, at most :data:`LEVEL_STEPS` (or
+    :data:`CONVERGED_LEVEL_STEPS` if the design's last level converged)."""
+    cap = CONVERGED_LEVEL_STEPS if converged_before else LEVEL_STEPS
+    return int(min(LEVEL_ITERATIONS * (3 * steps + 2 * actuator_steps), cap))
+
+
 #: The work counters of a failure result, summed over the levels a refined design was solved at.
 WORK_COUNTERS = ("newton_iterations", "lens_shots", "actuator_shots", "continuation_steps")
 
 
-def _ramp_batch(designs, valid, blocks, tension_reading, both_modes, settings, out):
+def _ramp_batch(designs, valid, blocks, starts, tension_reading, both_modes, settings, out):
     """:func:`delens._core.failure.failure_kernel` (the voltage ramp) on each design, cold (the
-    failure batches' arguments; ``blocks`` unused)."""
+    failure batches' arguments; ``blocks`` and ``starts`` unused)."""
     from delens._core.failure import clear_failure, failure_kernel
     from delens._core.material import material_parameters
     from delens._core.records import DesignParameters
@@ -246,6 +294,50 @@ def _ramp_batch(designs, valid, blocks, tension_reading, both_modes, settings, o
             failure_kernel(design, tension_reading, both_modes, settings, out[i])
         else:
             clear_failure(out[i])
+
+
+def level_starts(records, designs) -> np.ndarray:
+    """The starts of a finer level (``WARM_START_DTYPE``, :mod:`delens._core.batch`) from the
+    coarser level's ``FAILURE_DTYPE`` records: a converged LT or EB point starts the bordered
+    solve of its condition (:func:`delens._core.direct.warm_attempt`, ``predicted_voltage`` NaN:
+    a level start), a fold (mode EMI, not the neo-Hookean runaway's limit B/b) the fold solve of
+    :func:`delens._core.direct.fold_from_start`; anything else none (the level is solved cold,
+    as a start that fails its checks)."""
+    from delens._core.batch import no_starts
+    from delens._core.codes import Condition, Mode
+
+    starts = no_starts(len(records))
+    converged = np.asarray(records["status"]) == Status.CONVERGED
+    mode = np.asarray(records["mode"])
+    fold = converged & (mode == Mode.EMI) & (np.asarray(records["voltage"]) != 1.0 / np.asarray(designs["prestretch"]))
+    crossing = converged & ((mode == Mode.LT) | (mode == Mode.EB))
+    take = fold | crossing
+    for name in ("apex_stretch", "pressure", "frame_stretch", "voltage"):
+        starts[name][take] = records[name][take]
+    starts["condition"][fold] = Condition.FOLD
+    starts["condition"][crossing & (mode == Mode.LT)] = Condition.LOSS_OF_TENSION
+    starts["condition"][crossing & (mode == Mode.EB)] = Condition.ELECTRICAL_BREAKDOWN
+    return starts
+
+
+def level_of_records(part, mesh=None) -> LevelResult:
+    """The :class:`LevelResult` of a level's ``FAILURE_DTYPE`` records; ``mesh`` (lens steps,
+    actuator steps): the level's mesh, for the work (integrator steps) of each record."""
+    work = None
+    if mesh is not None:
+        work = (
+            np.asarray(part["lens_shots"], dtype=np.float64) * mesh[0]
+            + np.asarray(part["actuator_shots"], dtype=np.float64) * mesh[1]
+        )
+    return LevelResult(
+        converged=np.asarray(part["status"]) == 0,
+        mode=np.array(part["mode"]),
+        quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
+        embedded=np.array(part["embedded_error"]),
+        numerical=numerical_failure(part["status"]),
+        reach=np.array(part["end_voltage"]),
+        work=work,
+    )
 
 
 def failure_batch_to_target(
@@ -265,7 +357,7 @@ def failure_batch_to_target(
     ``delens.failure_limit(search="ramp")``. :func:`delens.failure_columns.failure_columns`
     turns the four into result columns.
     """
-    from delens._core.batch import failure_batch, failure_batch_parallel
+    from delens._core.batch import failure_batch, failure_batch_parallel, no_starts
     from delens._core.records import FAILURE_DTYPE
 
     if search not in ("auto", "ramp"):
@@ -275,44 +367,61 @@ def failure_batch_to_target(
     out = np.empty(n, FAILURE_DTYPE)
     blocks = np.arange(n, dtype=np.int64) if blocks is None else np.ascontiguousarray(blocks, dtype=np.int64)
 
-    def level_of(part):
-        return LevelResult(
-            converged=np.asarray(part["status"]) == 0,
-            mode=np.array(part["mode"]),
-            quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
-            embedded=np.array(part["embedded_error"]),
-            numerical=numerical_failure(part["status"]),
-            reach=np.array(part["end_voltage"]),
-        )
-
     if settings.rtol is None:
-        kernel(designs, valid, blocks, tension_reading, both_modes, settings.kernel_settings(), out)
-        return out, np.ones(n, dtype=np.int64), estimate(level_of(out), None), np.zeros(n, dtype=np.bool_)
+        kernel(designs, valid, blocks, no_starts(n), tension_reading, both_modes, settings.kernel_settings(), out)
+        return out, np.ones(n, dtype=np.int64), estimate(level_of_records(out), None), np.zeros(n, dtype=np.bool_)
 
     spent = {name: np.zeros(n, dtype=np.int64) for name in WORK_COUNTERS}
 
     levels = {}
+    latest = np.empty(n, FAILURE_DTYPE)  # each design's record at the last level solved
+    converged_last = np.zeros(n, dtype=np.bool_)  # the design's last level solved converged
 
     def solve(factor, rows):
         part = np.empty(len(rows), FAILURE_DTYPE)
-        kernel(
-            designs[rows],
-            np.ascontiguousarray(valid[rows]),
-            blocks[rows],
-            tension_reading,
-            both_modes,
-            settings.refined(factor).kernel_settings(),
-            part,
-        )
+        refined = settings.refined(factor)
+        kernel_settings = refined.kernel_settings()
+        starts = level_starts(latest[rows], designs[rows]) if factor > 1 else no_starts(len(rows))
+        # Above the starting mesh each level searches on a budget of its own (level_budget):
+        # smaller for a design whose last level failed (no start from it).
+        groups = [np.ones(len(rows), dtype=np.bool_)]
+        budgets = [kernel_settings.step_budget]
+        if factor > 1:
+            fresh = ~converged_last[rows]
+            groups = [fresh, ~fresh]
+            budgets = [
+                level_budget(refined.steps, refined.actuator_steps, False),
+                level_budget(refined.steps, refined.actuator_steps, True),
+            ]
+        for group, budget in zip(groups, budgets):
+            if not np.any(group):
+                continue
+            sub = np.empty(int(np.count_nonzero(group)), FAILURE_DTYPE)
+            kernel(
+                designs[rows[group]],
+                np.ascontiguousarray(valid[rows[group]]),
+                blocks[rows[group]],
+                starts[group],
+                tension_reading,
+                both_modes,
+                kernel_settings._replace(step_budget=int(budget)),
+                sub,
+            )
+            part[group] = sub
+        converged_last[rows] = np.asarray(part["status"]) == Status.CONVERGED
         levels[factor] = (rows.copy(), part)
+        latest[rows] = part
         for name in WORK_COUNTERS:
             spent[name][rows] += part[name]
-        return level_of(part)
+        return level_of_records(part, (refined.steps, refined.actuator_steps))
 
-    plan = refine(solve, n, float(settings.rtol), int(settings.max_refinement))
+    plan = refine(solve, n, float(settings.rtol), int(settings.max_refinement), budget=DESIGN_STEP_BUDGET)
     for factor, (rows, part) in levels.items():  # each design's record at the level it reports
         take = plan.factor[rows] == factor
         out[rows[take]] = part[take]
     for name in WORK_COUNTERS:  # the work of every level solved, not only of the last one
         out[name] = spent[name]
+    # A design whose refinement the budget cut and that never converged: its search ran out of
+    # work (one that converged at a coarser level reports that level, inaccurate).
+    out["status"][plan.exhausted & (out["status"] != Status.CONVERGED)] = Status.WORK_LIMIT
     return out, plan.factor, plan.estimate, plan.accurate

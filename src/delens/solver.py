@@ -14,10 +14,11 @@ from typing import Literal
 import numpy as np
 
 from delens import refine
-from delens._core.batch import failure_batch
+from delens._core.batch import failure_batch, no_starts
 from delens._core.codes import Status, Tension
 from delens._core.continuation import curve_kernel, equilibrium_kernel
 from delens._core.failure import failure_kernel
+from delens._core.newton import STEP_BUDGET
 from delens._core.profiles import profile_kernel
 from delens._core.records import (
     ACTUATOR_ROW_DTYPE,
@@ -147,6 +148,7 @@ class Settings:
             float(self.tolerance),
             int(self.max_iterations),
             int(self.warm_block),
+            STEP_BUDGET,
         )
 
 
@@ -505,7 +507,7 @@ def failure_record(
     record = np.empty(1, DESIGN_DTYPE)
     record[0] = design_parameters(design)
     one = np.ones(1, dtype=np.bool_)
-    failure_batch(record, one, np.zeros(1, dtype=np.int64), reading, bool(both_modes), kernel_settings, out)
+    failure_batch(record, one, np.zeros(1, dtype=np.int64), no_starts(1), reading, bool(both_modes), kernel_settings, out)
     return out[0]
 
 

@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from delens._core.codes import Status
+from delens._core.codes import Condition, Status
 from delens._core.continuation import clear_equilibrium, curve_kernel
 from delens._core.direct import clear_warm_start, failure_search_from
 from delens._core.failure import clear_failure
@@ -43,6 +43,7 @@ __all__ = [
     "failure_batch_parallel",
     "failure_block",
     "nearest_solved",
+    "no_starts",
     "profile_batch",
 ]
 
@@ -93,10 +94,11 @@ def nearest_solved(keys, solutions, k):
 
 
 @jit
-def failure_block(designs, valid, tension_reading, both_modes, settings, out, first, stop):
-    """Rows ``first..stop-1`` in order, each warm-started from :func:`nearest_solved` among the
-    earlier rows of this block (the first cold), in one workspace (one block runs on one
-    thread)."""
+def failure_block(designs, valid, starts, tension_reading, both_modes, settings, out, first, stop):
+    """Rows ``first..stop-1`` in order, each started from its own ``starts[i]`` (a coarser mesh
+    level's solution, :mod:`delens.refine`) where that has a condition, else warm-started from
+    :func:`nearest_solved` among the earlier rows of this block (the first cold), in one
+    workspace (one block runs on one thread)."""
     count = stop - first
     solutions = np.empty(count, WARM_START_DTYPE)
     for k in range(count):
@@ -113,7 +115,7 @@ def failure_block(designs, valid, tension_reading, both_modes, settings, out, fi
         design = design_parameters(designs[i])
         design_key(design, keys[k])
         nearest = nearest_solved(keys, solutions, k)
-        start = solutions[nearest] if nearest >= 0 else cold[0]
+        start = starts[i] if starts[i].condition != Condition.NONE else solutions[nearest] if nearest >= 0 else cold[0]
         failure_search_from(design, tension_reading, both_modes, settings, work, out[i], start, solutions[k])
 
 
@@ -134,23 +136,33 @@ def block_bounds(blocks, warm):
 
 
 @jit
-def failure_batch(designs, valid, blocks, tension_reading, both_modes, settings, out):
+def failure_batch(designs, valid, blocks, starts, tension_reading, both_modes, settings, out):
     """:func:`delens._core.direct.failure_search` on each design into the record ``out[i]``,
     block by block (:func:`failure_block`: one code path, cold or warm); the blocks are the runs
     of equal labels in ``blocks`` when ``settings.warm_block`` > 0, else single rows (module
-    docstring)."""
+    docstring). ``starts``: a WARM_START_DTYPE record per row, a coarser level's solution of
+    the design (condition NONE: none; :func:`no_starts`)."""
     bounds = block_bounds(blocks, settings.warm_block > 0)
     for b in range(bounds.shape[0] - 1):
-        failure_block(designs, valid, tension_reading, both_modes, settings, out, bounds[b], bounds[b + 1])
+        failure_block(designs, valid, starts, tension_reading, both_modes, settings, out, bounds[b], bounds[b + 1])
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def failure_batch_parallel(designs, valid, blocks, tension_reading, both_modes, settings, out):
+def failure_batch_parallel(designs, valid, blocks, starts, tension_reading, both_modes, settings, out):
     """:func:`failure_batch` with the loop over its blocks under ``prange`` (numba threads in one
     process); the same results as :func:`failure_batch` (the blocks are independent)."""
     bounds = block_bounds(blocks, settings.warm_block > 0)
     for b in numba.prange(bounds.shape[0] - 1):
-        failure_block(designs, valid, tension_reading, both_modes, settings, out, bounds[b], bounds[b + 1])
+        failure_block(designs, valid, starts, tension_reading, both_modes, settings, out, bounds[b], bounds[b + 1])
+
+
+def no_starts(n: int) -> np.ndarray:
+    """``n`` WARM_START_DTYPE records without a solution (condition NONE): the ``starts`` of a
+    batch solved without a coarser level."""
+    starts = np.empty(n, WARM_START_DTYPE)
+    for name in starts.dtype.names:
+        starts[name] = Condition.NONE if name == "condition" else math.nan
+    return starts
 
 
 @jit

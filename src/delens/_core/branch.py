@@ -32,6 +32,7 @@ import numpy as np
 from delens._core.arrays import copy_into
 from delens._core.bordered import (
     bordered_newton,
+    jacobian,
     linear_newton,
     make_solution,
     margin,
@@ -39,6 +40,7 @@ from delens._core.bordered import (
     margin_scale,
     shoot_actuator,
     shoot_lens,
+    solve_small,
 )
 from delens._core.codes import BranchEnd, Condition, Status
 from delens._core.continuation import voltage_scale
@@ -195,6 +197,92 @@ def locate_fold(z_a, z_m, z_b, scale, tension_reading, design, settings, work, s
             p[0], f[0] = vertex, z[3]
         else:
             p[2], f[2] = vertex, z[3]
+    return Status.NO_CONVERGENCE
+
+
+#: Secant iterations of :func:`solve_fold`, its stopping rule on the coordinate along the
+#: branch (scaled), and its first probe's length (scaled).
+FOLD_SOLVE_ITERATIONS = 16
+FOLD_SOLVE_TOLERANCE = 1e-9
+FOLD_PROBE = 1e-3
+
+
+@jit
+def branch_tangent(z, w, tension_reading, design, settings, work, solution, t):
+    """The branch's tangent ``dz/dp`` at its point ``z`` solved with the linear row
+    ``w . z = c + p`` (``solution`` holding the shots there): a Jacobian at ``z`` (forward
+    differences), ``[F_z; w] t = e_4``. Returns a status code."""
+    code = jacobian(z, Condition.LINEAR, tension_reading, True, design, settings, work, solution)
+    if code != Status.CONVERGED:
+        return code
+    J = solution.jacobian
+    for j in range(4):
+        J[3, j] = w[j]
+    rhs = np.zeros(4)
+    rhs[3] = 1.0
+    if not solve_small(4, J, rhs, t):
+        return Status.NO_CONVERGENCE
+    return Status.CONVERGED
+
+
+@jit
+def _point_on_line(z, w, c, tension_reading, design, settings, work, solution, t):
+    code = linear_newton(z, w, c, tension_reading, design, settings, work, solution)
+    if code != Status.CONVERGED:
+        return code
+    return branch_tangent(z, w, tension_reading, design, settings, work, solution, t)
+
+
+@jit
+def solve_fold(z, direction, scale, tension_reading, design, settings, work, solution):
+    """The fold of the branch near ``z``: the maximum of phi along it, where ``dphi/dp = 0``
+    (``p`` the coordinate ``direction . (z / scale)``, ``direction`` roughly the branch's
+    tangent there in scaled coordinates), by the secant method on ``dphi/dp`` from the branch's
+    tangents (:func:`branch_tangent`), each point a bordered solve of the linear row with the
+    tangent as predictor. Unlike a search on phi's values (flat at the maximum: its location
+    resolved to about the square root of the solves' tolerance) the tangent's zero is
+    resolved to the Jacobian's accuracy. Into ``z`` (and ``solution``: the shots there).
+    Returns a status code: ``CONVERGED`` at a maximum of phi (dphi/dp falling through 0),
+    ``NO_CONVERGENCE`` otherwise."""
+    w = np.empty(4)
+    t1 = np.empty(4)
+    t2 = np.empty(4)
+    z1 = np.empty(4)
+    c0 = 0.0
+    for i in range(4):
+        w[i] = direction[i] / scale[i]
+        c0 += w[i] * z[i]
+    copy_into(z1, z)
+    code = _point_on_line(z1, w, c0, tension_reading, design, settings, work, solution, t1)
+    if code != Status.CONVERGED:
+        return code
+    p1 = 0.0
+    g1 = t1[3]
+    p2 = FOLD_PROBE if g1 > 0.0 else -FOLD_PROBE
+    for i in range(4):
+        z[i] = z1[i] + p2 * t1[i]
+    code = _point_on_line(z, w, c0 + p2, tension_reading, design, settings, work, solution, t2)
+    if code != Status.CONVERGED:
+        return code
+    g2 = t2[3]
+    for _ in range(FOLD_SOLVE_ITERATIONS):
+        slope = (g2 - g1) / (p2 - p1)
+        if not (slope < 0.0):
+            return Status.NO_CONVERGENCE  # not a maximum of phi (or dphi/dp not resolved)
+        p3 = p2 - g2 / slope
+        if abs(p3 - p2) <= FOLD_SOLVE_TOLERANCE:
+            return Status.CONVERGED  # z (and solution) at p2, within the tolerance of the zero
+        copy_into(z1, z)
+        copy_into(t1, t2)
+        p1 = p2
+        g1 = g2
+        for i in range(4):
+            z[i] = z1[i] + (p3 - p1) * t1[i]
+        code = _point_on_line(z, w, c0 + p3, tension_reading, design, settings, work, solution, t2)
+        if code != Status.CONVERGED:
+            return code
+        p2 = p3
+        g2 = t2[3]
     return Status.NO_CONVERGENCE
 
 

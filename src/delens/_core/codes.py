@@ -121,6 +121,7 @@ class Condition(Code):
     LOSS_OF_TENSION = 0
     ELECTRICAL_BREAKDOWN = 1
     LINEAR = 2
+    FOLD = 3  # a warm start's condition only: the fold of the branch (delens._core.direct.fold_from_start)
     NONE = -1
 
 

@@ -78,14 +78,45 @@ def rest_failure(code, x, design):
 
 
 @jit
+def least_mean_area_stretch(cap_volume):
+    """A lower bound of the mean area stretch ``l1 l2`` of the lens membrane holding
+    ``cap_volume`` (over A^3), whatever its edge radius: the membrane's area over the area
+    ``pi`` of its reference disc, at least that of the hemisphere of this volume (among the
+    surfaces spanning a circle and enclosing a given volume with its disc the spherical cap has
+    the least area, and among the caps of one volume the hemisphere: ``2 pi a_h^2``,
+    ``a_h = (3 v / 2 pi)^(1/3)``)."""
+    hemisphere = (3.0 * cap_volume / (2.0 * math.pi)) ** (1.0 / 3.0)
+    return 2.0 * hemisphere * hemisphere
+
+
+@jit
+def locked_at_rest(design):
+    """The status of a rest state that cannot exist (``GENT_LIMIT``, ``LOCKING_STRETCH``) or
+    ``CONVERGED`` (no verdict): some point of the lens membrane has an area stretch ``l1 l2`` at
+    least the mean :func:`least_mean_area_stretch`, and the locking models (Gent, Arruda-Boyce)
+    lock on ``I1 = l1^2 + l2^2 + (l1 l2)^-2``, least, at a given area stretch, in the equibiaxial
+    state: locked there (``q <= 0``), the membrane cannot hold the volume. A bound, found
+    before any shot (census, Arruda-Boyce: 4 of the 6 rest states that lock)."""
+    stretch = math.sqrt(least_mean_area_stretch(design.cap_volume))
+    q = membrane_stresses(stretch, stretch, design.material)[5]
+    if q <= 0.0:  # a finite q <= 0 (NaN or -inf: no verdict)
+        return locking_status(design.material) if q > -math.inf else Status.CONVERGED
+    return Status.CONVERGED
+
+
+@jit
 def solve_rest(x, design, settings, work):
     """The rest state (phi = 0) at the prescribed volume, into ``x``.
 
-    Newton from the spherical-cap guess; if that fails, continuation in the volume from a
+    None where the volume cannot be held below the locking stretch (:func:`locked_at_rest`, no
+    shot). Newton from the spherical-cap guess; if that fails, continuation in the volume from a
     small fraction of it (secant predictor, step halving). A continuation that stops near the
     Gent limit at the apex ends ``GENT_LIMIT`` (:func:`rest_failure`).
     """
     spherical_cap_guess(design, x)
+    locked = locked_at_rest(design)
+    if locked != Status.CONVERGED:
+        return locked
     code = newton(x, 0.0, design, settings, work)
     if code == Status.CONVERGED or code == Status.WORK_LIMIT:
         return code

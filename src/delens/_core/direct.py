@@ -41,10 +41,12 @@ from delens._core.bordered import (
     margin_radius,
     margin_scale,
     shoot_actuator,
+    shoot_lens,
     solve_small,
 )
+from delens._core.branch import least_stiffness, solve_fold
 from delens._core.codes import Condition, Mode, Search, Status
-from delens._core.continuation import make_scan, spherical_cap_guess, voltage_scale
+from delens._core.continuation import locked_at_rest, make_scan, spherical_cap_guess, voltage_scale
 from delens._core.failure import clear_failure, ramp_search
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import jit
@@ -172,8 +174,74 @@ def warm_attempt(start, predictions, rest, tension_reading, design, settings, wo
     margins[condition] = 0.0  # solved to the tolerance
     if not branch_slopes(solution.jacobian, solution.partials, slopes):
         return False, condition
-    accepted = first_failure_checked(condition, z[3], rest.margins, rest.slopes, margins, slopes)
+    if not math.isfinite(start.predicted_voltage):
+        # A coarser mesh level's failure point of this design (delens.refine): its search, the
+        # ramp's bracket or the checks from rest, found it first on that mesh. The same crossing
+        # (within LEVEL_GAP in phi), downward, the other margin positive, no fold passed.
+        accepted = abs(z[3] - start.voltage) <= LEVEL_GAP * start.voltage
+        accepted = accepted and margins[1 - condition] > 0.0 and slopes[condition] < 0.0
+    else:
+        accepted = first_failure_checked(condition, z[3], rest.margins, rest.slopes, margins, slopes)
     return accepted and no_instability_passed(solution.jacobian, rest.determinant, solution.scan), condition
+
+
+#: A failure point solved from a coarser mesh level's (:func:`warm_attempt`) is taken for the
+#: same crossing within this relative distance in phi of it.
+LEVEL_GAP = 1e-2
+
+
+@jit
+def fold_from_start(start, tension_reading, design, settings, work, solution, z):
+    """The fold of the branch (the electromechanical instability) from a coarser mesh level's
+    fold ``start`` (condition FOLD): :func:`delens._core.branch.solve_fold` along the null
+    vector of the shooting Jacobian at fixed phi there. Accepted (True; ``z`` and ``solution``
+    at the fold) only as the same fold: a maximum of phi within ``LEVEL_GAP`` of the
+    start's, both margins positive and ``ds1/dl1 > 0`` over the actuator there (the coarser
+    level's search found no LT, EB or singular end before its fold)."""
+    z[0] = start.apex_stretch
+    z[1] = start.pressure
+    z[2] = start.frame_stretch
+    z[3] = start.voltage
+    scale = np.empty(4)
+    for i in range(3):
+        scale[i] = abs(z[i])
+    scale[3] = voltage_scale(design)
+    counters = work.counters
+    counters[0].lens_shots += 1
+    if shoot_lens(z[0], z[1], design, settings, work, solution.lens) != Status.CONVERGED:
+        return False
+    counters[0].actuator_shots += 1
+    if shoot_actuator(z[2], z[3], design, settings, work, solution.actuator, solution.scan, False) != Status.CONVERGED:
+        return False
+    if jacobian(z, Condition.NONE, tension_reading, False, design, settings, work, solution) != Status.CONVERGED:
+        return False
+    J = solution.jacobian
+    # The null vector of J[:3, :3] (nearly singular at a fold): the largest cross product of two rows.
+    direction = np.zeros(4)
+    best = 0.0
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        v0 = J[a, 1] * J[b, 2] - J[a, 2] * J[b, 1]
+        v1 = J[a, 2] * J[b, 0] - J[a, 0] * J[b, 2]
+        v2 = J[a, 0] * J[b, 1] - J[a, 1] * J[b, 0]
+        u0 = v0 / scale[0]
+        u1 = v1 / scale[1]
+        u2 = v2 / scale[2]
+        norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        if norm > best:
+            best = norm
+            direction[0] = u0 / norm
+            direction[1] = u1 / norm
+            direction[2] = u2 / norm
+    if not (best > 0.0 and math.isfinite(best)):
+        return False
+    if solve_fold(z, direction, scale, tension_reading, design, settings, work, solution) != Status.CONVERGED:
+        return False
+    if not (abs(z[3] - start.voltage) <= LEVEL_GAP * start.voltage):
+        return False
+    scan = solution.scan
+    margins = np.empty(2)
+    _scaled_margins(tension_reading, design, scan, margin_scale(Condition.LOSS_OF_TENSION, design), margins)
+    return margins[0] > 0.0 and margins[1] > 0.0 and scan[0].min_stiffness > 0.0
 
 
 @jit
@@ -197,6 +265,8 @@ def direct_failure(design, tension_reading, settings, work, out, start, warm_sol
     G = solution.partials
     lens_out = solution.lens
     scan = solution.scan
+    if locked_at_rest(design) != Status.CONVERGED:
+        return False  # the ramp's rest solve names it, before any shot
     spherical_cap_guess(design, z)
     z[3] = 0.0
     iterations = counters[0].newton_iterations
@@ -259,6 +329,17 @@ def direct_failure(design, tension_reading, settings, work, out, start, warm_sol
     condition = 0
     predictions = np.empty((2, 4))
     rest_predictions(rest, tangent, rest_margins[0], lt_slope, field_factor, breakdown, predictions)
+    if start.condition == Condition.FOLD:
+        # A coarser level ended in a fold: solve the fold itself from it.
+        if fold_from_start(start, tension_reading, design, settings, work, solution, z):
+            counters[0].actuator_shots += 1
+            shoot_actuator(z[2], z[3], design, settings, work, act_t, scan, True)
+            _stiffness, where = least_stiffness(work, settings, z[3], design.material)
+            _fill_direct(out, Mode.EMI, z, where, rest, rest_edge, lens_out[0], counters[0].embedded_error, z[3], design)
+            out.emi_voltage = z[3]
+            out.emi_radius = where
+            return True
+        warm = False
     if warm:
         rest_reference = RestReference(rest_margins, rest_slopes, rest_determinant)
         solved, condition = warm_attempt(start, predictions, rest_reference, tension_reading, design, settings, work, solution, z)
@@ -338,32 +419,14 @@ def direct_failure(design, tension_reading, settings, work, out, start, warm_sol
     if not solved:
         return False
     radius = margin_radius(condition, tension_reading, design, scan)
-    out.status = Status.CONVERGED
-    out.mode = Mode.LT if condition == Condition.LOSS_OF_TENSION else Mode.EB
-    out.voltage = z[3]
-    out.radius = radius
-    out.rest_apex_stretch = rest[0]
-    out.rest_pressure = rest[1]
-    out.rest_frame_stretch = rest[2]
-    out.rest_rho = apex_radius_of_curvature(rest[0], rest[1], design.material)
-    out.rest_lens_radius = rest_edge
-    out.apex_stretch = z[0]
-    out.pressure = z[1]
-    out.frame_stretch = z[2]
-    out.rho = apex_radius_of_curvature(z[0], z[1], design.material)
-    out.lens_radius = lens_out[0]
+    mode = Mode.LT if condition == Condition.LOSS_OF_TENSION else Mode.EB
+    _fill_direct(out, mode, z, radius, rest, rest_edge, lens_out[0], counters[0].embedded_error, point[3], design)
     if condition == Condition.LOSS_OF_TENSION:
         out.lt_voltage = z[3]
         out.lt_radius = radius
     else:
         out.eb_voltage = z[3]
         out.eb_radius = radius
-    out.continuation_steps = 0
-    out.embedded_error = counters[0].embedded_error
-    out.rest_status = Status.CONVERGED
-    out.end_status = Status.CONVERGED
-    out.end_voltage = point[3]
-    out.search = Search.DIRECT
     warm_solution.rest_apex_stretch = rest[0]
     warm_solution.rest_pressure = rest[1]
     warm_solution.rest_frame_stretch = rest[2]
@@ -377,6 +440,32 @@ def direct_failure(design, tension_reading, settings, work, out, start, warm_sol
     warm_solution.predicted_frame_stretch = predictions[condition, 2]
     warm_solution.predicted_voltage = predictions[condition, 3]
     return True
+
+
+@jit
+def _fill_direct(out, mode, z, radius, rest, rest_edge, lens_radius, embedded_error, end_voltage, design):
+    """The record of a failure point the bordered solve found (mode, the state ``z`` there,
+    the rest state); the caller fills the mode's own voltage and radius fields."""
+    out.status = Status.CONVERGED
+    out.mode = mode
+    out.voltage = z[3]
+    out.radius = radius
+    out.rest_apex_stretch = rest[0]
+    out.rest_pressure = rest[1]
+    out.rest_frame_stretch = rest[2]
+    out.rest_rho = apex_radius_of_curvature(rest[0], rest[1], design.material)
+    out.rest_lens_radius = rest_edge
+    out.apex_stretch = z[0]
+    out.pressure = z[1]
+    out.frame_stretch = z[2]
+    out.rho = apex_radius_of_curvature(z[0], z[1], design.material)
+    out.lens_radius = lens_radius
+    out.continuation_steps = 0
+    out.embedded_error = embedded_error
+    out.rest_status = Status.CONVERGED
+    out.end_status = Status.CONVERGED
+    out.end_voltage = end_voltage
+    out.search = Search.DIRECT
 
 
 @jit

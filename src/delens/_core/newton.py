@@ -36,9 +36,10 @@ STEP_BUDGET = 25_000_000
 
 @jit
 def iteration_budget(settings):
-    """The Newton iterations a kernel call may spend at these ``settings``' mesh."""
+    """The Newton iterations a kernel call may spend at these ``settings``' mesh and step budget
+    (``settings.step_budget``: :data:`STEP_BUDGET` unless the refinement asks less)."""
     per_iteration = 3 * settings.steps + 2 * settings.actuator_steps
-    return min(NEWTON_BUDGET, STEP_BUDGET // per_iteration)
+    return min(NEWTON_BUDGET, settings.step_budget // per_iteration)
 
 
 @jit

@@ -31,8 +31,13 @@ MATERIAL_DTYPE = np.dtype([("model", np.int64), ("parameters", np.float64, (MATE
 DESIGN_DTYPE = np.dtype([(name, np.float64) for name in DesignParameters._fields[:-1]] + [("material", MATERIAL_DTYPE)])
 
 #: The fixed-step solver's settings (see :class:`delens.solver.Settings`); ``warm_block`` is
-#: the block size of the warm starts in the failure batches (0: cold, :mod:`delens._core.batch`).
-SolverSettings = namedtuple("SolverSettings", ("steps", "actuator_steps", "grading", "tolerance", "max_iterations", "warm_block"))
+#: the block size of the warm starts in the failure batches (0: cold, :mod:`delens._core.batch`);
+#: ``step_budget`` the integrator steps one kernel call may spend (``newton.iteration_budget``:
+#: ``newton.STEP_BUDGET``, less for a refinement level of designs that have not converged yet,
+#: :mod:`delens.refine`).
+SolverSettings = namedtuple(
+    "SolverSettings", ("steps", "actuator_steps", "grading", "tolerance", "max_iterations", "warm_block", "step_budget")
+)
 
 #: The workspace of one solve, made once (per design, or per warm-start block of a batch) and
 #: passed down every call: Dormand-Prince stages, state vectors, recorded actuator nodes
