@@ -115,7 +115,7 @@ def report(label: str, design: Design, tension: int, recorded: float, show_level
     return dict(label=label, status=status, mode=mode, cpu=cpu, recorded=recorded, steps=steps, **work)
 
 
-def whole_census(model: str, workers: int) -> None:
+def whole_census(model: str, workers: int, out: str = "/tmp") -> None:
     """Every design of a model's census through ``delens.failure_limit``, on ``workers`` threads,
     each design's thread CPU time and integrator steps; compared with the census's statuses and
     values (``results/census*.parquet``): the converged designs lost and gained, the status
@@ -194,7 +194,7 @@ def whole_census(model: str, workers: int) -> None:
     if len(lost):
         print("lost:")
         print(lost[["design", "delens_status", "status", "delens_voltage", "cpu"]].to_string())
-    now.to_parquet(f"/tmp/hard_designs_census_{model}.parquet")
+    now.to_parquet(os.path.join(out, f"hard_designs_census_{model}.parquet"))
 
 
 def census_frame(model: str) -> pd.DataFrame:
@@ -213,11 +213,12 @@ def main() -> None:
     parser.add_argument("--levels", action="store_true")
     parser.add_argument("--census", action="store_true", help="every design of --model's census (not only the slow ones)")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", default="/tmp", help="directory of --census's per-design table")
     args = parser.parse_args()
     print(f"pid {os.getpid()} load {load()}", flush=True)
     if args.census:
         for model in list(CENSUS_SIZES) if args.model == "all" else [args.model]:
-            whole_census(model, args.workers)
+            whole_census(model, args.workers, args.out)
         return
     rows = []
     if args.emi:

@@ -130,14 +130,23 @@ def test_near_hang_equilibrium_ends_within_the_work_budget():
 
 
 @pytest.mark.parametrize(
-    "size, volume",
-    [(1e20, 0.16), (1e20, 1e-7), (1e20, 10.0), (1e50, 1e-6), (1e60, 1e-7)],
+    "size, volume, status",
+    [
+        (1e20, 0.16, Status.NON_FINITE),
+        (1e20, 1e-7, Status.NON_FINITE),
+        (1e20, 10.0, Status.GENT_LIMIT),
+        (1e50, 1e-6, Status.NON_FINITE),
+        (1e60, 1e-7, Status.NON_FINITE),
+    ],
 )
-def test_extreme_designs_end_with_a_named_status(size, volume):
+def test_extreme_designs_end_with_a_named_status(size, volume, status):
     """B/A = 1e20 (any volume) and B/A >= 1e50 with v/a^3 <= 1e-6 raised ZeroDivisionError
     inside the compiled solver (issue 12); a division by zero now gives inf/NaN and a status.
     Such frames are outside a Design (B/A <= 1000: at 1e50 the rest state was "converged" on
-    steps of 3e48), so the kernels are called on the raw records here."""
+    steps of 3e48), so the kernels are called on the raw records here. v/a^3 = 10 at b/B 4
+    cannot be held below J_lim = 120 whatever B/A (the hemisphere of the cap volume 640 has a
+    mean area stretch of 91, I1 - 3 >= 179): named `gent_limit` before any shot
+    (``continuation.locked_at_rest``; it ended `non_finite` in the shots before)."""
     with pytest.raises(ValueError, match=r"size \(B/A\) must be in \(1, 1000\]"):
         delens.Design(prestretch=4.0, volume=volume, size=size)
     designs = np.zeros(1, DESIGN_DTYPE)
@@ -153,7 +162,7 @@ def test_extreme_designs_end_with_a_named_status(size, volume):
         delens.Settings().kernel_settings(),
         out,
     )
-    assert out[0]["status"] == Status.NON_FINITE
+    assert out[0]["status"] == status
 
 
 def test_a_chunk_with_extreme_designs_gives_rows_with_named_statuses():
