@@ -146,9 +146,19 @@ def whole_census(model: str, workers: int, out: str = "/tmp") -> None:
         )
 
     print(f"census {model}: {len(frame)} designs on {workers} threads, load {load()}", flush=True)
+    # The designs without a result in the census first (the slow ones), each row written as it
+    # ends (a run stopped early keeps what it solved).
+    frame = frame.assign(_first=frame.delens_status != "converged").sort_values(["_first", "design"], ascending=[False, True])
+    partial = os.path.join(out, f"hard_designs_census_{model}.csv")
     began = time.time()
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        rows = list(pool.map(one, list(frame.itertuples())))
+    with ThreadPoolExecutor(max_workers=workers) as pool, open(partial, "w") as sink:
+        rows = []
+        for row in pool.map(one, list(frame.itertuples())):
+            rows.append(row)
+            if len(rows) == 1:
+                sink.write(",".join(row) + "\n")
+            sink.write(",".join(str(value) for value in row.values()) + "\n")
+            sink.flush()
     now = pd.DataFrame(rows).merge(
         recorded[
             [
@@ -163,6 +173,7 @@ def whole_census(model: str, workers: int, out: str = "/tmp") -> None:
         ],
         on="design",
     )
+    now.to_parquet(os.path.join(out, f"hard_designs_census_{model}.parquet"))
     was = now.delens_status == "converged"
     is_ = now.status == "converged"
     both = was & is_
@@ -176,7 +187,7 @@ def whole_census(model: str, workers: int, out: str = "/tmp") -> None:
         f"converged: census {int(was.sum())}, now {int(is_.sum())}; lost {int((was & ~is_).sum())}, gained {int((~was & is_).sum())}"
     )
     print(
-        f"mode changed among converged in both: {int((both & (now.mode != now.delens_mode)).sum())}; largest relative change of a value: {change:.2e}"
+        f"mode changed among converged in both: {int((both & (now['mode'] != now.delens_mode)).sum())}; largest relative change of a value: {change:.2e}"
     )
     print(
         f"solver CPU: total {now.cpu.sum():.1f} s (census recorded {now.delens_seconds.sum():.1f} s wall), worst {now.cpu.max():.2f} s, over 2 s: {int((now.cpu > 2).sum())}"
@@ -194,7 +205,6 @@ def whole_census(model: str, workers: int, out: str = "/tmp") -> None:
     if len(lost):
         print("lost:")
         print(lost[["design", "delens_status", "status", "delens_voltage", "cpu"]].to_string())
-    now.to_parquet(os.path.join(out, f"hard_designs_census_{model}.parquet"))
 
 
 def census_frame(model: str) -> pd.DataFrame:

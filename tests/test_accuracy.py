@@ -210,14 +210,29 @@ def test_the_base_cell_is_not_refined():
 
 
 def test_a_refined_result_counts_the_work_of_every_level():
+    """The work of a refined result is that of every level solved, each finer level started
+    from the coarser level's failure point (``refine.level_starts``), as the batch kernel solves
+    them one after the other here."""
+    from delens._core.batch import failure_batch, no_starts
+    from delens._core.records import DESIGN_DTYPE, FAILURE_DTYPE
+    from delens.solver import design_parameters
+
     design = Design(prestretch=4.0, volume=0.16, size=20.0)
     refined = delens.failure_limit(design)  # the default target refines this long actuator
     assert refined.steps > 20
-    levels = [
-        delens.failure_limit(design, settings=delens.Settings(rtol=None).refined(f))
-        for f in (1, 2, 4, 8)
-        if 20 * f <= refined.steps
-    ]
-    assert refined.lens_shots == sum(r.lens_shots for r in levels)
-    assert refined.newton_iterations == sum(r.newton_iterations for r in levels)
-    assert refined.voltage == levels[-1].voltage
+    records = np.empty(1, DESIGN_DTYPE)
+    records[0] = design_parameters(design)
+    levels = []
+    for f in (1, 2, 4, 8):
+        if 20 * f > refined.steps:
+            break
+        out = np.empty(1, FAILURE_DTYPE)
+        starts = no_starts(1) if not levels else refine.level_starts(levels[-1], records)
+        kernel_settings = delens.Settings(rtol=None).refined(f).kernel_settings()
+        failure_batch(records, np.ones(1, dtype=np.bool_), np.zeros(1, dtype=np.int64), starts, 0, False, kernel_settings, out)
+        assert out[0]["status"] == 0
+        levels.append(out)
+    assert len(levels) > 1
+    assert refined.lens_shots == sum(int(r[0]["lens_shots"]) for r in levels)
+    assert refined.newton_iterations == sum(int(r[0]["newton_iterations"]) for r in levels)
+    assert refined.voltage == levels[-1][0]["voltage"]

@@ -39,7 +39,8 @@ def traced(design: delens.Design, tension_loss: str = "anywhere", monkeypatch=No
         kernel(*args)
         kernel_settings, part = args[-2], args[-1]
         spent.append(
-            int(part["lens_shots"].sum()) * kernel_settings.steps + int(part["actuator_shots"].sum()) * kernel_settings.actuator_steps
+            int(part["lens_shots"].sum()) * kernel_settings.steps
+            + int(part["actuator_shots"].sum()) * kernel_settings.actuator_steps
         )
 
     monkeypatch.setattr(core_batch, "failure_batch", counting)
@@ -123,7 +124,9 @@ def test_the_fold_solved_from_a_coarser_level_is_the_ramps_fold():
     blocks = np.zeros(1, dtype=np.int64)
     coarse, cold, warm = (np.empty(1, FAILURE_DTYPE) for _ in range(3))
     fine = Settings(warm_block=0).refined(4).kernel_settings()
-    failure_batch(records, valid, blocks, no_starts(1), Tension.IGNORED, False, Settings(warm_block=0).refined(2).kernel_settings(), coarse)
+    failure_batch(
+        records, valid, blocks, no_starts(1), Tension.IGNORED, False, Settings(warm_block=0).refined(2).kernel_settings(), coarse
+    )
     failure_batch(records, valid, blocks, no_starts(1), Tension.IGNORED, False, fine, cold)
     failure_batch(records, valid, blocks, level_starts(coarse, records), Tension.IGNORED, False, fine, warm)
     assert cold[0]["search"] == Search.RAMP and warm[0]["search"] == Search.DIRECT
