@@ -95,17 +95,19 @@ def test_the_instability_without_lt_and_eb_ends_in_bounded_work(monkeypatch):
     breakdown. The branch ends where ds1/dl1 at the frame vanishes (the actuator's eq 19 is
     singular there: a singular end, which each fixed-step mesh sees as a fold, converging at
     second order: phi 0.7277127, 0.7276112, 0.7275877, 0.7275812, 0.7275795 at 1x, 4x-32x).
-    Each finer level solves its fold from the coarser one's (one bordered secant on dphi/dp):
-    `inaccurate` EMI with its estimate, in bounded work (before: 847 Newton iterations, 75 M
-    integrator steps, the 64x ramp ending work_limit; now 520 and 27 M, the 64x ramp ending
-    work_limit on its level budget)."""
+    Each finer level solves its fold from the coarser one's where it can (one bordered secant on
+    dphi/dp), and a fold is not refined where the next level (4x this one's work) would take the
+    design past ``refine.DESIGN_STEP_BUDGET``: `inaccurate` EMI at 32x with its estimate, in
+    bounded work (before: 847 Newton iterations, 75 M integrator steps, the 64x ramp ending
+    work_limit; now 478 and 5.4 M)."""
     design = delens.Design(1.5, 0.16, 2.76, jlim=120.0, breakdown_field=math.inf)
     result, steps = traced(design, "ignored", monkeypatch)
     assert result.status == "inaccurate" and result.mode == "EMI"
     assert result.voltage == pytest.approx(0.72758, rel=2e-5)
     assert 1e-6 < result.estimated_error < 1e-4
+    assert result.steps == 640
     assert result.newton_iterations < 700
-    assert steps < 40_000_000
+    assert steps < 8_000_000
 
 
 @pytest.mark.slow

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from delens._core.codes import Status
+from delens._core.codes import Mode, Status
 
 #: Factor on the embedded estimate (summed local errors of the final solve) that makes it an
 #: upper bound of the reported quantities' relative error where it is used as the screen
@@ -218,10 +218,17 @@ def refine(
         if current >= NUMERICAL_CAP:
             stop = stop | ~level.converged
         pending[rows] = ~accurate[rows] & ~stop
-        if current * 2 <= max_refinement:  # the budget cuts what the ladder would go on with
+        if current * 2 <= max_refinement and level.work is not None:  # the budget cuts what the ladder would go on with
             over = pending[rows] & ~level.converged & (spent[rows] >= budget)
             exhausted[rows[over]] = True
             pending[rows[over]] = False
+            # A fold (EMI) not yet accurate is not refined where the next level (at least
+            # FOLD_LEVEL_GROWTH times this one's work) would take the design past the budget:
+            # it stays `inaccurate` at this level (issue 25, item 5: the fold of each fixed-step
+            # mesh converges at second order, 4x the work per level beyond 2x).
+            fold = pending[rows] & level.converged & (level.mode == Mode.EMI)
+            fold &= spent[rows] + FOLD_LEVEL_GROWTH * level.work > budget
+            pending[rows[fold]] = False
         failed_before = ~level.converged
         ever_converged = ever_converged | level.converged
         earlier = previous
@@ -249,6 +256,9 @@ def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
     return LevelResult(level.converged[keep], level.mode[keep], level.quantities[keep], level.embedded[keep], numerical, reach)
 
 
+#: A level's work over the coarser level's beyond 2x (the actuator steps x4), for the budget of
+#: a fold's refinement (:func:`refine`).
+FOLD_LEVEL_GROWTH = 4.0
 #: The integrator steps (shots times their mesh, over every level solved) after which a design
 #: whose last level failed is not refined further (:func:`refine`'s ``budget``): about 2 s of
 #: one thread at ~0.3 us a step. It ends ``work_limit`` if no level converged, else
@@ -304,7 +314,7 @@ def level_starts(records, designs) -> np.ndarray:
     :func:`delens._core.direct.fold_from_start`; anything else none (the level is solved cold,
     as a start that fails its checks)."""
     from delens._core.batch import no_starts
-    from delens._core.codes import Condition, Mode
+    from delens._core.codes import Condition
 
     starts = no_starts(len(records))
     converged = np.asarray(records["status"]) == Status.CONVERGED
