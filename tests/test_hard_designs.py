@@ -71,7 +71,7 @@ def test_the_rest_bound_never_names_a_design_that_has_a_rest_state(model):
     has_rest = (drawn.delens_status == "converged") | (drawn.baseline_status == "converged")
     assert not (drawn.named & has_rest).any()
     if model == "arruda_boyce":
-        assert drawn.named.sum() >= 4  # 4 of the 6 rest states that lock
+        assert drawn.named.sum() >= 5  # 5 of the 6 rest states that lock (16, 60, 78, 110, 146)
 
 
 @pytest.mark.slow

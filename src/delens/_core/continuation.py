@@ -96,7 +96,7 @@ def locked_at_rest(design):
     least the mean :func:`least_mean_area_stretch`, and the locking models (Gent, Arruda-Boyce)
     lock on ``I1 = l1^2 + l2^2 + (l1 l2)^-2``, least, at a given area stretch, in the equibiaxial
     state: locked there (``q <= 0``), the membrane cannot hold the volume. A bound, found
-    before any shot (census, Arruda-Boyce: 4 of the 6 rest states that lock). Only where the
+    before any shot (census, Arruda-Boyce: 5 of the 6 rest states that lock). Only where the
     mean is at least 1: ``I1 >= 2 J + J^-2`` at an area stretch ``J``, increasing in ``J`` from
     ``J = 1`` on only (below 1 a point stretched more than the mean may have the smaller
     ``I1``: no verdict; census, Gent: 21 designs with a rest state have a mean below 1 and
