@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import delens
-from delens._core.batch import curve_batch, failure_batch, failure_batch_parallel
+from delens._core.batch import curve_batch, failure_batch, failure_batch_parallel, no_starts
 from delens._core.codes import STATUS_TEXTS, Mode, Status
 from delens._core.continuation import MAX_CONTINUATION_STEPS
 from delens._core.newton import NEWTON_BUDGET
@@ -60,8 +60,8 @@ def test_parallel_batch_is_bit_identical_to_serial_and_to_single_calls():
     settings = delens.Settings().kernel_settings()
     serial = np.empty(len(designs), FAILURE_DTYPE)
     parallel = np.empty(len(designs), FAILURE_DTYPE)
-    failure_batch(records, valid, np.arange(len(designs)), 0, False, settings, serial)
-    failure_batch_parallel(records, valid, np.arange(len(designs)), 0, False, settings, parallel)
+    failure_batch(records, valid, np.arange(len(designs)), no_starts(len(designs)), 0, False, settings, serial)
+    failure_batch_parallel(records, valid, np.arange(len(designs)), no_starts(len(designs)), 0, False, settings, parallel)
     assert _same(serial, parallel)
     for i in range(3):
         assert _same(serial[i : i + 1], failure_record(designs[i])[None])
@@ -130,23 +130,39 @@ def test_near_hang_equilibrium_ends_within_the_work_budget():
 
 
 @pytest.mark.parametrize(
-    "size, volume",
-    [(1e20, 0.16), (1e20, 1e-7), (1e20, 10.0), (1e50, 1e-6), (1e60, 1e-7)],
+    "size, volume, status",
+    [
+        (1e20, 0.16, Status.NON_FINITE),
+        (1e20, 1e-7, Status.NON_FINITE),
+        (1e20, 10.0, Status.GENT_LIMIT),
+        (1e50, 1e-6, Status.NON_FINITE),
+        (1e60, 1e-7, Status.NON_FINITE),
+    ],
 )
-def test_extreme_designs_end_with_a_named_status(size, volume):
+def test_extreme_designs_end_with_a_named_status(size, volume, status):
     """B/A = 1e20 (any volume) and B/A >= 1e50 with v/a^3 <= 1e-6 raised ZeroDivisionError
     inside the compiled solver (issue 12); a division by zero now gives inf/NaN and a status.
     Such frames are outside a Design (B/A <= 1000: at 1e50 the rest state was "converged" on
-    steps of 3e48), so the kernels are called on the raw records here."""
+    steps of 3e48), so the kernels are called on the raw records here. v/a^3 = 10 at b/B 4
+    cannot be held below J_lim = 120 whatever B/A (the hemisphere of the cap volume 640 has a
+    mean area stretch of 91, I1 - 3 >= 179): named `gent_limit` before any shot
+    (``continuation.locked_at_rest``; it ended `non_finite` in the shots before)."""
     with pytest.raises(ValueError, match=r"size \(B/A\) must be in \(1, 1000\]"):
         delens.Design(prestretch=4.0, volume=volume, size=size)
     designs = np.zeros(1, DESIGN_DTYPE)
     designs[0] = (4.0, volume * 64.0, size, 1.0 / 120.0, 7.042, delens.Design(4.0, 0.16, 2.76).kernel_material)
     out = np.empty(1, FAILURE_DTYPE)
     failure_batch(
-        designs, np.ones(1, dtype=np.bool_), np.zeros(1, dtype=np.int64), 0, False, delens.Settings().kernel_settings(), out
+        designs,
+        np.ones(1, dtype=np.bool_),
+        np.zeros(1, dtype=np.int64),
+        no_starts(1),
+        0,
+        False,
+        delens.Settings().kernel_settings(),
+        out,
     )
-    assert out[0]["status"] == Status.NON_FINITE
+    assert out[0]["status"] == status
 
 
 def test_a_chunk_with_extreme_designs_gives_rows_with_named_statuses():
