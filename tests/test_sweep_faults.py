@@ -1152,16 +1152,3 @@ def test_a_design_that_raises_is_one_error_row(tmp_path, monkeypatch):
     others = frame.index != 3
     assert np.array_equal(frame.voltage[others], clean.voltage[others], equal_nan=True)
     assert report.status_counts["error"] == 1
-
-
-def test_the_cold_cache_check_looks_at_this_copy_of_the_core(tmp_path):
-    """The compile notice of ``delens sweep``: a warm cache here (a solve has run), a cold one in
-    an empty cache directory (only imports, no compile, in a fresh process)."""
-    from delens.sweep.driver import kernels_cached
-
-    delens.failure_limit(delens.Design(prestretch=4.0, volume=0.16, size=2.76))
-    assert kernels_cached()
-    code = "from delens.sweep.driver import kernels_cached; print(kernels_cached())"
-    env = dict(os.environ, DELENS_CACHE_DIR=str(tmp_path / "empty-cache"))
-    answer = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
-    assert answer.stdout.strip() == "False", answer.stderr

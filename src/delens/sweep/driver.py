@@ -198,17 +198,6 @@ def resolve_workers(workers) -> int:
     return int(workers)
 
 
-def kernels_cached() -> bool:
-    """Whether numba's on-disk cache of the core kernels exists (else the first run compiles, ~20 s)."""
-    from delens._core.failure import failure_kernel
-
-    try:  # numba's cache directory of this installed copy of the core (one per source path)
-        directory = Path(failure_kernel._cache._cache_path)
-    except AttributeError:  # a numba without this internal: say nothing rather than guess
-        return True
-    return directory.is_dir() and any(directory.glob("*failure_kernel-*.nbi"))
-
-
 _WORKER_SCENE: Scene | None = None
 
 
