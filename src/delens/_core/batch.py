@@ -30,7 +30,7 @@ from delens._core.codes import Status
 from delens._core.continuation import clear_equilibrium, curve_kernel
 from delens._core.direct import clear_warm_start, failure_search_from
 from delens._core.failure import clear_failure
-from delens._core.material import jit, record_material
+from delens._core.material import jit, jit_separate, record_material
 from delens._core.newton import make_workspace
 from delens._core.profiles import profile_kernel
 from delens._core.records import WARM_START_DTYPE, DesignParameters
@@ -92,7 +92,7 @@ def nearest_solved(keys, solutions, k):
     return nearest
 
 
-@jit
+@jit_separate
 def failure_block(designs, valid, tension_reading, both_modes, settings, out, first, stop):
     """Rows ``first..stop-1`` in order, each warm-started from :func:`nearest_solved` among the
     earlier rows of this block (the first cold), in one workspace (one block runs on one
@@ -133,7 +133,7 @@ def block_bounds(blocks, warm):
     return bounds[: count + 1]
 
 
-@jit
+@jit_separate
 def failure_batch(designs, valid, blocks, tension_reading, both_modes, settings, out):
     """:func:`delens._core.direct.failure_search` on each design into the record ``out[i]``,
     block by block (:func:`failure_block`: one code path, cold or warm); the blocks are the runs
@@ -144,7 +144,7 @@ def failure_batch(designs, valid, blocks, tension_reading, both_modes, settings,
         failure_block(designs, valid, tension_reading, both_modes, settings, out, bounds[b], bounds[b + 1])
 
 
-@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy", no_cfunc_wrapper=True)
 def failure_batch_parallel(designs, valid, blocks, tension_reading, both_modes, settings, out):
     """:func:`failure_batch` with the loop over its blocks under ``prange`` (numba threads in one
     process); the same results as :func:`failure_batch` (the blocks are independent)."""
@@ -153,7 +153,7 @@ def failure_batch_parallel(designs, valid, blocks, tension_reading, both_modes, 
         failure_block(designs, valid, tension_reading, both_modes, settings, out, bounds[b], bounds[b + 1])
 
 
-@jit
+@jit_separate
 def curve_batch(designs, valid, voltages, settings, out, unknowns):
     """One continuation (:func:`delens._core.continuation.curve_kernel`) per design along its row
     of non-decreasing ``voltages``: ``out[i, j]`` an EQUILIBRIUM_DTYPE record, ``unknowns[i, j]``

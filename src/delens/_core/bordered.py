@@ -31,7 +31,7 @@ from delens._core import line_search
 from delens._core.arrays import copy_into
 from delens._core.codes import Condition, Status, Tension
 from delens._core.continuation import make_scan, scan_recorded
-from delens._core.material import jit, membrane_stresses
+from delens._core.material import jit, jit_separate, membrane_stresses
 from delens._core.newton import actuator_part, iteration_budget, lens_part
 from delens._core.records import BorderedSolution
 
@@ -168,7 +168,7 @@ def make_solution():
     return BorderedSolution(np.zeros((4, 4)), np.zeros((2, 2)), np.empty(4), np.empty(3), make_scan())
 
 
-@jit
+@jit_separate
 def jacobian(z, condition, tension_reading, bordered, design, settings, work, solution):
     """Forward-difference Jacobian at ``z`` into ``solution.jacobian``, from the shots at ``z``
     in ``solution`` (lens, actuator, scan).
@@ -249,7 +249,7 @@ def _linear_row(condition, w, c, z, r, norm):
     return max(norm, abs(r[3]))
 
 
-@jit
+@jit_separate
 def newton_bordered(z, condition, w, c, tension_reading, design, settings, work, solution):
     """Damped Newton on the bordered system of the module docstring: ``condition`` NONE (-1,
     the fixed voltage ``z[3]``), 0 LT, 1 EB (the margin row) or :attr:`Condition.LINEAR` (``w . z = c``).

@@ -42,7 +42,7 @@ from delens._core.bordered import (
 )
 from delens._core.codes import BranchEnd, Condition, Status
 from delens._core.continuation import voltage_scale
-from delens._core.material import is_neo_hookean, jit, material_actuator_stresses
+from delens._core.material import is_neo_hookean, jit, jit_separate, material_actuator_stresses
 from delens._core.records import Crossings
 from delens._core.rk45 import MAX_STATE
 
@@ -146,7 +146,7 @@ def _chord_solve(z, z_a, z_b, p, scale, tension_reading, design, settings, work,
     return linear_newton(z, w, c, tension_reading, design, settings, work, solution)
 
 
-@jit
+@jit_separate
 def locate_fold(z_a, z_m, z_b, scale, tension_reading, design, settings, work, solution, z_fold):
     """The maximum of phi on the branch through ``z_a``, ``z_m``, ``z_b`` (phi largest at
     ``z_m``), by successive parabolic interpolation in the chord coordinate ``p`` of
@@ -255,7 +255,7 @@ def _record_crossings(z_a, margins_a, z_b, margins_b, tension_reading, design, s
     return Status.CONVERGED
 
 
-@jit
+@jit_separate
 def follow_branch(z_previous, z_current, tension_reading, both_modes, design, settings, work, crossings, end):
     """Follow the branch on from its last two points (pseudo-arclength, module docstring).
 

@@ -15,7 +15,7 @@ import numpy as np
 from delens._core.arrays import copy_into
 from delens._core.codes import Model, Status
 from delens._core.lens import apex_radius_of_curvature
-from delens._core.material import jit, locking_status, membrane_stresses
+from delens._core.material import jit, jit_separate, locking_status, membrane_stresses
 from delens._core.newton import actuator_part, make_workspace, newton
 from delens._core.records import SCAN_DTYPE, DesignParameters
 from delens._core.shots import lens_shot, scan_actuator
@@ -77,7 +77,7 @@ def rest_failure(code, x, design):
     return code
 
 
-@jit
+@jit_separate
 def solve_rest(x, design, settings, work):
     """The rest state (phi = 0) at the prescribed volume, into ``x``.
 
@@ -185,7 +185,7 @@ def voltage_scale(design):
     return min(math.sqrt(prestress / prestretch**3), design.breakdown_field / prestretch**2)
 
 
-@jit
+@jit_separate
 def continue_to(x, voltage, target_voltage, design, settings, work):
     """Continue the solution ``x`` at ``voltage`` to ``target_voltage`` (secant predictor,
     step halving on failure, growth after easy steps). Returns ``(status, steps taken)``;
@@ -286,7 +286,7 @@ def _fill_equilibrium(code, x, voltage, design, settings, work, taken, out):
     out.max_gent_ratio = scan[0].max_gent_ratio
 
 
-@jit
+@jit_separate
 def equilibrium_kernel(design, target_voltage, settings, out, x):
     """The equilibrium at ``target_voltage`` by continuation from the rest state; fills the
     record ``out`` (:data:`delens._core.records.EQUILIBRIUM_DTYPE`) and the unknowns ``x``."""
@@ -298,7 +298,7 @@ def equilibrium_kernel(design, target_voltage, settings, out, x):
     _fill_equilibrium(code, x, target_voltage, design, settings, work, taken, out)
 
 
-@jit
+@jit_separate
 def curve_kernel(design, voltages, settings, out, unknowns):
     """Equilibria along increasing ``voltages`` by one continuation from the rest state.
 

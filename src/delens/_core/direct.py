@@ -47,7 +47,7 @@ from delens._core.codes import Condition, Mode, Search, Status
 from delens._core.continuation import make_scan, spherical_cap_guess, voltage_scale
 from delens._core.failure import clear_failure, ramp_search
 from delens._core.lens import apex_radius_of_curvature
-from delens._core.material import jit
+from delens._core.material import jit, jit_separate
 from delens._core.newton import clear_counters, det3, make_workspace
 from delens._core.records import WARM_START_DTYPE, BorderedSolution, RestReference
 
@@ -176,7 +176,7 @@ def warm_attempt(start, predictions, rest, tension_reading, design, settings, wo
     return accepted and no_instability_passed(solution.jacobian, rest.determinant, solution.scan), condition
 
 
-@jit
+@jit_separate
 def direct_failure(design, tension_reading, settings, work, out, start, warm_solution):
     """The first failure by the bordered solve; fills the FAILURE_DTYPE record ``out`` and
     returns True, or returns False (the caller falls back on the voltage ramp; ``out`` is then
@@ -409,7 +409,7 @@ def failure_search(design, tension_reading, both_modes, settings, out):
     failure_search_from(design, tension_reading, both_modes, settings, work, out, starts[0], starts[1])
 
 
-@jit
+@jit_separate
 def failure_search_from(design, tension_reading, both_modes, settings, work, out, start, solution):
     """:func:`failure_search` in the workspace ``work`` (its counters are reset), started from
     a neighbour's solution ``start`` (a :data:`delens._core.records.WARM_START_DTYPE` record,

@@ -27,7 +27,7 @@ from delens._core.continuation import (
 )
 from delens._core.illinois import illinois_update, secant_point
 from delens._core.lens import apex_radius_of_curvature
-from delens._core.material import jit, membrane_stresses
+from delens._core.material import jit, jit_separate, membrane_stresses
 from delens._core.newton import clear_counters, make_workspace, newton
 from delens._core.records import BRANCH_END_DTYPE, NO_BREAKDOWN
 
@@ -44,7 +44,7 @@ def voltage_ceiling(design):
     return 50.0 * max(math.sqrt(prestress / prestretch**3), design.breakdown_field / prestretch**2)
 
 
-@jit
+@jit_separate
 def failure_root(condition, tension_reading, end_a, end_b, design, settings, work, x_root, scan):
     """The voltage where ``margin`` of ``condition`` vanishes between the bracket's ends
     ``end_a`` and ``end_b``, each ``(voltage, margin, solution x)``.
@@ -142,7 +142,7 @@ def failure_kernel(design, tension_reading, both_modes, settings, out):
     ramp_search(design, tension_reading, both_modes, settings, make_workspace(settings.actuator_steps), out)
 
 
-@jit
+@jit_separate
 def ramp_search(design, tension_reading, both_modes, settings, work, out):
     """Rest state, continuation in voltage and the failure-limited state; fills the record
     ``out`` (:data:`delens._core.records.FAILURE_DTYPE`). The counters of ``work`` start at zero

@@ -16,7 +16,7 @@ import math
 
 import numba
 
-jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
 
 #: Taylor coefficients of ``L(b) = sum_n c_n b^(2n - 1)``: ``c_n = 2^(2n) B_2n / (2n)!``.
 _C1 = 1.0 / 3.0

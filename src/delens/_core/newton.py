@@ -19,7 +19,7 @@ import numpy as np
 
 from delens._core import line_search
 from delens._core.codes import Status
-from delens._core.material import jit, locking_status, material_actuator_stresses, membrane_stresses
+from delens._core.material import jit, jit_separate, locking_status, material_actuator_stresses, membrane_stresses
 from delens._core.records import COUNTERS_DTYPE, Workspace
 from delens._core.rk45 import MAX_STATE, STAGES
 from delens._core.shots import actuator_shot, lens_shot
@@ -172,7 +172,7 @@ def det3(J):
     )
 
 
-@jit
+@jit_separate
 def newton(x, voltage, design, settings, work):
     """Damped Newton on ``F(x) = 0`` at fixed voltage, starting from and updating ``x``.
 

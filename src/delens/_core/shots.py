@@ -12,7 +12,7 @@ from delens._core.actuator import actuator_rhs, field_slope, hoop_stress_slope
 from delens._core.codes import Status, System
 from delens._core.illinois import illinois_update, secant_point
 from delens._core.lens import apex_series
-from delens._core.material import jit, jit_inline, locking_status, material_actuator_stresses
+from delens._core.material import jit, jit_inline, jit_separate, locking_status, material_actuator_stresses
 from delens._core.rk45 import MAX_STATE, STAGES, integrate, rhs, rk_step
 
 
@@ -31,7 +31,7 @@ def lens_mesh(steps, grading):
     return graded, junction, (1.0 - junction) / (steps - graded)
 
 
-@jit
+@jit_separate
 def lens_shot(apex_stretch, pressure, material, steps, grading, k, y_stage, y, nodes):
     """Integrate the lens from the apex to ``R = 1``; ``y`` ends as ``(l1, r, theta, z, V)``.
 
@@ -71,7 +71,7 @@ def lens_shot(apex_stretch, pressure, material, steps, grading, k, y_stage, y, n
     return code, total + error
 
 
-@jit
+@jit_separate
 def actuator_shot(frame_stretch, prestretch, size, voltage, material, steps, k, y_stage, y, nodes):
     """Integrate the actuator inward from the frame ``R = B/A`` (``l1 = frame_stretch``,
     ``l2 = b/B``, eq 12) to the lens edge ``R = 1``; ``y`` ends as ``(l1, l2)`` there.
@@ -126,7 +126,7 @@ def refine_minimum(quantity, radius, h, y_start, slope_start, slope_end, voltage
     return value, where
 
 
-@jit
+@jit_separate
 def scan_actuator(nodes, steps, voltage, material, k, y_stage, y_start, y_try, dy, out):
     """Extremes over a recorded actuator shot (``nodes[j]`` is the state after j steps).
 

@@ -6,4 +6,4 @@ from __future__ import annotations
 
 import numba
 
-jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
