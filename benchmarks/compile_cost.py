@@ -1,6 +1,6 @@
 """Where the first run's time goes: numba compiles, per kernel, from an empty cache (issue 25).
 
-    python benchmarks/compile_cost.py [--steps tables,grid,api,optics] [--cache DIR]
+    python benchmarks/compile_cost.py [--steps tables,grid,api,optics] [--cache DIR] [--source DIR]
 
 Each step runs in a fresh process and is measured as that process's CPU time (user + sys, the
 operating system's accounting: on this shared machine wall time measures the other sessions'
@@ -9,6 +9,9 @@ numba compile-event listener (``numba.core.event``) times every dispatcher compi
 of the compiles it triggers (its callees), in process CPU time: the table lists the kernels by
 that exclusive cost, with the number of signatures compiled (more than one: a kernel compiled
 for several argument types, e.g. integer literals).
+
+``--source DIR`` runs the steps on another checkout's ``src`` (first on the children's path: e.g.
+``git archive COMMIT src | tar -x -C /tmp/before``), for a before/after in one session.
 
 Steps, in order, sharing one cache that starts empty (``--cache``, default a new temporary
 directory):
@@ -81,13 +84,15 @@ STEPS = {
 }
 
 
-def run_step(name: str, cache: Path, scratch: Path, top: int) -> dict:
+def run_step(name: str, cache: Path, scratch: Path, top: int, source: str | None = None) -> dict:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     load_before = os.getloadavg()[0]
     wall = time.perf_counter()
     out = scratch / f"{name}.json"
     env = dict(os.environ, DELENS_CACHE_DIR=str(cache), COMPILE_COST_CODE=STEPS[name], COMPILE_COST_OUT=str(out))
     env["COMPILE_COST_TMP"] = str(scratch)
+    if source:
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [source, env.get("PYTHONPATH")]))
     done = subprocess.run([sys.executable, "-c", CHILD], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - wall
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -119,12 +124,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", default="tables,grid,api,optics", help="comma-separated, from: " + ", ".join(STEPS))
     parser.add_argument("--cache", help="the cache directory (default: a new, empty temporary one)")
     parser.add_argument("--top", type=int, default=15, help="kernels listed per step")
+    parser.add_argument(
+        "--source", help="run the steps on this source directory (a checkout's src) instead of the installed delens"
+    )
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="delens-compile-") as scratch:
         cache = Path(args.cache) if args.cache else Path(scratch) / "cache"
-        print(f"cache {cache} (empty: {not cache.exists() or not any(cache.iterdir())}); {os.cpu_count()} cores")
+        print(
+            f"cache {cache} (empty: {not cache.exists() or not any(cache.iterdir())}); {os.cpu_count()} cores; source {args.source or 'installed'}"
+        )
         for name in args.steps.split(","):
-            run_step(name.strip(), cache, Path(scratch), args.top)
+            run_step(name.strip(), cache, Path(scratch), args.top, args.source)
     return 0
 
 
