@@ -11,6 +11,11 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+from delens._core.linking import BY_SYMBOL
+
+pytestmark = pytest.mark.skipif(not BY_SYMBOL, reason="numba < 0.63: no reload hook, separate kernels are linked")
 
 #: A toy kernel module: ``leaf`` separate, ``middle`` and ``top`` ordinary kernels above it.
 MODULE = textwrap.dedent(

@@ -23,7 +23,11 @@ import importlib
 
 from llvmlite import binding as llvm
 from numba.core import cgutils, imputils, types
-from numba.core.registry import CPUDispatcher
+from numba.core.registry import CPUDispatcher, cpu_target
+
+#: Whether callers call by symbol: a code library's ``_reload_init`` (the hook that reloads the
+#: callees of a cached caller) is numba 0.63's; before, separate kernels are linked as numba does.
+BY_SYMBOL = hasattr(cpu_target.target_context.codegen().create_library("delens.linking.probe"), "_reload_init")
 
 #: The symbols bound so far: name -> address (one binding per process and kernel overload).
 BOUND: dict[str, int] = {}
@@ -103,7 +107,7 @@ class SeparateDispatcher(CPUDispatcher):
 
     def add_overload(self, cres):
         super().add_overload(cres)
-        if cres.objectmode:
+        if cres.objectmode or not BY_SYMBOL:
             return
         function = self.py_func
         argtypes = tuple(cres.signature.args)
