@@ -50,6 +50,11 @@ MODULE = textwrap.dedent(
 
 
     @jit
+    def over_middle(a):  # compiled after middle is cached: links middle's loaded library
+        return middle(a) * 2.0
+
+
+    @jit
     def unrelated(x):
         return x + 1.0
 
@@ -76,7 +81,7 @@ PROBE = textwrap.dedent(
         for k in range(5):
             t.unrelated(float(k))
     a = np.ones(4)
-    value = t.leaf(0, 1.0, a)[0] if "leaf" in sys.argv else t.top(a)
+    value = t.leaf(0, 1.0, a)[0] if "leaf" in sys.argv else t.over_middle(a) if "over" in sys.argv else t.top(a)
     print(json.dumps({"value": value, "a": a.tolist(), "leaf_signatures": len(t.leaf.signatures),
                       "hits": {k: sum(getattr(t, k).stats.cache_hits.values()) for k in ("leaf", "top")}}))
     """
@@ -141,3 +146,16 @@ def test_the_call_does_not_depend_on_the_compiling_process(tmp_path):
     again = _run(directory)  # top from the cache, with the new leaf
     assert again["hits"] == {"leaf": 1, "top": 1}
     assert {k: again[k] for k in EXPECTED} == EXPECTED
+
+
+def test_a_caller_of_a_cached_kernel_reloads_the_separate_kernels_it_calls(tmp_path):
+    """``over_middle`` compiled in a process that loads ``middle`` from the cache: its code calls
+    ``leaf`` by symbol through ``middle``'s, so it must reload ``leaf`` when it is loaded (numba's
+    loaded library had no reload hooks: the call was to an unbound symbol, a segfault)."""
+    directory = _toy(tmp_path)
+    _run(directory)  # middle, top and leaf cached
+    compiled = _run(directory, "over")  # over_middle compiled over the cached middle
+    loaded = _run(directory, "over")  # over_middle from the cache, leaf reloaded first
+    assert compiled["value"] == loaded["value"] == 20.0  # ones(4) + 1: sum 8, first 2; twice
+    assert loaded["a"] == [2.0] * 4
+

@@ -22,7 +22,7 @@ import hashlib
 import importlib
 
 from llvmlite import binding as llvm
-from numba.core import cgutils, imputils, types
+from numba.core import cgutils, compiler, imputils, types
 from numba.core.registry import CPUDispatcher, cpu_target
 
 #: Whether callers call by symbol: a code library's ``_reload_init`` (the hook that reloads the
@@ -121,6 +121,23 @@ class SeparateDispatcher(CPUDispatcher):
         impl = _call_by_symbol(cres.fndesc, name, Reload(function.__module__, function.__qualname__, argtypes))
         selector.versions = [(signature, impl) for signature, _linked in selector.versions]
         selector._cache.clear()
+
+
+_NUMBA_REBUILD = compiler.CompileResult._rebuild.__func__
+
+
+def _rebuild(cls, *args, **kwargs):
+    """numba's rebuild of a cached kernel, whose library then keeps the kernel's reload hooks:
+    numba's loaded library has none, so a caller compiled later that links it lost the hooks of
+    the separate kernels its code calls (a null call in a process loading that caller)."""
+    result = _NUMBA_REBUILD(cls, *args, **kwargs)
+    if result.reload_init:
+        result.library._reload_init.update(result.reload_init)
+    return result
+
+
+if BY_SYMBOL:
+    compiler.CompileResult._rebuild = classmethod(_rebuild)
 
 
 def separate(**options):
