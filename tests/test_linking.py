@@ -158,4 +158,3 @@ def test_a_caller_of_a_cached_kernel_reloads_the_separate_kernels_it_calls(tmp_p
     loaded = _run(directory, "over")  # over_middle from the cache, leaf reloaded first
     assert compiled["value"] == loaded["value"] == 20.0  # ones(4) + 1: sum 8, first 2; twice
     assert loaded["a"] == [2.0] * 4
-
