@@ -30,7 +30,7 @@ from delens._core.codes import Condition, Status
 from delens._core.continuation import clear_equilibrium, curve_kernel
 from delens._core.direct import clear_warm_start, failure_search_from
 from delens._core.failure import clear_failure
-from delens._core.material import jit, record_material
+from delens._core.material import jit, jit_separate, record_material
 from delens._core.newton import make_workspace
 from delens._core.profiles import profile_kernel
 from delens._core.records import WARM_START_DTYPE, DesignParameters
@@ -93,7 +93,7 @@ def nearest_solved(keys, solutions, k):
     return nearest
 
 
-@jit
+@jit_separate
 def failure_block(designs, valid, starts, tension_reading, both_modes, settings, out, first, stop):
     """Rows ``first..stop-1`` in order, each started from its own ``starts[i]`` (a coarser mesh
     level's solution, :mod:`delens.refine`) where that has a condition, else warm-started from
@@ -135,7 +135,7 @@ def block_bounds(blocks, warm):
     return bounds[: count + 1]
 
 
-@jit
+@jit_separate
 def failure_batch(designs, valid, blocks, starts, tension_reading, both_modes, settings, out):
     """:func:`delens._core.direct.failure_search` on each design into the record ``out[i]``,
     block by block (:func:`failure_block`: one code path, cold or warm); the blocks are the runs
@@ -147,7 +147,7 @@ def failure_batch(designs, valid, blocks, starts, tension_reading, both_modes, s
         failure_block(designs, valid, starts, tension_reading, both_modes, settings, out, bounds[b], bounds[b + 1])
 
 
-@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy", no_cfunc_wrapper=True)
 def failure_batch_parallel(designs, valid, blocks, starts, tension_reading, both_modes, settings, out):
     """:func:`failure_batch` with the loop over its blocks under ``prange`` (numba threads in one
     process); the same results as :func:`failure_batch` (the blocks are independent)."""
@@ -165,7 +165,7 @@ def no_starts(n: int) -> np.ndarray:
     return starts
 
 
-@jit
+@jit_separate
 def curve_batch(designs, valid, voltages, settings, out, unknowns):
     """One continuation (:func:`delens._core.continuation.curve_kernel`) per design along its row
     of non-decreasing ``voltages``: ``out[i, j]`` an EQUILIBRIUM_DTYPE record, ``unknowns[i, j]``
