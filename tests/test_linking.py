@@ -124,6 +124,7 @@ def test_a_separate_kernel_is_called_not_linked(tmp_path, monkeypatch):
     assert "1.000000e+02" in t.control.overloads[t.control.signatures[0]].library.get_llvm_str()
 
 
+@pytest.mark.slow  # fresh processes, each compiling the toy kernels
 def test_a_cached_caller_reloads_its_separate_callees(tmp_path):
     directory = _toy(tmp_path)
     first = _run(directory)
@@ -133,6 +134,7 @@ def test_a_cached_caller_reloads_its_separate_callees(tmp_path):
     assert second["hits"] == {"leaf": 1, "top": 1}  # top from the cache, leaf loaded before it
 
 
+@pytest.mark.slow  # fresh processes, each compiling the toy kernels
 def test_the_call_does_not_depend_on_the_compiling_process(tmp_path):
     """numba names a compiled function with a per-process number: a cached caller calling that
     name would fail (LLVM cannot resolve it) once another process has recompiled the callee (two
@@ -148,6 +150,7 @@ def test_the_call_does_not_depend_on_the_compiling_process(tmp_path):
     assert {k: again[k] for k in EXPECTED} == EXPECTED
 
 
+@pytest.mark.slow  # fresh processes, each compiling the toy kernels
 def test_a_caller_of_a_cached_kernel_reloads_the_separate_kernels_it_calls(tmp_path):
     """``over_middle`` compiled in a process that loads ``middle`` from the cache: its code calls
     ``leaf`` by symbol through ``middle``'s, so it must reload ``leaf`` when it is loaded (numba's
