@@ -340,7 +340,7 @@ def level_of_records(part, mesh=None) -> LevelResult:
             + np.asarray(part["actuator_shots"], dtype=np.float64) * mesh[1]
         )
     return LevelResult(
-        converged=np.asarray(part["status"]) == 0,
+        converged=np.asarray(part["status"]) == Status.CONVERGED,
         mode=np.array(part["mode"]),
         quantities=np.column_stack([part["rest_rho"], part["voltage"], part["rho"]]),
         embedded=np.array(part["embedded_error"]),
