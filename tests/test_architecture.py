@@ -213,3 +213,34 @@ def test_the_table_cells_are_the_tables_scene():
     assert len(table_designs()) == 15 and set(table_designs()) == set(scene)
     assert [d.volume for d in table_designs()][:5] == [0.07] * 5  # volume-major, as the paper's tables read
     assert wp.scene_designs(scene_path("tables")) == scene
+
+
+IMPORT_EVERYTHING = """
+import numba.core.event as event
+compiled = []
+class Listener(event.Listener):
+    def on_start(self, item):
+        compiled.append(item.data["dispatcher"].py_func.__name__)
+    def on_end(self, item):
+        pass
+event.register("numba:compile", Listener())
+import pkgutil, importlib, delens
+for module in pkgutil.walk_packages(delens.__path__, "delens."):
+    if not module.name.endswith("__main__"):
+        importlib.import_module(module.name)
+print(compiled)
+"""
+
+
+def test_importing_delens_compiles_nothing(tmp_path):
+    """Every module of the package imported in a fresh process on an empty kernel cache: no
+    kernel compiles (kernels compile on first call; a material of the library defined at import
+    once compiled the Arruda-Boyce modulus factor, with the compile notice)."""
+    import os
+    import sys
+
+    environment = dict(os.environ, DELENS_CACHE_DIR=str(tmp_path / "kernels"))
+    run = subprocess.run([sys.executable, "-c", IMPORT_EVERYTHING], capture_output=True, text=True, env=environment, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]", run.stdout
+    assert "compiling" not in run.stderr, run.stderr

@@ -66,8 +66,10 @@ MODELS = {
 }
 
 
-def _parameters(model: str, constants: dict) -> tuple[float, np.ndarray]:
-    """``(mu in Pa, kernel parameter array)`` of a model's constants (checked)."""
+def _parameters(model: str, constants: dict, *, check_only: bool = False) -> tuple[float, np.ndarray]:
+    """``(mu in Pa, kernel parameter array)`` of a model's constants (checked). ``check_only``:
+    the checks alone, calling no kernel (a material defined at import compiles nothing); the
+    values returned are then not the material's."""
     p = np.zeros(kernels.MATERIAL_PARAMETERS)
     if model in ("gent", "neo_hookean"):
         mu = constants["shear_modulus_pa"]
@@ -85,7 +87,8 @@ def _parameters(model: str, constants: dict) -> tuple[float, np.ndarray]:
         g_eq, locking = constants["g_eq_pa"], constants["locking_stretch"]
         if not (g_eq > 0.0 and 1.0 < locking < math.inf):
             raise ValueError(f"arruda_boyce needs g_eq_pa > 0 and locking_stretch in (1, inf), got {g_eq}, {locking}")
-        factor = float(kernels.arruda_boyce_modulus_factor(locking))
+        # zeta(1) >= 1 and finite for a locking stretch in (1, inf): nothing left to check
+        factor = 1.0 if check_only else float(kernels.arruda_boyce_modulus_factor(locking))
         mu = g_eq * factor
         p[0], p[1] = locking, 1.0 / factor
     elif model == "ogden":
@@ -144,7 +147,7 @@ class Material:
             constants[key] = value
         object.__setattr__(self, "constants", MappingProxyType(constants))
         try:
-            _parameters(self.model, constants)
+            _parameters(self.model, constants, check_only=True)
         except KeyError as missing:
             raise ValueError(f"{self.model} needs the constant {missing.args[0]}") from None
         eps_r = float(self.relative_permittivity)

@@ -20,6 +20,7 @@ index 1.40) in VHB 4910: Wang et al.'s Arruda-Boyce equilibrium network
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import time
 from pathlib import Path
@@ -36,13 +37,17 @@ from delens.voltage_program import VoltageProgram
 
 DEVICE = Device.paper()
 MATERIAL = materials.VHB4910_ARRUDA_BOYCE
-DESIGN = device_design(DEVICE, MATERIAL)
-BRANCHES = device_branches(MATERIAL)
-KV = kv_per_voltage(DEVICE, MATERIAL)
 STEP_KV = (2.0, 3.0, 4.0, 4.4)
 HOLDS = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 60.0, 100.0, 300.0, 600.0, 1000.0)
 #: Time steps of the hold curves (:func:`delens.lens_creep.hold_limits`; the sweep's default is 24).
 HOLD_STEPS = 64
+
+
+@functools.cache
+def device_setup():
+    """``(design, branches, kV per unit phi)`` of the study's device (on first use: the material's
+    modulus is a kernel's, and importing the study compiles nothing)."""
+    return device_design(DEVICE, MATERIAL), device_branches(MATERIAL), kv_per_voltage(DEVICE, MATERIAL)
 
 
 def creep_curves() -> pd.DataFrame:
@@ -61,13 +66,14 @@ def creep_curves() -> pd.DataFrame:
 
 
 def safe_voltages() -> tuple[pd.DataFrame, float, float]:
-    relaxed = failure_limit(DESIGN, settings=CREEP_SETTINGS).voltage
-    limits = hold_limits(DESIGN, HOLDS, BRANCHES, steps=HOLD_STEPS, relaxed_voltage=relaxed)
+    design, branches, kv = device_setup()
+    relaxed = failure_limit(design, settings=CREEP_SETTINGS).voltage
+    limits = hold_limits(design, HOLDS, branches, steps=HOLD_STEPS, relaxed_voltage=relaxed)
     rows = [
         {
             "hold": hold,
             "voltage": limits.voltage[k],
-            "voltage_kv": limits.voltage[k] * KV,
+            "voltage_kv": limits.voltage[k] * kv,
             "rho_min_over_a": limits.rho_min_over_a[k],
             "mode": limits.mode[k],
             "status": limits.status[k],
@@ -79,7 +85,7 @@ def safe_voltages() -> tuple[pd.DataFrame, float, float]:
 
 def dissipation_report() -> str:
     t, v = VoltageProgram.step(0.12, 200.0).grid(steps=4000, first_step=1e-4)
-    point = membrane_point_creep(t, v, BRANCHES, 3.0, material=MATERIAL)
+    point = membrane_point_creep(t, v, device_setup()[1], 3.0, material=MATERIAL)
     return (
         f"homogeneous equibiaxial point ({MATERIAL.name}, prestretch 3, step to phi 0.12 held 200 s, 4000 steps):\n"
         f"  least dissipation rate over the history: {point.dissipation_rate.min():.3e} (>= 0), "
@@ -106,10 +112,11 @@ def plot(curves: pd.DataFrame, safe: pd.DataFrame, relaxed: float, instantaneous
     fig.savefig(output / "creep_curves.png", dpi=120)
     plt.close(fig)
 
+    kv = device_setup()[2]
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     ax.semilogx(safe.hold, safe.voltage_kv, "o-", label="safe step voltage for the hold")
-    ax.axhline(instantaneous * KV, ls="--", color="C1", label=f"instantaneous failure ({instantaneous * KV:.4f} kV)")
-    ax.axhline(relaxed * KV, ls="--", color="C2", label=f"relaxed failure ({relaxed * KV:.4f} kV)")
+    ax.axhline(instantaneous * kv, ls="--", color="C1", label=f"instantaneous failure ({instantaneous * kv:.4f} kV)")
+    ax.axhline(relaxed * kv, ls="--", color="C2", label=f"relaxed failure ({relaxed * kv:.4f} kV)")
     ax.set_xlabel("hold time (s)")
     ax.set_ylabel("kV")
     ax.set_title("Largest step voltage without LT/EB during the hold")
@@ -131,9 +138,10 @@ def main(argv=None) -> None:
     curves.to_parquet(args.output / "creep_curves.parquet")
     safe.to_parquet(args.output / "safe_voltage.parquet")
     plot(curves, safe, relaxed, instantaneous, args.output)
+    kv = device_setup()[2]
     summary = (
         report
-        + f"relaxed failure phi {relaxed:.9f} ({relaxed * KV:.4f} kV), instantaneous (frozen) {instantaneous:.9f} ({instantaneous * KV:.4f} kV)\n"
+        + f"relaxed failure phi {relaxed:.9f} ({relaxed * kv:.4f} kV), instantaneous (frozen) {instantaneous:.9f} ({instantaneous * kv:.4f} kV)\n"
         + safe.to_string(index=False)
         + f"\nwall time {time.perf_counter() - start:.1f} s, load average {os.getloadavg()[0]:.2f}\n"
     )
@@ -145,6 +153,7 @@ def vhb4910_paper_device(safe: pd.DataFrame, relaxed: float, instantaneous: floa
     """The safe voltages in kV and the power each reaches (paraxial, D) against the rest power:
     the tuning range, for the relaxed and the instantaneous failure and for the holds."""
     zero = WANG_2016_VHB4910.scaled(0.0)
+    kv = device_setup()[2]
 
     def power_at(voltage_kv, hold, branches=None, at_once=False):
         frame = device_creep(
@@ -152,13 +161,13 @@ def vhb4910_paper_device(safe: pd.DataFrame, relaxed: float, instantaneous: floa
         )
         return frame.power_diopters.iloc[0], frame.power_diopters.iloc[1 if at_once else -1]
 
-    rest, relaxed_power = power_at(relaxed * KV, 1.0, branches=zero)
-    _, instantaneous_power = power_at(instantaneous * KV, 1.0, at_once=True)
+    rest, relaxed_power = power_at(relaxed * kv, 1.0, branches=zero)
+    _, instantaneous_power = power_at(instantaneous * kv, 1.0, at_once=True)
     lines = [
         f"paper device geometry (b/B 4, B/A 2.76, v/a^3 0.16, H = 1 mm, a = {DEVICE.lens_radius_mm:.3f} mm, n = {DEVICE.refractive_index}) in {MATERIAL.name}",
-        f"  kV per unit phi {KV:.4f}; rest power {rest:.3f} D",
-        f"  relaxed (equilibrium network) failure: {relaxed * KV:.4f} kV, power {relaxed_power:.3f} D, tuning range {relaxed_power - rest:.3f} D",
-        f"  instantaneous failure (frozen at rest): {instantaneous * KV:.4f} kV, power {instantaneous_power:.3f} D, tuning range {instantaneous_power - rest:.3f} D",
+        f"  kV per unit phi {kv:.4f}; rest power {rest:.3f} D",
+        f"  relaxed (equilibrium network) failure: {relaxed * kv:.4f} kV, power {relaxed_power:.3f} D, tuning range {relaxed_power - rest:.3f} D",
+        f"  instantaneous failure (frozen at rest): {instantaneous * kv:.4f} kV, power {instantaneous_power:.3f} D, tuning range {instantaneous_power - rest:.3f} D",
     ]
     for row in safe.itertuples():
         if row.hold in (1.0, 10.0, 60.0, 600.0):
