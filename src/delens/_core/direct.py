@@ -48,6 +48,7 @@ from delens._core.branch import least_stiffness, solve_fold
 from delens._core.codes import Condition, Mode, Search, Status
 from delens._core.continuation import locked_at_rest, make_scan, spherical_cap_guess, voltage_scale
 from delens._core.failure import clear_failure, ramp_search
+from delens._core.frame_end import at_frame_end, frame_end, frame_margins, to_frame_end
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import jit, jit_separate
 from delens._core.newton import clear_counters, det3, make_workspace
@@ -329,7 +330,26 @@ def direct_failure(design, tension_reading, settings, work, out, start, warm_sol
     condition = 0
     predictions = np.empty((2, 4))
     rest_predictions(rest, tangent, rest_margins[0], lt_slope, field_factor, breakdown, predictions)
-    if start.condition == Condition.FOLD:
+    if start.condition == Condition.FOLD and at_frame_end(start.frame_stretch, start.voltage, design):
+        # A coarser level ended at the frame's singular end: solve that end from it.
+        z[0] = start.apex_stretch
+        z[1] = start.pressure
+        z[2] = start.frame_stretch
+        z[3] = start.voltage
+        accepted, error = frame_end(z, design, settings, work)
+        if accepted:
+            hoop, field = frame_margins(tension_reading, design, z[2], z[3])
+            accepted = hoop > 0.0 and field > 0.0
+        if accepted:
+            counters[0].lens_shots += 1
+            accepted = shoot_lens(z[0], z[1], design, settings, work, lens_out) == Status.CONVERGED
+        if accepted:
+            _fill_direct(out, Mode.EMI, z, design.size, rest, rest_edge, lens_out[0], error, z[3], design)
+            out.emi_voltage = z[3]
+            out.emi_radius = design.size
+            return True
+        warm = False
+    elif start.condition == Condition.FOLD:
         # A coarser level ended in a fold: solve the fold itself from it.
         if fold_from_start(start, tension_reading, design, settings, work, solution, z):
             counters[0].actuator_shots += 1
@@ -514,6 +534,7 @@ def failure_search_from(design, tension_reading, both_modes, settings, work, out
             out.newton_iterations = counters[0].newton_iterations
             out.lens_shots = counters[0].lens_shots
             out.actuator_shots = counters[0].actuator_shots
+            to_frame_end(design, tension_reading, settings, work, out)
             return
     iterations = counters[0].newton_iterations
     lens_shots = counters[0].lens_shots
@@ -522,3 +543,4 @@ def failure_search_from(design, tension_reading, both_modes, settings, work, out
     out.newton_iterations += iterations
     out.lens_shots += lens_shots
     out.actuator_shots += actuator_shots
+    to_frame_end(design, tension_reading, settings, work, out)
