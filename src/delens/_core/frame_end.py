@@ -58,7 +58,7 @@ def critical_frame_stretch(guess, voltage, design):
         l1 += change
         if not (l1 > 0.0):
             return math.nan, math.nan
-        if abs(change) <= 1e-15 * l1:
+        if abs(change) <= 1e-14 * l1 or s11 == 0.0:
             return l1, slope
     return math.nan, math.nan
 
