@@ -92,28 +92,27 @@ def test_a_design_that_fails_at_coarse_meshes_converges_in_bounded_work(monkeypa
 @pytest.mark.slow
 def test_the_instability_without_lt_and_eb_ends_in_bounded_work(monkeypatch):
     """Issue 25, item 5: b/B 1.5, v/a^3 0.16, B/A 2.76, J_lim 120, tension loss ignored, no
-    breakdown. The branch ends where ds1/dl1 at the frame vanishes (the actuator's eq 19 is
-    singular there: a singular end, which each fixed-step mesh sees as a fold, converging at
-    second order: phi 0.7277127, 0.7276112, 0.7275877, 0.7275812, 0.7275795 at 1x, 4x-32x).
-    Each finer level solves its fold from the coarser one's where it can (one bordered secant on
-    dphi/dp), and a fold is not refined where the next level (4x this one's work) would take the
-    design past ``refine.DESIGN_STEP_BUDGET``: `inaccurate` EMI at 32x with its estimate, in
-    bounded work (before: 847 Newton iterations, 75 M integrator steps, the 64x ramp ending
-    work_limit; now 478 and 5.4 M)."""
+    breakdown. The branch ends where ds1/dl1 at the frame vanishes (eq 19 is singular there),
+    which each fixed-step mesh sees as a fold converging at first order in the actuator step
+    (0.7277127, 0.7276112, 0.7275877, 0.7275812, 0.7275795 at 1x, 4x-32x). The mesh fold is
+    taken for that end and the end solved as such (delens._core.frame_end): converged at the
+    starting mesh at 0.72757898 (tests/test_fold.py checks it against the extrapolated mesh
+    folds and the scipy baseline), in the 1x search's work (before: `inaccurate` at 32x after
+    478 Newton iterations and 5.4 M integrator steps; on main 847 and 75 M)."""
     design = delens.Design(1.5, 0.16, 2.76, jlim=120.0, breakdown_field=math.inf)
     result, steps = traced(design, "ignored", monkeypatch)
-    assert result.status == "inaccurate" and result.mode == "EMI"
-    assert result.voltage == pytest.approx(0.72758, rel=2e-5)
-    assert 1e-6 < result.estimated_error < 1e-4
-    assert result.steps == 640
-    assert result.newton_iterations < 700
-    assert steps < 8_000_000
+    assert result.status == "converged" and result.mode == "EMI"
+    assert result.voltage == pytest.approx(0.72757898, rel=1e-8)
+    assert result.estimated_error <= 1e-6
+    assert result.newton_iterations < 200
+    assert steps < 100_000
 
 
 @pytest.mark.slow
 def test_the_fold_solved_from_a_coarser_level_is_the_ramps_fold():
-    """The fold solve from the 2x fold (delens._core.direct.fold_from_start) lands on the fold
-    the 4x voltage ramp and branch following find cold, within 1e-9, in a fraction of its work."""
+    """The frame end solved from the 2x level's (delens._core.direct.direct_failure's level start)
+    is the one the 4x voltage ramp and branch following reach cold (their fold moved to the
+    frame end, delens._core.frame_end), within 1e-9, in a fraction of the work."""
     from delens._core.batch import failure_batch, no_starts
     from delens._core.codes import Search, Tension
     from delens._core.records import DESIGN_DTYPE, FAILURE_DTYPE
