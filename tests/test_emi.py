@@ -112,11 +112,17 @@ def test_first_failure_search_stops_before_the_instability():
     [(1.948, 3.739, 1.201, math.inf), (2.144, 3.387, 1.203, 134.6)],
 )
 def test_fold_is_the_first_failure_and_is_a_fold(prestretch, volume, size, jlim):
-    """Two census designs whose branch folds before LT or EB: mode EMI at the fold, where the
-    shooting Jacobian at fixed phi becomes singular (its determinant falls like the square
-    root of the distance to the fold) and past which no equilibrium exists."""
+    """Two census designs whose branch folds before LT or EB: mode EMI at the fold of the
+    fixed-step mesh (the voltage ramp and branch following, search="ramp"), where the shooting
+    Jacobian at fixed phi becomes singular (its determinant falls like the square root of the
+    distance to the fold) and past which no equilibrium exists on that mesh. Both folds are the
+    mesh's view of the frame's singular end (ds1/dl1 = 0 at R = B): the default search moves
+    them to it (delens._core.frame_end), below the mesh fold (tests/test_fold.py)."""
     design = delens.Design(prestretch, volume, size, jlim=jlim)
-    fold = delens.failure_limit(design, settings=FIXED)
+    fold = delens.failure_limit(design, settings=FIXED, search="ramp")
+    end = delens.failure_limit(design, settings=FIXED)
+    assert end.status == "converged" and end.mode == "EMI" and end.radius == design.size
+    assert fold.voltage * (1.0 - 1e-3) < end.voltage < fold.voltage
     assert fold.status == "converged" and fold.mode == "EMI"
     assert fold.voltage == fold.emi_voltage
     assert math.isnan(fold.lt_voltage) and math.isnan(fold.eb_voltage)
