@@ -135,3 +135,29 @@ def test_the_fold_solved_from_a_coarser_level_is_the_ramps_fold():
     assert warm[0]["voltage"] == pytest.approx(cold[0]["voltage"], rel=1e-9)
     assert warm[0]["rho"] == pytest.approx(cold[0]["rho"], rel=1e-6)
     assert warm[0]["actuator_shots"] < cold[0]["actuator_shots"] / 3
+
+
+@pytest.mark.parametrize("embedded, refined", [(5e-3, False), (4e-6, True)])
+def test_a_fold_is_not_refined_where_its_estimate_needs_more_than_the_budget(embedded, refined):
+    """refine.fold_work on a synthetic converged EMI design (work 1e6 integrator steps at 1x,
+    2e6 at 2x; its error halving per level; budget 1.5e7; the budget rules start at the first
+    refined level). At 2x an estimate of 2.5e-3 needs ceil(log(2.5e3)/log(16)) = 3 levels at the
+    best rate credited (16x per level), 8e6 + 3.2e7 + 1.28e8 steps: not refined, `inaccurate`
+    at 2x. One of 2e-6 needs one (8e6 steps, 1.1e7 in all): refined to 4x, where it meets 1e-6."""
+    from delens import refine
+    from delens._core.codes import Mode
+
+    def solve(factor, rows):
+        n = len(rows)
+        error = embedded / factor
+        return refine.LevelResult(
+            converged=np.ones(n, dtype=np.bool_),
+            mode=np.full(n, Mode.EMI),
+            quantities=np.column_stack([np.ones(n), np.full(n, 0.5 * (1.0 + error)), np.full(n, 2.0)]),
+            embedded=np.full(n, error),
+            work=np.full(n, 1e6 * factor),
+        )
+
+    plan = refine.refine(solve, 1, 1e-6, 64, budget=1.5e7)
+    assert plan.factor[0] == (4 if refined else 2)
+    assert plan.accurate[0] == refined
