@@ -137,27 +137,32 @@ def test_the_fold_solved_from_a_coarser_level_is_the_ramps_fold():
     assert warm[0]["actuator_shots"] < cold[0]["actuator_shots"] / 3
 
 
-@pytest.mark.parametrize("embedded, refined", [(5e-3, False), (4e-6, True)])
-def test_a_fold_is_not_refined_where_its_estimate_needs_more_than_the_budget(embedded, refined):
-    """refine.fold_work on a synthetic converged EMI design (work 1e6 integrator steps at 1x,
-    2e6 at 2x; its error halving per level; budget 1.5e7; the budget rules start at the first
-    refined level). At 2x an estimate of 2.5e-3 needs ceil(log(2.5e3)/log(16)) = 3 levels at the
-    best rate credited (16x per level), 8e6 + 3.2e7 + 1.28e8 steps: not refined, `inaccurate`
-    at 2x. One of 2e-6 needs one (8e6 steps, 1.1e7 in all): refined to 4x, where it meets 1e-6."""
+@pytest.mark.parametrize("budget, refined", [(3e7, False), (1e8, True)])
+def test_a_fold_whose_finer_level_failed_is_not_refined_past_the_budget(budget, refined):
+    """The refinement of a synthetic design that converges in mode EMI at 1x and 2x (estimates
+    above the target) and fails at 4x (work 1e6 integrator steps at 1x, 4x that per level
+    beyond): at 4x it has spent 1e6 + 4e6 + 1.6e7 = 2.1e7. Within a budget of 3e7 the 8x
+    level (at least 6.4e7 more) is not solved: the design reports its 2x level, `inaccurate`
+    (refine.refine's rule for a fold whose finer level failed; before it, the ladder went on
+    since 2.1e7 had not reached the budget). With 1e8 it goes on to 8x, where it converges and
+    meets the target."""
     from delens import refine
     from delens._core.codes import Mode
 
     def solve(factor, rows):
         n = len(rows)
-        error = embedded / factor
+        error = 1e-3 / factor**4
+        converged = factor != 4
         return refine.LevelResult(
-            converged=np.ones(n, dtype=np.bool_),
-            mode=np.full(n, Mode.EMI),
+            converged=np.full(n, converged),
+            mode=np.full(n, Mode.EMI if converged else Mode.NONE),
             quantities=np.column_stack([np.ones(n), np.full(n, 0.5 * (1.0 + error)), np.full(n, 2.0)]),
-            embedded=np.full(n, error),
-            work=np.full(n, 1e6 * factor),
+            embedded=np.full(n, error if converged else math.nan),
+            numerical=np.full(n, not converged),
+            reach=np.full(n, 0.5),
+            work=np.full(n, {1: 1e6, 2: 4e6, 4: 1.6e7, 8: 6.4e7}[factor]),
         )
 
-    plan = refine.refine(solve, 1, 1e-6, 64, budget=1.5e7)
-    assert plan.factor[0] == (4 if refined else 2)
+    plan = refine.refine(solve, 1, 1e-6, 64, budget=budget)
+    assert plan.factor[0] == (8 if refined else 2)
     assert plan.accurate[0] == refined

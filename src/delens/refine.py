@@ -223,13 +223,14 @@ def refine(
             over = pending[rows] & ~level.converged & (spent[rows] >= budget)
             exhausted[rows[over]] = True
             pending[rows[over]] = False
-            # A fold (EMI) not yet accurate is not refined where the levels its estimate needs
-            # (fold_work: at best FOLD_LEVEL_RATE per level, each FOLD_LEVEL_GROWTH times the
-            # work of the one below) would take the design past the budget: it stays
-            # `inaccurate` at this level (issue 25, items 4 and 5: the mesh folds of ends that
-            # delens._core.frame_end does not solve converge at first order in the actuator step).
+            # A fold (EMI) not yet accurate is not refined where the next level (at least
+            # FOLD_LEVEL_GROWTH times this one's work) would take the design past the budget:
+            # it stays `inaccurate` at this level (issue 25, item 5: the fold of each fixed-step
+            # mesh converges at second order, 4x the work per level beyond 2x). The levels a
+            # fold's estimate needs are not projected: census folds fall from estimates of
+            # 2e-3 (design 858, 4x) to the target in one level.
             fold = pending[rows] & level.converged & (level.mode == Mode.EMI)
-            fold &= spent[rows] + fold_work(level.work, est, rtol) > budget
+            fold &= spent[rows] + FOLD_LEVEL_GROWTH * level.work > budget
             pending[rows[fold]] = False
             # A fold whose next finer level failed (an end inside the actuator, which finer
             # meshes follow no better) is not refined on where the next level would take the
@@ -268,23 +269,6 @@ def _take(level: LevelResult, keep: np.ndarray) -> LevelResult:
 #: A level's work over the coarser level's beyond 2x (the actuator steps x4), for the budget of
 #: a fold's refinement (:func:`refine`).
 FOLD_LEVEL_GROWTH = 4.0
-#: The error reduction per level a fold's refinement is credited with at best (the integrator's
-#: order with the lens steps x2; the folds of the census converge at first order in the
-#: actuator step, 4x per level), for the levels its estimate needs (:func:`fold_work`).
-FOLD_LEVEL_RATE = 16.0
-
-
-def fold_work(work: np.ndarray, estimate: np.ndarray, rtol: float) -> np.ndarray:
-    """The work of the finer levels a fold not yet accurate needs, its estimate falling
-    :data:`FOLD_LEVEL_RATE` per level from ``estimate`` to ``rtol``, each level
-    :data:`FOLD_LEVEL_GROWTH` times the one below (``work``: this level's): at least one level."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        levels = np.ceil(np.log(np.maximum(estimate, rtol) / rtol) / math.log(FOLD_LEVEL_RATE))
-    levels = np.where(np.isfinite(levels), np.maximum(levels, 1.0), 64.0)
-    growth = FOLD_LEVEL_GROWTH
-    return work * growth * (growth**levels - 1.0) / (growth - 1.0)
-
-
 #: The integrator steps (shots times their mesh, over every level solved) after which a design
 #: whose last level failed is not refined further (:func:`refine`'s ``budget``): about 2 s of
 #: one thread at ~0.3 us a step. It ends ``work_limit`` if no level converged, else
