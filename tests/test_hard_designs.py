@@ -135,34 +135,3 @@ def test_the_fold_solved_from_a_coarser_level_is_the_ramps_fold():
     assert warm[0]["voltage"] == pytest.approx(cold[0]["voltage"], rel=1e-9)
     assert warm[0]["rho"] == pytest.approx(cold[0]["rho"], rel=1e-6)
     assert warm[0]["actuator_shots"] < cold[0]["actuator_shots"] / 3
-
-
-@pytest.mark.parametrize("budget, refined", [(3e7, False), (1e8, True)])
-def test_a_fold_whose_finer_level_failed_is_not_refined_past_the_budget(budget, refined):
-    """The refinement of a synthetic design that converges in mode EMI at 1x and 2x (estimates
-    above the target) and fails at 4x (work 1e6 integrator steps at 1x, 4x that per level
-    beyond): at 4x it has spent 1e6 + 4e6 + 1.6e7 = 2.1e7. Within a budget of 3e7 the 8x
-    level (at least 6.4e7 more) is not solved: the design reports its 2x level, `inaccurate`
-    (refine.refine's rule for a fold whose finer level failed; before it, the ladder went on
-    since 2.1e7 had not reached the budget). With 1e8 it goes on to 8x, where it converges and
-    meets the target."""
-    from delens import refine
-    from delens._core.codes import Mode
-
-    def solve(factor, rows):
-        n = len(rows)
-        error = 1e-3 / factor**4
-        converged = factor != 4
-        return refine.LevelResult(
-            converged=np.full(n, converged),
-            mode=np.full(n, Mode.EMI if converged else Mode.NONE),
-            quantities=np.column_stack([np.ones(n), np.full(n, 0.5 * (1.0 + error)), np.full(n, 2.0)]),
-            embedded=np.full(n, error if converged else math.nan),
-            numerical=np.full(n, not converged),
-            reach=np.full(n, 0.5),
-            work=np.full(n, {1: 1e6, 2: 4e6, 4: 1.6e7, 8: 6.4e7}[factor]),
-        )
-
-    plan = refine.refine(solve, 1, 1e-6, 64, budget=budget)
-    assert plan.factor[0] == (8 if refined else 2)
-    assert plan.accurate[0] == refined

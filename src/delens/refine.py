@@ -188,7 +188,6 @@ def refine(
     accurate[rows] = est <= rtol
     failed_before = ~level.converged
     ever_converged = level.converged.copy()
-    last_fold = level.converged & (level.mode == Mode.EMI)  # the last converged level's mode was EMI
     previous = level
     earlier = None
     current = 1
@@ -226,19 +225,10 @@ def refine(
             # A fold (EMI) not yet accurate is not refined where the next level (at least
             # FOLD_LEVEL_GROWTH times this one's work) would take the design past the budget:
             # it stays `inaccurate` at this level (issue 25, item 5: the fold of each fixed-step
-            # mesh converges at second order, 4x the work per level beyond 2x). The levels a
-            # fold's estimate needs are not projected: census folds fall from estimates of
-            # 2e-3 (design 858, 4x) to the target in one level.
+            # mesh converges at second order, 4x the work per level beyond 2x).
             fold = pending[rows] & level.converged & (level.mode == Mode.EMI)
             fold &= spent[rows] + FOLD_LEVEL_GROWTH * level.work > budget
             pending[rows[fold]] = False
-            # A fold whose next finer level failed (an end inside the actuator, which finer
-            # meshes follow no better) is not refined on where the next level would take the
-            # design past the budget: it reports its finest converged level, inaccurate.
-            after_fold = pending[rows] & ~level.converged & last_fold[rows]
-            after_fold &= spent[rows] + FOLD_LEVEL_GROWTH * level.work > budget
-            pending[rows[after_fold]] = False
-        last_fold[rows[level.converged]] = level.mode[level.converged] == Mode.EMI
         failed_before = ~level.converged
         ever_converged = ever_converged | level.converged
         earlier = previous
