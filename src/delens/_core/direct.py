@@ -524,7 +524,8 @@ def failure_search_from(design, tension_reading, both_modes, settings, work, out
     a neighbour's solution ``start`` (a :data:`delens._core.records.WARM_START_DTYPE` record,
     condition NONE: cold; see :func:`direct_failure`). ``solution`` (a record of the same dtype)
     receives this design's solution for the next design, or none (condition NONE, NaN) where
-    the bordered solve did not solve it."""
+    the bordered solve did not solve it. A fold either path ends in that is the mesh's view of
+    the frame's singular end is moved to that end (:func:`delens._core.frame_end.to_frame_end`)."""
     counters = work.counters
     clear_counters(work)
     clear_warm_start(solution)
