@@ -243,6 +243,8 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
     materials = np.ascontiguousarray(materials)
     valid = np.ascontiguousarray(valid, dtype=np.bool_)
     unknowns = np.ascontiguousarray(unknowns, dtype=np.float64)
+    # FocusScan.SEARCH or NONE; None: no opt-in column, none of their kernels compiled
+    opt_in = (frequencies, int(spec.max_strehl)) if spec.max_strehl or len(frequencies) else None
     per_design = np.broadcast_to(np.asarray(steps, dtype=np.int64), (n,))
     for mesh in np.unique(per_design):  # one kernel call per lens mesh
         rows = np.flatnonzero(per_design == mesh)
@@ -261,8 +263,7 @@ def compute(spec: OpticsSpec, prestretch, materials, valid, unknowns, steps: int
             spec.aperture,
             aperture_mm,
             (rho, weights),
-            frequencies,
-            int(spec.max_strehl),  # FocusScan.SEARCH or FocusScan.NONE
+            opt_in,
             DEFAULT_FAN_RAYS,
             part,
             part_mtf,

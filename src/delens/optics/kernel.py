@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from delens._core.codes import FocusScan, MtfStatus, OpticsStatus, Ray, Surface
-from delens._core.material import record_material
+from delens._core.material import jit_separate, record_material
 from delens.optics.compiled import jit
 from delens.optics.image import derivative_maxima, otf
 from delens.optics.paraxial import seidel_spherical, thick_lens
@@ -142,34 +142,18 @@ def stationary_wavefront(r, sag, slope, curvature, low, high, e_low, e_high, ind
     return w
 
 
-@jit
-def optics_kernel(
-    r,
-    sag,
-    slope,
-    curvature,
-    light,
-    aperture_radius,
-    pupil,
-    frequencies,
-    scan_focus,
-    outputs,
-):
-    """Optics of the biconvex lens of surface ``(r, sag, slope, curvature)`` (mm) into ``out``.
+#: What :func:`trace_surface` leaves for :func:`opt_in_fields` where it did not stop early: the
+#: chief ray's optical path, the focus bracket, the exit pupil, the least-RMS and paraxial foci,
+#: whether there is an image plane (the MTF's), whether the pupil integral was computed.
+NOT_TRACED = (math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, False, False)
 
-    ``pupil = (gauss_rho, gauss_weights)``, the Gauss pupil rays; ``outputs = (out, fan, mtf,
-    mtf_status, coefficients)``, filled here.
 
-    ``light``: the indices and wavelength (layout ``L_*``); ``aperture_radius`` (mm) is the
-    clear aperture; ``fan`` has one row per fan ray (columns ``FAN_COLUMNS``, pupil coordinates
-    uniform on [0, 1]) and at least 2 rows. ``mtf[j]``: the MTF at ``frequencies[j]``
-    (cycles/mm), ``mtf_status[j]`` its :class:`MtfStatus` code; ``scan_focus``: compute the
-    largest Strehl ratio over the focus (a :class:`FocusScan` code: ``SEARCH``; ``REFERENCE``, by
-    the reference path, the check; ``NONE``: NaN); ``coefficients``: the Legendre series of the
-    wavefront at the least-RMS focus (:mod:`delens.optics.pupil`; the size of the Gauss pupil).
-    Paraxial fields are set whenever the surface is valid; the traced fields are NaN unless the
-    status is ``CONVERGED``, and then only the Strehl fields (beyond the pupil rule's panels),
-    the largest Strehl ratio (not asked for) and the MTF (``mtf_status``) can be NaN.
+@jit_separate
+def trace_surface(r, sag, slope, curvature, light, aperture_radius, pupil, outputs, exit_rays):
+    """The default fields of :func:`optics_kernel` (everything but the opt-in largest Strehl
+    ratio and MTF, left NaN): ``(status, traced)``, ``traced`` for :func:`opt_in_fields`
+    (:data:`NOT_TRACED` where the trace stopped early). ``exit_rays``: scratch of
+    ``(pupil rays + fan rays, 5)``, the exit rays (rows ``y, t, dy, dt, path``).
     """
     gauss_rho, gauss_weights = pupil
     out, fan, mtf, mtf_status, coefficients = outputs
@@ -210,11 +194,10 @@ def optics_kernel(
         out[O_CHROMATIC_ABERRATION_MM] = back_c - back_f if math.isfinite(back_c - back_f) else 0.0
     if not (0.0 < aperture_radius <= edge):
         out[O_STATUS] = OpticsStatus.APERTURE_OUTSIDE_LENS.value
-        return OpticsStatus.APERTURE_OUTSIDE_LENS
+        return OpticsStatus.APERTURE_OUTSIDE_LENS.value, NOT_TRACED
     # Exact trace: the Gauss pupil (RMS, Zernike) and the fan (peak-to-valley, LSA).
     count = gauss_rho.shape[0]
     fan_count = fan.shape[0]
-    exit_rays = np.empty((count + fan_count, 5))
     rays = 0
     for i in range(count + fan_count):
         rho = gauss_rho[i] if i < count else (i - count) / (fan_count - 1.0)
@@ -224,7 +207,7 @@ def optics_kernel(
             out[O_RAYS] = rays
             status = _ray_status(code)
             out[O_STATUS] = status
-            return status
+            return status, NOT_TRACED
         exit_rays[i, 0] = y
         exit_rays[i, 1] = t
         exit_rays[i, 2] = dy
@@ -257,14 +240,14 @@ def optics_kernel(
         focus = best_focus(gauss_rays, gauss_weights, low, high, exit_pupil, medium_index)
         if not math.isfinite(focus):
             out[O_STATUS] = OpticsStatus.BEST_FOCUS_NOT_FOUND.value
-            return OpticsStatus.BEST_FOCUS_NOT_FOUND
+            return OpticsStatus.BEST_FOCUS_NOT_FOUND.value, NOT_TRACED
         out[O_BEST_FOCUS_SHIFT_MM] = focus - paraxial_focus
     aberrations(exit_rays, chief_path, focus, exit_pupil, medium_index, values)
     for i in range(count + fan_count):
         values[i] /= wavelength_mm
         if not math.isfinite(values[i]):  # a ray misses the reference sphere at the best focus
             out[O_STATUS] = OpticsStatus.BEST_FOCUS_NOT_FOUND.value
-            return OpticsStatus.BEST_FOCUS_NOT_FOUND
+            return OpticsStatus.BEST_FOCUS_NOT_FOUND.value, NOT_TRACED
     mean, rms = pupil_rms(gauss_values, gauss_weights)
     defocus, primary, secondary = zernike_terms(gauss_values, gauss_rho, gauss_weights)
     highest = -math.inf
@@ -303,7 +286,7 @@ def optics_kernel(
                 rays += 1
                 if not math.isfinite(w):
                     out[O_STATUS] = OpticsStatus.BEST_FOCUS_NOT_FOUND.value
-                    return OpticsStatus.BEST_FOCUS_NOT_FOUND
+                    return OpticsStatus.BEST_FOCUS_NOT_FOUND.value, NOT_TRACED
                 highest = max(highest, w)
                 lowest = min(lowest, w)
             previous = current
@@ -322,26 +305,6 @@ def optics_kernel(
     out[O_STREHL] = strehl
     out[O_WAVEFRONT_FIT_ERROR_WAVES] = fit_error
     out[O_STREHL_ERROR] = strehl_error_bound(strehl, fit_error)
-    if not scan_focus:
-        pass  # the largest Strehl ratio over the focus: not asked for (NaN)
-    elif math.isinf(focus):
-        out[O_MAX_STREHL] = strehl
-        out[O_MAX_STREHL_FOCUS_SHIFT_MM] = 0.0
-    else:
-        e = exit_rays[count + fan_count - 1]
-        edge_rate = abs(medium_index * sphere_distance(e[0], e[1], e[2], e[3], focus, exit_pupil)[1]) / wavelength_mm
-        if scan_focus == FocusScan.REFERENCE:
-            best, at, _evaluations = max_strehl_reference(
-                gauss_rays, chief_path, low, high, edge_rate, exit_pupil, medium_index, wavelength_mm,
-                gauss_rho, gauss_weights, focus, strehl,
-            )  # fmt: skip
-        else:
-            best, at, _evaluations = max_strehl(
-                gauss_rays, chief_path, low, high, edge_rate, exit_pupil, medium_index, wavelength_mm,
-                gauss_rho, gauss_weights, focus, strehl,
-            )  # fmt: skip
-        out[O_MAX_STREHL] = best
-        out[O_MAX_STREHL_FOCUS_SHIFT_MM] = at - paraxial_focus
     # The other convention: the reference sphere at the paraxial focus, piston and Zernike
     # defocus fitted out.
     if math.isinf(focus):
@@ -387,21 +350,15 @@ def optics_kernel(
             e = exit_rays[count + i]
             largest = max(largest, abs(transverse_aberration(e[0], e[1], e[2], e[3], focus)))
         out[O_MAX_RAY_ABERRATION_MM] = largest
-        # The MTF at the given frequencies: nu = f lambda / (2 NA).
-        hessian = derivative_maxima(coefficients)[1] if frequencies.shape[0] > 0 else 0.0
-        for j in range(frequencies.shape[0]):
-            nu = frequencies[j] * wavelength_mm / (2.0 * numerical_aperture)
-            mtf[j] = abs(otf(coefficients, nu, hessian))
-            mtf_status[j] = MtfStatus.COMPUTED.value if math.isfinite(mtf[j]) else MtfStatus.OVER_WORK_LIMIT.value
     else:  # afocal: no image plane
         out[O_RMS_SPOT_UM] = math.inf
         out[O_SPOT_FOCUS_SHIFT_MM] = 0.0
         out[O_MAX_RAY_ABERRATION_MM] = 0.0
-        for j in range(frequencies.shape[0]):
-            mtf_status[j] = MtfStatus.AFOCAL.value
     out[O_ZERNIKE_DEFOCUS] = defocus
     out[O_ZERNIKE_SPHERICAL] = primary
     out[O_ZERNIKE_SECONDARY] = secondary
+    imaged = bool(sum_kk > 0.0 and math.isfinite(focus))
+    traced = (chief_path, low, high, exit_pupil, focus, paraxial_focus, imaged, integrable)
     for i in range(fan_count):
         e = exit_rays[count + i]
         rho = i / (fan_count - 1.0)
@@ -413,21 +370,105 @@ def optics_kernel(
     for i in range(OPTICS_FIELDS):
         if i == O_POWER_F_DIOPTERS or i == O_POWER_C_DIOPTERS or i == O_CHROMATIC_ABERRATION_MM:
             continue  # NaN without a dispersion
-        if (i == O_MAX_STREHL or i == O_MAX_STREHL_FOCUS_SHIFT_MM) and not scan_focus:
-            continue  # not asked for
-        if (i == O_STREHL or i == O_STREHL_ERROR or i == O_MAX_STREHL or i == O_MAX_STREHL_FOCUS_SHIFT_MM) and not integrable:
+        if i == O_MAX_STREHL or i == O_MAX_STREHL_FOCUS_SHIFT_MM:
+            continue  # opt-in: opt_in_fields
+        if (i == O_STREHL or i == O_STREHL_ERROR) and not integrable:
             continue  # beyond the pupil rule's panels: not computed
         if i == O_RMS_SPOT_UM and math.isinf(out[i]):
             continue  # a flat membrane has no focus
         if i != O_STATUS and i != O_FOCAL_LENGTH_MM and i != O_BACK_FOCAL_LENGTH_MM and i != O_F_NUMBER and i != O_APEX_RADIUS_MM:
             if not math.isfinite(out[i]):  # inf is the flat membrane's focal length, nothing else
                 out[O_STATUS] = OpticsStatus.NON_FINITE.value
-                for j in range(mtf.shape[0]):
-                    mtf[j] = math.nan
-                    mtf_status[j] = MtfStatus.NOT_TRACED.value
-                return OpticsStatus.NON_FINITE
+                return OpticsStatus.NON_FINITE.value, traced
     out[O_STATUS] = OpticsStatus.CONVERGED.value
-    return OpticsStatus.CONVERGED
+    return OpticsStatus.CONVERGED.value, traced
+
+
+@jit_separate
+def opt_in_fields(light, pupil, opt_in, outputs, exit_rays, status, traced):
+    """The opt-in fields after :func:`trace_surface` (its ``status`` and ``traced``): the
+    largest Strehl ratio over the focus and the MTF; ``opt_in = (frequencies, scan_focus)``
+    (:func:`optics_kernel`). Returns the status: ``NON_FINITE`` also where an asked-for largest
+    Strehl ratio is not finite (with the MTF then cleared, as for any non-finite field)."""
+    frequencies, scan_focus = opt_in
+    if status != OpticsStatus.CONVERGED and status != OpticsStatus.NON_FINITE:
+        return status  # stopped before the pupil: nothing to add
+    chief_path, low, high, exit_pupil, focus, paraxial_focus, imaged, integrable = traced
+    gauss_rho, gauss_weights = pupil
+    out, _fan, mtf, mtf_status, coefficients = outputs
+    medium_index = light[L_MEDIUM_INDEX]
+    wavelength_mm = light[L_WAVELENGTH_MM]
+    gauss_rays = exit_rays[: gauss_rho.shape[0]]
+    strehl = out[O_STREHL]
+    if not scan_focus:
+        pass  # the largest Strehl ratio over the focus: not asked for (NaN)
+    elif math.isinf(focus):
+        out[O_MAX_STREHL] = strehl
+        out[O_MAX_STREHL_FOCUS_SHIFT_MM] = 0.0
+    else:
+        e = exit_rays[exit_rays.shape[0] - 1]
+        edge_rate = abs(medium_index * sphere_distance(e[0], e[1], e[2], e[3], focus, exit_pupil)[1]) / wavelength_mm
+        if scan_focus == FocusScan.REFERENCE:
+            best, at, _evaluations = max_strehl_reference(
+                gauss_rays, chief_path, low, high, edge_rate, exit_pupil, medium_index, wavelength_mm,
+                gauss_rho, gauss_weights, focus, strehl,
+            )  # fmt: skip
+        else:
+            best, at, _evaluations = max_strehl(
+                gauss_rays, chief_path, low, high, edge_rate, exit_pupil, medium_index, wavelength_mm,
+                gauss_rho, gauss_weights, focus, strehl,
+            )  # fmt: skip
+        out[O_MAX_STREHL] = best
+        out[O_MAX_STREHL_FOCUS_SHIFT_MM] = at - paraxial_focus
+    if imaged:
+        numerical_aperture = out[O_NUMERICAL_APERTURE]
+        # The MTF at the given frequencies: nu = f lambda / (2 NA).
+        hessian = derivative_maxima(coefficients)[1] if frequencies.shape[0] > 0 else 0.0
+        for j in range(frequencies.shape[0]):
+            nu = frequencies[j] * wavelength_mm / (2.0 * numerical_aperture)
+            mtf[j] = abs(otf(coefficients, nu, hessian))
+            mtf_status[j] = MtfStatus.COMPUTED.value if math.isfinite(mtf[j]) else MtfStatus.OVER_WORK_LIMIT.value
+    else:  # afocal: no image plane
+        for j in range(frequencies.shape[0]):
+            mtf_status[j] = MtfStatus.AFOCAL.value
+    if status == OpticsStatus.CONVERGED and scan_focus and integrable:
+        if not (math.isfinite(out[O_MAX_STREHL]) and math.isfinite(out[O_MAX_STREHL_FOCUS_SHIFT_MM])):
+            status = OpticsStatus.NON_FINITE.value
+            out[O_STATUS] = status
+    if status == OpticsStatus.NON_FINITE:
+        for j in range(mtf.shape[0]):
+            mtf[j] = math.nan
+            mtf_status[j] = MtfStatus.NOT_TRACED.value
+    return status
+
+
+@jit
+def optics_kernel(r, sag, slope, curvature, light, aperture_radius, pupil, opt_in, outputs):
+    """Optics of the biconvex lens of surface ``(r, sag, slope, curvature)`` (mm) into ``out``;
+    returns the status code.
+
+    ``pupil = (gauss_rho, gauss_weights)``, the Gauss pupil rays; ``outputs = (out, fan, mtf,
+    mtf_status, coefficients)``, filled here.
+
+    ``light``: the indices and wavelength (layout ``L_*``); ``aperture_radius`` (mm) is the
+    clear aperture; ``fan`` has one row per fan ray (columns ``FAN_COLUMNS``, pupil coordinates
+    uniform on [0, 1]) and at least 2 rows; ``coefficients``: the Legendre series of the
+    wavefront at the least-RMS focus (:mod:`delens.optics.pupil`; the size of the Gauss pupil).
+    ``opt_in``: ``None`` (the default fields only: the largest Strehl ratio and the MTF NaN), or
+    ``(frequencies, scan_focus)``: ``mtf[j]``, the MTF at ``frequencies[j]`` (cycles/mm), and
+    ``mtf_status[j]`` its :class:`MtfStatus` code; ``scan_focus``, the largest Strehl ratio over
+    the focus (a :class:`FocusScan` code: ``SEARCH``; ``REFERENCE``, by the reference path, the
+    check; ``NONE``: NaN). ``opt_in is None`` is a type, so numba removes the opt-in branch
+    before typing it: a default call compiles none of the opt-in kernels (docs/speed.md).
+    Paraxial fields are set whenever the surface is valid; the traced fields are NaN unless the
+    status is ``CONVERGED``, and then only the Strehl fields (beyond the pupil rule's panels),
+    the largest Strehl ratio (not asked for) and the MTF (``mtf_status``) can be NaN.
+    """
+    exit_rays = np.empty((pupil[0].shape[0] + outputs[1].shape[0], 5))
+    status, traced = trace_surface(r, sag, slope, curvature, light, aperture_radius, pupil, outputs, exit_rays)
+    if opt_in is not None:
+        status = opt_in_fields(light, pupil, opt_in, outputs, exit_rays, status, traced)
+    return status
 
 
 @jit
@@ -442,13 +483,12 @@ def unknowns_kernel(
     aperture,
     aperture_mm,
     pupil,
-    frequencies,
-    scan_focus,
+    opt_in,
     outputs,
 ):
     """Optics of the lens at the unknowns ``(l0, P)``: integrate it (``steps``, ``grading``),
-    scale lengths over ``A`` by ``scale`` (mm per A), then :func:`optics_kernel`. The clear
-    aperture is ``aperture_mm`` if finite, else ``aperture`` times the lens radius."""
+    scale lengths over ``A`` by ``scale`` (mm per A), then :func:`optics_kernel` (``opt_in``
+    its). The clear aperture is ``aperture_mm`` if finite, else ``aperture`` times the lens radius."""
     n = steps + 1
     r = np.empty(n)
     sag = np.empty(n)
@@ -459,7 +499,7 @@ def unknowns_kernel(
         code = surface_from_unknowns(apex_stretch, pressure, material, steps, grading, scale, r, sag, slope, curvature)
         if code == Surface.OK:
             radius = aperture_mm if math.isfinite(aperture_mm) else aperture * r[n - 1]
-            return optics_kernel(r, sag, slope, curvature, light, radius, pupil, frequencies, scan_focus, outputs)
+            return optics_kernel(r, sag, slope, curvature, light, radius, pupil, opt_in, outputs)
         status = (
             OpticsStatus.SURFACE_NOT_SINGLE_VALUED.value
             if code == Surface.NOT_SINGLE_VALUED
@@ -488,8 +528,7 @@ def table_kernel(
     aperture,
     aperture_mm,
     pupil,
-    frequencies,
-    scan_focus,
+    opt_in,
     fan_rays,
     out,
     mtf,
@@ -499,7 +538,8 @@ def table_kernel(
     ``prestretch[i]`` and the material ``materials[i]`` (a MATERIAL_DTYPE record); ``unknowns[i]`` holds ``(l0, P)`` at
     rest and at the failure limit (NaN where there is no such state, or ``valid[i]`` false);
     ``out[i, 0]`` and ``out[i, 1]`` get the ``O_*`` vectors, ``mtf[i, 0]`` and ``mtf[i, 1]``
-    the MTF at ``frequencies`` (``mtf_status`` its codes)."""
+    the MTF at the frequencies of ``opt_in`` (``mtf_status`` its codes; ``opt_in``: of
+    :func:`optics_kernel`)."""
     fan = np.empty((fan_rays, 4))
     coefficients = np.empty(pupil[0].shape[0])
     for i in range(prestretch.shape[0]):
@@ -516,7 +556,6 @@ def table_kernel(
                 aperture,
                 aperture_mm,
                 pupil,
-                frequencies,
-                scan_focus,
+                opt_in,
                 (out[i, state], fan, mtf[i, state], mtf_status[i, state], coefficients),
             )

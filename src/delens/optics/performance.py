@@ -122,9 +122,8 @@ def _trace(arrays, light, radius, pupil_rays, fan_rays, frequencies, encircled_e
     mtf = np.full(len(frequencies), math.nan)
     mtf_status = np.full(len(frequencies), math.nan)
     coefficients = np.full(pupil_rays, math.nan)
-    k.optics_kernel(
-        *arrays, light, radius, gauss_pupil(pupil_rays), frequencies, int(max_strehl), (out, fan, mtf, mtf_status, coefficients)
-    )
+    opt_in = (frequencies, int(max_strehl)) if max_strehl or len(frequencies) else None  # None: nothing opt-in compiled
+    k.optics_kernel(*arrays, light, radius, gauss_pupil(pupil_rays), opt_in, (out, fan, mtf, mtf_status, coefficients))
     radii = (math.nan, math.nan)
     if encircled_energy and int(out[k.O_STATUS]) == OpticsStatus.CONVERGED and math.isfinite(out[k.O_RMS_SPOT_UM]):
         scale = out[k.O_NUMERICAL_APERTURE] / light[k.L_WAVELENGTH_MM]  # lambda/NA per mm
