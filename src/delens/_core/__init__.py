@@ -18,7 +18,7 @@ is the file's; the tree's is stricter), whatever the install path.
 
 Kernels compile lazily, on first call, and only those a command calls (with their callees):
 importing the modules compiles nothing. The first compile of this core source prints one line
-(:func:`announce_compile`, once a compile has run for a second) naming the kernel and a rough cost.
+(:func:`announce_compile`, once a compile has run for a second) naming what it compiles and its cost.
 """
 
 from __future__ import annotations
@@ -183,14 +183,22 @@ def kernel_cache(source_directory: Path, directory: Path, stamp: str):
         numba.config.CACHE_DIR = previous
 
 
-#: Rough CPU seconds to compile an entry kernel with its callees from an empty cache (measured by
-#: ``benchmarks/compile_cost.py``, docs/speed.md), by kernel name; others get the generic line.
-COMPILE_ESTIMATES = {"failure_batch": 60, "equilibrium_kernel": 20, "surface_from_unknowns": 10}
+#: What a cold compile starting at an entry kernel compiles, and its CPU seconds from an empty
+#: cache on the idle 2-core machine (measured by ``benchmarks/compile_cost.py``, docs/speed.md),
+#: by kernel name; the optics add theirs (``delens.optics``). A command's first top-level
+#: compile names it.
+COMPILE_ESTIMATES = {
+    "failure_batch": ("the failure search", 50),
+    "equilibrium_kernel": ("the equilibrium solve", 20),
+}
 
 
 #: Seconds a top-level compile of a delens kernel runs before the notice is printed
-#: (``$DELENS_COMPILE_NOTICE_AFTER``): quick compiles stay silent.
+#: (``$DELENS_COMPILE_NOTICE_AFTER``): quick compiles stay silent. A kernel without an estimate
+#: waits ``UNNAMED_FACTOR`` times longer, so that a small kernel compiled first (a material
+#: check) does not take the one notice of the compile that follows it.
 NOTICE_AFTER = float(os.environ.get("DELENS_COMPILE_NOTICE_AFTER", "1.0"))
+UNNAMED_FACTOR = 5.0
 
 
 class _CompileNotice(event.Listener):
@@ -208,7 +216,8 @@ class _CompileNotice(event.Listener):
             return
         function = ev.data["dispatcher"].py_func
         if function.__module__.startswith("delens."):
-            self.timer = threading.Timer(NOTICE_AFTER, self._announce, args=(function.__name__,))
+            wait = NOTICE_AFTER * (1.0 if function.__name__ in COMPILE_ESTIMATES else UNNAMED_FACTOR)
+            self.timer = threading.Timer(wait, self._announce, args=(function.__name__,))
             self.timer.daemon = True
             self.timer.start()
 
@@ -225,11 +234,10 @@ class _CompileNotice(event.Listener):
 
 def announce_compile(name: str) -> None:
     """The one-line cold-cache notice."""
-    estimate = COMPILE_ESTIMATES.get(name)
-    cost = f"about {estimate:.0f} s of CPU time, longer on a busy machine" if estimate else "up to a minute"
+    what, seconds = COMPILE_ESTIMATES.get(name, (f"{name} and the kernels it calls", None))
+    cost = f"about {seconds:.0f} s of CPU time on an idle machine, longer on a busy one" if seconds else "up to a minute"
     print(
-        f"delens: compiling {name} and the kernels it calls (first use of this source: {cost}; "
-        f"cached in {cache_base()} for later runs)",
+        f"delens: compiling {what} (first use of this source: {cost}; cached in {cache_base()} for later runs)",
         file=sys.stderr,
         flush=True,
     )
