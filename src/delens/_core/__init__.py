@@ -183,13 +183,13 @@ def kernel_cache(source_directory: Path, directory: Path, stamp: str):
         numba.config.CACHE_DIR = previous
 
 
-#: What a cold compile starting at an entry kernel compiles, and its CPU seconds from an empty
-#: cache on the idle 2-core machine (measured by ``benchmarks/compile_cost.py``, docs/speed.md),
-#: by kernel name; the optics add theirs (``delens.optics``). A command's first top-level
-#: compile names it.
+#: What a cold compile starting at an entry kernel compiles, its CPU seconds on the idle 2-core
+#: machine and from which cache (measured by ``benchmarks/compile_cost.py``, docs/speed.md), by
+#: kernel name; the optics add theirs (``delens.optics``). A command's first top-level compile
+#: names it.
 COMPILE_ESTIMATES = {
-    "failure_batch": ("the failure search", 50),
-    "equilibrium_kernel": ("the equilibrium solve", 20),
+    "failure_batch": ("the failure search", 50, "from an empty cache"),
+    "equilibrium_kernel": ("the equilibrium solve", 20, "from an empty cache, 2 s after a sweep"),
 }
 
 
@@ -234,8 +234,10 @@ class _CompileNotice(event.Listener):
 
 def announce_compile(name: str) -> None:
     """The one-line cold-cache notice."""
-    what, seconds = COMPILE_ESTIMATES.get(name, (f"{name} and the kernels it calls", None))
-    cost = f"about {seconds:.0f} s of CPU time on an idle machine, longer on a busy one" if seconds else "up to a minute"
+    what, seconds, condition = COMPILE_ESTIMATES.get(name, (f"{name} and the kernels it calls", None, ""))
+    cost = (
+        f"about {seconds:.0f} s of CPU time on an idle machine {condition}, longer on a busy one" if seconds else "up to a minute"
+    )
     print(
         f"delens: compiling {what} (first use of this source: {cost}; cached in {cache_base()} for later runs)",
         file=sys.stderr,

@@ -67,7 +67,10 @@ _import_kernels()
 #: state with or without its profile, of a sweep's optical columns, of a given surface) and its CPU
 #: seconds on the idle machine (``benchmarks/compile_cost.py``, docs/speed.md): the compile notice's.
 _core.COMPILE_ESTIMATES.update(
-    {name: ("the optics kernels", 9) for name in ("surface_from_unknowns", "profile_sag", "table_kernel", "optics_kernel")}
+    {
+        name: ("the optics kernels", 9, "after a sweep")
+        for name in ("surface_from_unknowns", "profile_sag", "table_kernel", "optics_kernel")
+    }
 )
 
 from delens.optics.liquids import LIQUID_NAMES, Liquid, liquid  # noqa: E402
