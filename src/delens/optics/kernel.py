@@ -109,7 +109,7 @@ def transverse_aberration(y, t, dy, dt, focus):
 EXTREME_TOLERANCE = 1e-8
 
 
-@jit
+@jit_separate
 def stationary_wavefront(r, sag, slope, curvature, low, high, e_low, e_high, index, medium_index, focus, chief_path, vertex):
     """The wave aberration (in length) at an interior extreme between entrance heights ``low``
     and ``high``, where the transverse aberration at the focus changes sign (``e_low``,

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from delens._core.material import jit_separate
 from delens.optics.compiled import jit
 from delens.optics.wavefront import aberrations
 
@@ -61,7 +62,7 @@ def rule_for(waves):
     return last, int(math.ceil(waves / RULE_WAVES[last]))
 
 
-@jit
+@jit_separate
 def legendre_series(values, rho, weights, out):
     """Fill ``out[k]`` with the Legendre coefficients (in ``x = 2 rho^2 - 1``) of ``values`` at
     the Gauss pupil nodes ``rho`` (weights summing to 1)."""
@@ -201,7 +202,7 @@ def rule_mean(coefficients, rule, panels):
     return real * width, imaginary * width
 
 
-@jit
+@jit_separate
 def strehl_ratio(coefficients):
     """The exact Strehl ratio ``|<exp(2 pi i W)>|^2`` of the series (waves), by the rule of the
     slope bound (:func:`rule_for`); NaN where the bound exceeds ``MAX_WAVES`` (not computed)."""

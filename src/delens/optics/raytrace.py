@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 from delens._core.codes import Ray
+from delens._core.material import jit_separate
 from delens.optics.compiled import jit
 from delens.optics.surface import evaluate
 
@@ -35,7 +36,7 @@ def refract(dy, dt, ny, nt, ratio):
     return True, ratio * dy + factor * ny, ratio * dt + factor * nt
 
 
-@jit
+@jit_separate
 def trace_ray(r, sag, slope, curvature, height, index, medium_index):
     """Trace the ray entering parallel to the axis at ``height`` (``0 <= height <= r[-1]``).
 

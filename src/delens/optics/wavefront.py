@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from delens._core.illinois import illinois_update, secant_point
+from delens._core.material import jit_separate
 from delens.optics.compiled import jit
 
 #: Iterations of the best-focus root search, and the points of its first scan of the bracket.
@@ -120,7 +121,7 @@ def variance_slope(exit_rays, weights, focus, vertex, medium_index):
     return slope
 
 
-@jit
+@jit_separate
 def best_focus(exit_rays, weights, low, high, vertex, medium_index):
     """The focus ``t_F`` in ``[low, high]`` of least RMS wavefront error: the root of
     ``d Var(W)/d t_F`` (Illinois method, :mod:`delens._core.illinois`; the variance is smooth there, so the root is found to
