@@ -96,14 +96,18 @@ def plain_type(numba_type):
     return numba_type.dtype if isinstance(numba_type, types.IntEnumMember) else numba_type
 
 
-class SeparateDispatcher(CPUDispatcher):
-    """A numba dispatcher whose overloads its callers call by symbol (module docstring), each
-    compiled for the :func:`plain_type` of its arguments: a call with a literal ``0`` or
-    ``True``, or an IntEnum code, uses the kernel compiled for ``int64`` or ``bool`` (numba would
-    compile, and link, one copy per literal value and per enum class)."""
+class PlainDispatcher(CPUDispatcher):
+    """A numba dispatcher compiled, for calls from other kernels, for the :func:`plain_type` of
+    its arguments: a call with a literal ``0`` or ``True``, or an IntEnum code, uses the kernel
+    compiled for ``int64`` or ``bool`` (numba would compile, and link, one copy per literal value
+    and per enum class)."""
 
     def get_call_template(self, args, kws):
         return super().get_call_template(tuple(plain_type(a) for a in args), {k: plain_type(v) for k, v in kws.items()})
+
+
+class SeparateDispatcher(PlainDispatcher):
+    """A :class:`PlainDispatcher` whose overloads its callers call by symbol (module docstring)."""
 
     def add_overload(self, cres):
         super().add_overload(cres)
@@ -140,16 +144,26 @@ if BY_SYMBOL:
     compiler.CompileResult._rebuild = classmethod(_rebuild)
 
 
-def separate(**options):
-    """A decorator like ``numba.njit(**options)`` (``cache`` included) whose kernel is compiled
-    once and called by symbol (:class:`SeparateDispatcher`)."""
+def _decorator(dispatcher_class, options):
     cache = options.pop("cache", False)
     targetoptions = dict(options, nopython=True)
 
     def decorate(function):
-        dispatcher = SeparateDispatcher(py_func=function, locals={}, targetoptions=targetoptions)
+        dispatcher = dispatcher_class(py_func=function, locals={}, targetoptions=targetoptions)
         if cache:
             dispatcher.enable_caching()
         return dispatcher
 
     return decorate
+
+
+def plain(**options):
+    """A decorator like ``numba.njit(**options)`` (``cache`` included) whose kernel is compiled
+    once per plain argument type (:class:`PlainDispatcher`), linked into its callers as numba does."""
+    return _decorator(PlainDispatcher, options)
+
+
+def separate(**options):
+    """A decorator like ``numba.njit(**options)`` (``cache`` included) whose kernel is compiled
+    once and called by symbol (:class:`SeparateDispatcher`)."""
+    return _decorator(SeparateDispatcher, options)

@@ -27,14 +27,16 @@ import numba
 
 from delens._core.codes import Model, Status
 from delens._core.langevin import inverse_langevin, inverse_langevin_and_slope, log_sinhc
-from delens._core.linking import separate
+from delens._core.linking import plain, separate
 
 #: The decorator of every kernel: cached, GIL released, and ``error_model="numpy"`` so that a
 #: division by zero gives inf/NaN (then a ``non_finite`` status) instead of raising
 #: ZeroDivisionError out of compiled code (extreme designs, e.g. B/A = 1e20).
 #: ``no_cfunc_wrapper``: no C-callable wrapper (one per kernel, for passing a kernel as a
-#: first-class function, which delens never does: docs/speed.md, the cold compile).
-jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
+#: first-class function, which delens never does: docs/speed.md, the cold compile). Compiled
+#: for plain argument types (:func:`delens._core.linking.plain`: no copy per integer literal or
+#: IntEnum class).
+jit = plain(cache=True, fastmath=False, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
 #: The same, compiled once into a library of its own and called by symbol
 #: (:mod:`delens._core.linking`): for the kernels that do much work per call (a shot, a Newton
 #: solve, a search), whose code numba would otherwise link into, and re-optimise in, every

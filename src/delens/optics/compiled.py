@@ -1,9 +1,9 @@
 """The decorator of the optics kernels: the core's (cached, nogil, no fastmath), but with
 numpy's error model, so a division by zero gives inf/NaN (caught by a status) instead of
-raising inside a sweep."""
+raising inside a sweep; compiled for plain argument types (:func:`delens._core.linking.plain`)."""
 
 from __future__ import annotations
 
-import numba
+from delens._core.linking import plain
 
-jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
+jit = plain(cache=True, fastmath=False, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
