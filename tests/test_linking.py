@@ -161,3 +161,22 @@ def test_a_caller_of_a_cached_kernel_reloads_the_separate_kernels_it_calls(tmp_p
     loaded = _run(directory, "over")  # over_middle from the cache, leaf reloaded first
     assert compiled["value"] == loaded["value"] == 20.0  # ones(4) + 1: sum 8, first 2; twice
     assert loaded["a"] == [2.0] * 4
+
+
+def test_a_plain_kernel_is_compiled_once_for_literals_and_enum_codes():
+    """``linking.plain``: called from kernels with the literals 0 and 1 and an IntEnum code, the
+    kernel is compiled once, for ``int64`` (numba's own dispatcher compiles three copies), with
+    the values of each call."""
+    from delens._core.codes import Condition
+    from delens._core.linking import plain
+
+    @plain(nogil=True, error_model="numpy")
+    def code_plus(code, x):
+        return code + x
+
+    @plain(nogil=True, error_model="numpy")
+    def caller(x):
+        return code_plus(0, x) + 10.0 * code_plus(1, x) + 100.0 * code_plus(Condition.NONE, x)
+
+    assert caller(0.5) == 0.5 + 10.0 * 1.5 + 100.0 * (int(Condition.NONE) + 0.5)
+    assert [str(s[0]) for s in code_plus.signatures] == ["int64"]

@@ -241,3 +241,33 @@ def test_membrane_fields_of_the_paper_device():
     assert math.isnan(plain.membrane_power_diopters) and plain.power_diopters == o.power_diopters
     with pytest.raises(ValueError, match="together"):
         delens.optical_performance(state, lens_radius_mm=3.8, refractive_index=1.4, membrane_index=1.47)
+
+
+@pytest.mark.slow  # a fresh process: compiles the optics where the cache is cold
+def test_a_default_call_compiles_no_opt_in_kernel():
+    """``opt_in=None`` removes the opt-in branch before typing: in a fresh process a default call
+    neither compiles nor loads the kernel of the largest Strehl ratio and the MTF; asking for the
+    largest Strehl ratio does."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent(
+        """
+        import numpy as np
+        from delens.optics import kernel, pupil
+        from delens.optics.performance import surface_performance
+        r = 3.8 * np.linspace(0.0, 1.0, 200) ** 1.5
+        root = np.sqrt(400.0 - r**2)
+        arrays = (r, r**2 / (20.0 + root), r / root, 400.0 / root**3)
+        default = surface_performance(*arrays, refractive_index=1.4, aperture_radius_mm=1.9)
+        counts = [len(kernel.opt_in_fields.signatures), len(pupil.max_strehl.signatures)]
+        scanned = surface_performance(*arrays, refractive_index=1.4, aperture_radius_mm=1.9, max_strehl=True)
+        counts.append(len(kernel.opt_in_fields.signatures))
+        print(default.status, scanned.status, default.strehl == scanned.strehl, *counts)
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    status, scanned, same, *counts = done.stdout.split()
+    assert (status, scanned, same) == ("converged", "converged", "True")
+    assert [int(c) for c in counts] == [0, 0, 1]
