@@ -85,42 +85,30 @@ def surface_from_nodes(
 
 
 @jit
-def lens_nodes(apex_stretch, pressure, material, steps, grading, nodes):
-    """Integrate the lens at the unknowns ``(l0, P)`` into ``nodes`` (``steps`` rows of
-    ``l1, r, theta, z, V, R``, as :func:`delens._core.shots.lens_shot` records them); returns
-    the core status code."""
+def surface_from_unknowns(apex_stretch, pressure, material, steps, grading, scale, out_r, out_sag, out_slope, out_curvature):
+    """The surface (``steps + 1`` entries) of the lens at the unknowns ``(l0, P)``: one lens
+    shot, as the profile kernel does it (``steps`` nodes of ``l1, r, theta, z, V, R``,
+    :func:`delens._core.shots.lens_shot`), then :func:`surface_from_nodes`."""
+    nodes = np.zeros((steps, MAX_STATE + 1))
     k = np.zeros((7, MAX_STATE))
     y_stage = np.zeros(MAX_STATE)
     y = np.zeros(MAX_STATE)
     code, _error = lens_shot(apex_stretch, pressure, material, steps, grading, k, y_stage, y, nodes)
-    return code
-
-
-@jit
-def surface_from_unknowns(apex_stretch, pressure, material, steps, grading, scale, out_r, out_sag, out_slope, out_curvature):
-    """The surface (``steps + 1`` entries) of the lens at the unknowns ``(l0, P)``: one lens
-    shot, as the profile kernel does it, then :func:`surface_from_nodes`."""
-    nodes = np.zeros((steps, MAX_STATE + 1))
-    code = lens_nodes(apex_stretch, pressure, material, steps, grading, nodes)
     if code != Status.CONVERGED:
         return Surface.LENS_SHOT_FAILED
+    radius = np.empty(steps)
+    l1 = np.empty(steps)
+    r = np.empty(steps)
+    theta = np.empty(steps)
     sag = np.empty(steps)
     for j in range(steps):
+        radius[j] = nodes[j, MAX_STATE]
+        l1[j] = nodes[j, 0]
+        r[j] = nodes[j, 1]
+        theta[j] = nodes[j, 2]
         sag[j] = -nodes[j, 3]  # the shot's z has z(0) = 0 at the apex
     return surface_from_nodes(
-        nodes[:, MAX_STATE].copy(),
-        nodes[:, 0].copy(),
-        nodes[:, 1].copy(),
-        nodes[:, 2].copy(),
-        sag,
-        apex_stretch,
-        pressure,
-        material,
-        scale,
-        out_r,
-        out_sag,
-        out_slope,
-        out_curvature,
+        radius, l1, r, theta, sag, apex_stretch, pressure, material, scale, out_r, out_sag, out_slope, out_curvature
     )
 
 
