@@ -1,0 +1,102 @@
+"""The neo-Hookean runaway corner (issue 25, item 4: J_lim = inf, b/B > 5, v/a^3 > 3, B/A > 10),
+checked against the scipy baseline (benchmarks/runaway_corner.py draws the corner; docs/model.md,
+"The neo-Hookean frame's runaway", has the counts and the diagnosis).
+
+What is pinned here is what holds today, each part against the independent solution: where
+delens converges in the corner it agrees with the baseline at rtol 1e-10; where the baseline
+finds a failure that delens's ladder does not reach, delens says so (no ``converged``); and the
+reason delens stops on the runaway: where ``phi l2(1)`` passes 1 at the junction a radially
+compressed inner zone forms (``l1 < 1``, kept stable by the ``3/(l1^4 l2^2)`` term of
+``ds1/dl1``), separated from the outer zone (``l1 ~ b/B``) by a thin layer where ``ds1/dl1`` is
+small; the fixed actuator mesh, shooting inward from the frame, does not follow it.
+The failure points on the runaway itself are NOT solved (docs/model.md says so)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import delens
+from delens import Settings
+from delens._core.material import actuator_stresses
+
+FIXED = Settings(rtol=None)  # the default mesh, no refinement: the kernels' own answer
+TARGET = Settings().rtol
+
+
+@pytest.mark.parametrize(
+    "prestretch, volume, size",
+    # benchmarks/runaway_corner.py --designs 4 (seed 20261225): designs 0 and 3
+    [(46.120, 4.230, 14.81), (30.060, 7.663, 16.65)],
+)
+def test_corner_designs_that_converge_agree_with_the_baseline(prestretch, volume, size):
+    """At large prestretch the field at rest, phi (b/B)^2, meets the breakdown strength well below
+    B/b: EB, converged, within the target of the baseline at rtol 1e-10 (same mode, same place)."""
+    from delens.reference.scipy_baseline import failure_limit as baseline
+
+    design = delens.Design(prestretch, volume, size, jlim=math.inf)
+    result = delens.failure_limit(design)
+    independent = baseline(design, rtol=1e-10)
+    assert independent.status == "converged" and independent.mode == "EB", independent
+    assert result.status == "converged" and result.mode == "EB"
+    assert result.voltage == pytest.approx(independent.voltage, rel=TARGET)
+    assert result.radius == independent.radius == size
+    assert result.voltage < 0.5 / prestretch  # far below the runaway's B/b
+
+
+def test_a_breakdown_past_spurious_folds_is_not_claimed_converged():
+    """b/B 7.898, v/a^3 10.624, B/A 22.02 (a corner design of the benchmark's first draw): the
+    baseline (rtol 1e-10) finds EB at the frame at 0.892 B/b. The coarse meshes do not resolve
+    the layer of the inner zone and see folds (EMI) below it, at 0.47 B/b (4x) and 0.78 B/b (8x);
+    the ladder stops at 8x (a fold's next level would pass the design's work budget), so the
+    result is `inaccurate`, not a converged EMI. At 16x the same kernels find the baseline's EB
+    within the target: the failure point is there, the ladder's fold rule stops short of it."""
+    from delens.reference.scipy_baseline import failure_limit as baseline
+
+    design = delens.Design(7.898, 10.624, 22.02, jlim=math.inf)
+    independent = baseline(design, rtol=1e-10)
+    assert independent.status == "converged" and independent.mode == "EB", independent
+    result = delens.failure_limit(design)
+    assert result.status != "converged"
+    assert result.status == "inaccurate" and result.mode == "EMI"
+    assert result.voltage < 0.9 * independent.voltage  # the spurious fold, below the breakdown
+    fine = delens.failure_limit(design, settings=FIXED.refined(16))
+    assert fine.status == "converged" and fine.mode == "EB"
+    assert fine.voltage == pytest.approx(independent.voltage, rel=TARGET)
+
+
+@pytest.mark.slow
+def test_delens_stops_on_the_runaway_where_the_inner_zone_forms():
+    """b/B 5.796, v/a^3 3.033, B/A 34.53 (the benchmark's first draw): delens ends `work_limit`
+    (every level's ramp stalls near 0.88 B/b), no failure claimed. The baseline (rtol 1e-9) goes
+    on to 0.99 B/b with every hoop stress positive (least at the frame), so no failure lies below
+    where delens stopped and the failure is LT at the frame above 0.99 B/b. At 0.9 B/b the
+    baseline's junction has phi l2(1) > 1 and l1(1) < 1 (the compressed inner zone); at delens's
+    end voltage phi l2(1) is within 2 % of 1: delens stops where the zone forms."""
+    from delens.reference import scipy_baseline
+
+    design = delens.Design(5.796, 3.033, 34.53, jlim=math.inf)
+    result = delens.failure_limit(design)
+    assert result.status == "work_limit" and result.mode == "none"
+    coarse = delens.failure_limit(design, settings=FIXED)
+    assert coarse.status != "converged"
+    stop = coarse.continuation_end_voltage
+    assert 0.8 < stop * design.prestretch < 0.95
+    problem = scipy_baseline._Problem(design, 1e-9)
+    rest, status = problem.rest()
+    assert status == "converged"
+    path = [rest]
+    junction = {}
+    for fraction in (stop * design.prestretch, 0.9, 0.99):
+        status, _step = problem.continue_to(path, fraction / design.prestretch, 0.01 / design.prestretch)
+        assert status == "converged", fraction
+        solution = path[-1]
+        hoop, where = problem.min_hoop(solution)
+        assert hoop > 0.0 and where == design.size
+        junction[fraction] = solution.actuator(1.0)
+    phi = 0.9 / design.prestretch
+    l1, l2 = junction[0.9]
+    assert phi * l2 > 1.0 and l1 < 1.0
+    assert actuator_stresses(l1, l2, phi, 0.0)[2] > 0.0  # stable: the 3/(l1^4 l2^2) term
+    assert stop * junction[stop * design.prestretch][1] == pytest.approx(1.0, abs=0.02)
