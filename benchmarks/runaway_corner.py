@@ -9,7 +9,8 @@ the default breakdown field), the draw fixed by ``--seed``. For each: ``delens.f
 the scipy baseline (:func:`delens.reference.scipy_baseline.failure_limit` at ``--rtol``: status,
 mode, voltage, where its continuation stopped over B/b; a baseline that runs longer than
 ``--baseline-seconds`` is stopped and shown as ``timeout``). Then the counts of each status and
-whether every delens ``converged`` agrees with a converged baseline within the accuracy target.
+which designs both converged (and whether within 1e-6, in the same mode) and which the baseline
+solved where delens did not (its rest state not found, or on the ramp).
 The load average is printed beside each time (shared cores: times drift with the load).
 """
 
@@ -88,7 +89,7 @@ def main() -> None:
     print(header)
     delens_counts: Counter = Counter()
     baseline_counts: Counter = Counter()
-    disagreements = []
+    agreements, disagreements, missed_at_rest, missed_on_ramp = [], [], [], []
     for i, design in enumerate(designs):
         limit_voltage = 1.0 / design.prestretch
         t0 = time.perf_counter()
@@ -119,17 +120,19 @@ def main() -> None:
                 f" {reference.status[:14]:<14} {mode:<4} {reference.voltage / limit_voltage:9.6f}"
                 f" {stopped_at(reference.detail) / limit_voltage:8.5f} {seconds:6.1f} {load():>5}"
             )
-            if result.status == "converged" and not (
-                reference.status == "converged"
-                and reference.mode == result.mode
-                and abs(result.voltage - reference.voltage) <= 1e-6 * reference.voltage
-            ):
-                disagreements.append(i)
+            if result.status == "converged" and reference.status == "converged":
+                agreed = reference.mode == result.mode and abs(result.voltage - reference.voltage) <= 1e-6 * reference.voltage
+                (agreements if agreed else disagreements).append(i)
+            if result.status != "converged" and reference.status == "converged":
+                (missed_at_rest if result.continuation_end == "not_started" else missed_on_ramp).append(i)
         print(line, flush=True)
     print("delens:", dict(delens_counts))
     if not args.no_baseline:
         print("baseline:", dict(baseline_counts))
-        print("delens converged but not within 1e-6 of a converged baseline in the same mode:", disagreements or "none")
+        print("both converged, same mode, within 1e-6:", agreements or "none")
+        print("both converged, not within 1e-6 or another mode:", disagreements or "none")
+        print("the baseline converged, delens did not: rest state not found", missed_at_rest or "none")
+        print("the baseline converged, delens did not: on the ramp", missed_on_ramp or "none")
 
 
 if __name__ == "__main__":

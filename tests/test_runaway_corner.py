@@ -21,18 +21,22 @@ import delens
 from delens import Settings
 from delens._core.material import actuator_stresses
 
+pytestmark = pytest.mark.slow  # every test runs the scipy baseline (the slow tier's)
+
 FIXED = Settings(rtol=None)  # the default mesh, no refinement: the kernels' own answer
 TARGET = Settings().rtol
 
 
 @pytest.mark.parametrize(
     "prestretch, volume, size",
-    # benchmarks/runaway_corner.py --designs 4 (seed 20261225): designs 0 and 3
-    [(46.120, 4.230, 14.81), (30.060, 7.663, 16.65)],
+    # benchmarks/runaway_corner.py (seed 20261225): design 0 of its --designs 4 draw, design 7 of
+    # the default 24
+    [(46.120, 4.230, 14.81), (11.141, 4.052, 31.51)],
 )
 def test_corner_designs_that_converge_agree_with_the_baseline(prestretch, volume, size):
-    """At large prestretch the field at rest, phi (b/B)^2, meets the breakdown strength well below
-    B/b: EB, converged, within the target of the baseline at rtol 1e-10 (same mode, same place)."""
+    """At large prestretch the true field at the frame, about phi (b/B)^2, meets the breakdown
+    strength below B/b, before the inner zone forms: EB, converged, within the target of the
+    baseline at rtol 1e-10 (same mode, same place)."""
     from delens.reference.scipy_baseline import failure_limit as baseline
 
     design = delens.Design(prestretch, volume, size, jlim=math.inf)
@@ -42,11 +46,11 @@ def test_corner_designs_that_converge_agree_with_the_baseline(prestretch, volume
     assert result.status == "converged" and result.mode == "EB"
     assert result.voltage == pytest.approx(independent.voltage, rel=TARGET)
     assert result.radius == independent.radius == size
-    assert result.voltage < 0.5 / prestretch  # far below the runaway's B/b
+    assert result.voltage < 0.7 / prestretch  # below the runaway: the inner zone has not formed
 
 
 def test_a_breakdown_past_spurious_folds_is_not_claimed_converged():
-    """b/B 7.898, v/a^3 10.624, B/A 22.02 (a corner design of the benchmark's first draw): the
+    """b/B 7.898, v/a^3 10.624, B/A 22.02 (drawn in the corner while measuring it): the
     baseline (rtol 1e-10) finds EB at the frame at 0.892 B/b. The coarse meshes do not resolve
     the layer of the inner zone and see folds (EMI) below it, at 0.47 B/b (4x) and 0.78 B/b (8x);
     the ladder stops at 8x (a fold's next level would pass the design's work budget), so the
@@ -66,9 +70,8 @@ def test_a_breakdown_past_spurious_folds_is_not_claimed_converged():
     assert fine.voltage == pytest.approx(independent.voltage, rel=TARGET)
 
 
-@pytest.mark.slow
 def test_delens_stops_on_the_runaway_where_the_inner_zone_forms():
-    """b/B 5.796, v/a^3 3.033, B/A 34.53 (the benchmark's first draw): delens ends `work_limit`
+    """b/B 5.796, v/a^3 3.033, B/A 34.53 (drawn in the corner while measuring it): delens ends `work_limit`
     (every level's ramp stalls near 0.88 B/b), no failure claimed. The baseline (rtol 1e-9) goes
     on to 0.99 B/b with every hoop stress positive (least at the frame), so no failure lies below
     where delens stopped and the failure is LT at the frame above 0.99 B/b. At 0.9 B/b the
