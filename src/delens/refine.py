@@ -21,7 +21,8 @@ The estimate of a level, for the reported quantities rho0/a, phi_fail and rho_mi
 
 A level that fails (no convergence, a shot that hit the Gent limit, ...) is retried at twice
 the mesh; a design that fails at two successive levels and never converged stops there with
-the finer level's status. One that converged at a coarser level is refined up to the cap.
+the finer level's status (a neo-Hookean design's numerical failures go on to ``NUMERICAL_CAP``:
+:func:`persistent_designs`). One that converged at a coarser level is refined up to the cap.
 Beyond ``NUMERICAL_CAP`` (16x) only designs whose last level converged are refined. The calibration of
 ``SAFETY`` and the validation of both estimates against references (the scipy baseline at
 rtol 1e-12, and 16x finer delens solves) are in :mod:`delens.studies.accuracy` and
@@ -165,13 +166,16 @@ def refine(
     safety: float = SAFETY,
     difference_factor: float = DIFFERENCE_FACTOR,
     budget: float = math.inf,
+    persistent: np.ndarray | None = None,
 ) -> Plan:
     """Drive the refinement: ``solve(factor, rows)`` solves the designs ``rows`` (an index
     array) at ``factor`` times the starting mesh, keeps the full outputs itself and returns a
     :class:`LevelResult` for those rows. Returns the :class:`Plan`; the caller then takes each
     design's output at ``plan.factor``. ``budget``: the integrator steps a design may spend
     over its levels (:data:`DESIGN_STEP_BUDGET`; counted from ``LevelResult.work``): one that
-    has spent them and whose last level failed is not refined further (``plan.exhausted``)."""
+    has spent them and whose last level failed is not refined further (``plan.exhausted``).
+    ``persistent`` (bool per design, None: none): designs whose numerical failures are refined
+    on to ``NUMERICAL_CAP`` whether or not their search progresses (:func:`persistent_designs`)."""
     spent = np.zeros(n)
     exhausted = np.zeros(n, dtype=np.bool_)
     factor = np.ones(n, dtype=np.int64)
@@ -215,6 +219,8 @@ def refine(
         # goes on to the cap (census: converged LT at 1x, gent_limit at 2x,
         # electromechanical_instability at 4x, LT at 8x).
         stop = (~level.converged) & failed_before & ~ever_converged & ~_progressing(level, previous, current)
+        if persistent is not None and level.numerical is not None and current < NUMERICAL_CAP:
+            stop = stop & ~(persistent[rows] & level.numerical)
         if current >= NUMERICAL_CAP:
             stop = stop | ~level.converged
         pending[rows] = ~accurate[rows] & ~stop
@@ -234,6 +240,19 @@ def refine(
         earlier = previous
         previous = level
     return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved, exhausted=exhausted)
+
+
+def persistent_designs(designs) -> np.ndarray:
+    """The designs (``DESIGN_DTYPE`` records) whose numerical failures :func:`refine` takes on to
+    ``NUMERICAL_CAP``: the neo-Hookean ones (Gent with ``1/J_lim = 0``, the runaway corner's
+    model, issue 25, item 4). In that corner a junction boundary layer the coarse actuator meshes
+    do not resolve makes the search fail, and reach less, at 4x and 8x where 16x converges (b/B
+    15.58, v/a^3 13.26, B/A 56.92: work_limit, work_limit, non_finite, non_finite at 1x-8x, EB
+    at 16x within 7.8e-8 of the scipy baseline; docs/model.md, "The runaway corner, measured")."""
+    from delens._core.codes import Model
+
+    material = designs["material"]
+    return (np.asarray(material["model"]) == Model.GENT) & (np.asarray(material["parameters"])[:, 0] == 0.0)
 
 
 def _progressing(level: LevelResult, previous: LevelResult, current: int) -> np.ndarray:
@@ -425,7 +444,14 @@ def failure_batch_to_target(
             spent[name][rows] += part[name]
         return level_of_records(part, (refined.steps, refined.actuator_steps))
 
-    plan = refine(solve, n, float(settings.rtol), int(settings.max_refinement), budget=DESIGN_STEP_BUDGET)
+    plan = refine(
+        solve,
+        n,
+        float(settings.rtol),
+        int(settings.max_refinement),
+        budget=DESIGN_STEP_BUDGET,
+        persistent=persistent_designs(designs),
+    )
     for factor, (rows, part) in levels.items():  # each design's record at the level it reports
         take = plan.factor[rows] == factor
         out[rows[take]] = part[take]
