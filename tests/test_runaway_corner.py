@@ -152,11 +152,15 @@ def test_neo_hookean_numerical_failures_are_refined_to_the_numerical_cap():
         # census design 1386 (B/A 3.34, below the corner's 10): LT at the frame on the runaway,
         # at (1 - 1.4e-5) B/b; the baseline reaches it at rtol 1e-8 (not at 1e-9 or 1e-11)
         (5.017372453150385, 2.8859244780690454, 3.337056653290783, "LT", 1e-8),
+        # accuracy-census design 40 (b/B 4.17, B/A 10.2): LT at the frame at (1 - 9e-5) B/b;
+        # the baseline reaches it at rtol 1e-8 (not at 1e-10)
+        (4.1679675414665915, 3.1575905395039894, 10.22123312224581, "LT", 1e-8),
     ],
 )
 def test_refined_on_a_neo_hookean_design_converges_on_the_baselines_failure(prestretch, volume, size, mode, rtol):
-    """Two neo-Hookean designs whose ladder stopped at 4x (non_finite, no_convergence) now
-    converge, within the target of the scipy baseline, in its mode and place."""
+    """Neo-Hookean designs whose ladder stopped at 4x (non_finite, no_convergence, work_limit)
+    now converge, within the target of the scipy baseline, in its mode and place; two of them
+    on the runaway, losing tension at the frame just below B/b."""
     from delens.reference.scipy_baseline import failure_limit as baseline
 
     design = delens.Design(prestretch, volume, size, jlim=math.inf)
