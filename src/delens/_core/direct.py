@@ -49,6 +49,7 @@ from delens._core.codes import Condition, Mode, Search, Status
 from delens._core.continuation import locked_at_rest, make_scan, spherical_cap_guess, voltage_scale
 from delens._core.failure import clear_failure, ramp_search
 from delens._core.frame_end import at_frame_end, frame_end, frame_margins, to_frame_end
+from delens._core.interior_end import to_interior_end
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import jit, jit_separate
 from delens._core.newton import clear_counters, det3, make_workspace
@@ -525,7 +526,9 @@ def failure_search_from(design, tension_reading, both_modes, settings, work, out
     condition NONE: cold; see :func:`direct_failure`). ``solution`` (a record of the same dtype)
     receives this design's solution for the next design, or none (condition NONE, NaN) where
     the bordered solve did not solve it. A fold either path ends in that is the mesh's view of
-    the frame's singular end is moved to that end (:func:`delens._core.frame_end.to_frame_end`)."""
+    the frame's singular end is moved to that end (:func:`delens._core.frame_end.to_frame_end`),
+    one whose least ds1/dl1 is inside the actuator to the interior end
+    (:func:`delens._core.interior_end.to_interior_end`)."""
     counters = work.counters
     clear_counters(work)
     clear_warm_start(solution)
@@ -536,6 +539,7 @@ def failure_search_from(design, tension_reading, both_modes, settings, work, out
             out.lens_shots = counters[0].lens_shots
             out.actuator_shots = counters[0].actuator_shots
             to_frame_end(design, tension_reading, settings, work, out)
+            to_interior_end(design, tension_reading, settings, work, out)
             return
     iterations = counters[0].newton_iterations
     lens_shots = counters[0].lens_shots
@@ -545,3 +549,4 @@ def failure_search_from(design, tension_reading, both_modes, settings, work, out
     out.lens_shots += lens_shots
     out.actuator_shots += actuator_shots
     to_frame_end(design, tension_reading, settings, work, out)
+    to_interior_end(design, tension_reading, settings, work, out)

@@ -26,6 +26,7 @@ from delens._core.continuation import (
     voltage_scale,
 )
 from delens._core.illinois import illinois_update, secant_point
+from delens._core.interior_end import interior_end_from
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import jit, jit_separate, membrane_stresses
 from delens._core.newton import clear_counters, make_workspace, newton
@@ -330,6 +331,11 @@ def ramp_search(design, tension_reading, both_modes, settings, work, out):
         return
     if not (found[0] or found[1]):
         out.status = final_code
+        if final_code != Status.NO_FAILURE and continuation_steps > 0:
+            # The ramp stopped short of any failure: the branch may end inside the actuator.
+            if stalled:
+                copy_into(x, z_current[:3])
+            interior_end_from(x, voltage, design, tension_reading, settings, work, out)
         return
     first = 0 if found_voltage[0] <= found_voltage[1] else 1
     out.status = Status.CONVERGED
