@@ -112,9 +112,18 @@ def interior_piece_length(voltage, radius, l1, l2, design, settings, work, lengt
 
 
 @jit
-def _radial(start, end, steps, y, voltage, material, k, y_stage):
+def _node_margins(l1, l2, voltage, material, margins):
+    """``margins = (least s2, largest phi l1 l2)`` updated with the node ``(l1, l2)``."""
+    margins[0] = min(margins[0], material_actuator_stresses(l1, l2, voltage, material)[1])
+    margins[1] = max(margins[1], voltage * l1 * l2)
+
+
+@jit
+def _radial(start, end, steps, y, voltage, material, k, y_stage, margins):
     """``steps`` Dormand-Prince steps in R from ``start`` to ``end``, graded towards the start
-    (``R_k = start + (end - start)(k/n)^2``: l1 is still steep there); ``(status, error)``."""
+    (``R_k = start + (end - start)(k/n)^2``: l1 is still steep there); ``(status, error)``.
+    The least hoop stress and the largest field ``phi l1 l2`` over the nodes go into
+    ``margins`` (:func:`_node_margins`)."""
     code = rhs(System.ACTUATOR, start, y, voltage, material, k[0])
     if code != Status.CONVERGED:
         return code, math.inf
@@ -127,6 +136,7 @@ def _radial(start, end, steps, y, voltage, material, k, y_stage):
             return code, math.inf
         total += error
         radius = next_radius
+        _node_margins(y[0], y[1], voltage, material, margins)
         for i in range(2):
             k[0, i] = k[STAGES - 1, i]
     return Status.CONVERGED, total
@@ -135,7 +145,8 @@ def _radial(start, end, steps, y, voltage, material, k, y_stage):
 @jit
 def interior_end_shot(voltage, radius, guess, length, design, settings, work, out):
     """The actuator from the tip state at ``R* = radius`` (``guess = (l1, l2)`` near the tip,
-    updated to it): ``out = (l1(B), l2(B), l2(1), s1(1), error)``; a status. The l1 pieces go
+    updated to it): ``out = (l1(B), l2(B), l2(1), s1(1), error, least s2, largest phi l1 l2)``
+    (the last two over the tip and the shot's nodes); a status. The l1 pieces go
     ``length`` (:func:`interior_piece_length`) from l1*; R must rise towards the frame along
     the outer one and fall along the inner one (else ``ELECTROMECHANICAL_INSTABILITY``: not an end of this kind)."""
     material = design.material
@@ -150,6 +161,10 @@ def interior_end_shot(voltage, radius, guess, length, design, settings, work, ou
     if not (q > 0.0 and balance != 0.0 and 1.0 < radius < size):
         return Status.ELECTROMECHANICAL_INSTABILITY
     side = 1.0 if balance > 0.0 else -1.0  # R rises with side (l1 - l1*)
+    margins = work.y_try[:2]
+    margins[0] = math.inf
+    margins[1] = 0.0
+    _node_margins(l1_star, l2_star, voltage, material, margins)
     steps = settings.actuator_steps
     first = max(FRAME_PIECE_MIN_STEPS, steps // 4)
     y = work.y
@@ -160,17 +175,20 @@ def interior_end_shot(voltage, radius, guess, length, design, settings, work, ou
         sign = side if direction == 0 else -side
         y[0] = radius
         y[1] = l2_star
-        code, error = _piece(l1_star, sign * length[direction] / first, first, y, voltage, material, k, y_stage)
-        if code != Status.CONVERGED:
-            return code
-        total += error
+        h = sign * length[direction] / first
+        for step in range(first):
+            code, error = _piece(l1_star + step * h, h, 1, y, voltage, material, k, y_stage)
+            if code != Status.CONVERGED:
+                return code
+            total += error
+            _node_margins(l1_star + (step + 1) * h, y[1], voltage, material, margins)
         start = y[0]
         end = size if direction == 0 else 1.0
         if not ((radius < start < size) if direction == 0 else (1.0 < start < radius)):
             return Status.ELECTROMECHANICAL_INSTABILITY
         y[0] = l1_star + sign * length[direction]
         n = max(FRAME_PIECE_MIN_STEPS, int(steps * abs(end - start) / (size - 1.0)) + 1)
-        code, error = _radial(start, end, n, y, voltage, material, k, y_stage)
+        code, error = _radial(start, end, n, y, voltage, material, k, y_stage, margins)
         if code != Status.CONVERGED:
             return code
         total += error
@@ -183,6 +201,8 @@ def interior_end_shot(voltage, radius, guess, length, design, settings, work, ou
     out[2] = y[1]
     out[3] = s1
     out[4] = total
+    out[5] = margins[0]
+    out[6] = margins[1]
     return Status.CONVERGED
 
 
@@ -196,7 +216,8 @@ def _residual4(lens, act, design, prestress, residual):
 @jit
 def interior_end_newton(x, guess, design, settings, work):
     """Damped Newton on the four residuals in ``x = (l0, P, phi, R*)`` (into ``x``; ``guess``
-    the tip state's, updated), forward-difference Jacobian. Returns ``(status, l1(B), error)``."""
+    the tip state's, updated), forward-difference Jacobian. Returns ``(status, l1(B), error,
+    least s2, largest phi l1 l2)`` (the last two over the end's shot)."""
     counters = work.counters
     budget = iteration_budget(settings)
     prestretch = design.prestretch
@@ -207,28 +228,28 @@ def interior_end_newton(x, guess, design, settings, work):
     step = np.empty(4)
     lens = np.empty(4)
     lens_t = np.empty(4)
-    act = np.empty(5)
-    act_t = np.empty(5)
+    act = np.empty(7)
+    act_t = np.empty(7)
     guess_t = np.empty(2)
     length = np.empty(2)
     if not interior_piece_length(x[2], x[3], guess[0], guess[1], design, settings, work, length):
-        return Status.NO_CONVERGENCE, math.nan, math.inf
+        return Status.NO_CONVERGENCE, math.nan, math.inf, math.nan, math.nan
     counters[0].lens_shots += 1
     code, lens[0], lens[1], lens[2], lens[3] = lens_part(x[0], x[1], design, settings, work)
     if code != Status.CONVERGED:
-        return code, math.nan, math.inf
+        return code, math.nan, math.inf, math.nan, math.nan
     counters[0].actuator_shots += 1
     code = interior_end_shot(x[2], x[3], guess, length, design, settings, work, act)
     if code != Status.CONVERGED:
-        return code, math.nan, math.inf
+        return code, math.nan, math.inf, math.nan, math.nan
     norm = _residual4(lens, act, design, prestress, residual)
     for iteration in range(settings.max_iterations + 1):
         if norm <= settings.tolerance:
-            return Status.CONVERGED, act[0], lens[3] + act[4]
+            return Status.CONVERGED, act[0], lens[3] + act[4], act[5], act[6]
         if iteration == settings.max_iterations:
             break
         if counters[0].newton_iterations >= budget:
-            return Status.WORK_LIMIT, math.nan, math.inf
+            return Status.WORK_LIMIT, math.nan, math.inf, math.nan, math.nan
         counters[0].newton_iterations += 1
         for column in range(4):
             delta = 1e-7 * abs(x[column]) + 1e-12
@@ -238,7 +259,7 @@ def interior_end_newton(x, guess, design, settings, work):
                 pressure = x[1] + (delta if column == 1 else 0.0)
                 code, lens_t[0], lens_t[1], lens_t[2], lens_t[3] = lens_part(l0, pressure, design, settings, work)
                 if code != Status.CONVERGED:
-                    return code, math.nan, math.inf
+                    return code, math.nan, math.inf, math.nan, math.nan
                 jacobian[0, column] = (lens_t[0] - lens[0]) / (prestretch * delta)
                 jacobian[1, column] = (lens_t[1] - lens[1]) / (prestress * delta)
                 jacobian[2, column] = (lens_t[2] - lens[2]) / (design.cap_volume * delta)
@@ -251,7 +272,7 @@ def interior_end_newton(x, guess, design, settings, work):
                 radius = x[3] + (delta if column == 3 else 0.0)
                 code = interior_end_shot(voltage, radius, guess_t, length, design, settings, work, act_t)
                 if code != Status.CONVERGED:
-                    return code, math.nan, math.inf
+                    return code, math.nan, math.inf, math.nan, math.nan
                 jacobian[0, column] = -(act_t[2] - act[2]) / (prestretch * delta)
                 jacobian[1, column] = -(act_t[3] - act[3]) / (prestress * delta)
                 jacobian[2, column] = 0.0
@@ -259,7 +280,7 @@ def interior_end_newton(x, guess, design, settings, work):
         for i in range(4):
             trial[i] = -residual[i]
         if not solve_small(4, jacobian, trial, step):
-            return Status.NO_CONVERGENCE, math.nan, math.inf
+            return Status.NO_CONVERGENCE, math.nan, math.inf, math.nan, math.nan
         fraction = 1.0
         accepted = False
         for _halving in range(12):
@@ -286,15 +307,15 @@ def interior_end_newton(x, guess, design, settings, work):
                     for i in range(4):
                         lens[i] = lens_t[i]
                         residual[i] = trial[i]
-                    for i in range(5):
+                    for i in range(7):
                         act[i] = act_t[i]
                     norm = new_norm
                     accepted = True
                     break
             fraction *= 0.5
         if not accepted:
-            return Status.NO_CONVERGENCE, math.nan, math.inf
-    return Status.NO_CONVERGENCE, math.nan, math.inf
+            return Status.NO_CONVERGENCE, math.nan, math.inf, math.nan, math.nan
+    return Status.NO_CONVERGENCE, math.nan, math.inf, math.nan, math.nan
 
 
 @jit
@@ -303,8 +324,8 @@ def interior_end_from(state, voltage, design, tension_reading, settings, work, o
     fold, or the last state a failed ramp reached): from its actuator shot's node of least
     ds1/dl1, which must lie inside the actuator (``1 < R < B``) below ``FRAME_END_GATE`` of its
     prestretched value. Accepted within ``FRAME_END_GAP`` of ``voltage``, with the hoop stress
-    (unless tension loss is ignored) and the breakdown margin positive at the tip (the rest of
-    the actuator is the start's); then the record ``out`` (``FAILURE_DTYPE``) is set converged
+    (as ``tension_reading`` reads it: ignored, at the frame, or anywhere) and the breakdown
+    margin positive at the tip and the nodes of the end's shot (a node check: the start's scan refines its extremes); then the record ``out`` (``FAILURE_DTYPE``) is set converged
     in mode EMI there (voltage, state, R/A = R*, the error estimate of its shots) and True is
     returned. The work is added to the record's counters either way."""
     material = design.material
@@ -323,6 +344,8 @@ def interior_end_from(state, voltage, design, tension_reading, settings, work, o
     x = np.empty(4)
     frame_stretch = math.nan
     error = math.inf
+    least_hoop = math.nan
+    largest_field = math.nan
     if accepted:
         best = math.inf
         for j in range(steps + 1):
@@ -338,13 +361,16 @@ def interior_end_from(state, voltage, design, tension_reading, settings, work, o
         x[0] = state[0]
         x[1] = state[1]
         x[2] = voltage
-        code, frame_stretch, error = interior_end_newton(x, guess, design, settings, work)
+        code, frame_stretch, error, least_hoop, largest_field = interior_end_newton(x, guess, design, settings, work)
         accepted = code == Status.CONVERGED and abs(x[2] - voltage) <= FRAME_END_GAP * voltage
     lens_radius = math.nan
     if accepted:
-        s2 = material_actuator_stresses(guess[0], guess[1], x[2], material)[1]
-        hoop = 1.0 if tension_reading == Tension.IGNORED else s2
-        accepted = hoop > 0.0 and design.breakdown_field - x[2] * guess[0] * guess[1] > 0.0
+        hoop = least_hoop
+        if tension_reading == Tension.IGNORED:
+            hoop = 1.0
+        elif tension_reading == Tension.OUTER_EDGE:
+            hoop = material_actuator_stresses(frame_stretch, design.prestretch, x[2], material)[1]
+        accepted = hoop > 0.0 and design.breakdown_field - largest_field > 0.0
     if accepted:
         counters[0].lens_shots += 1
         code, lens_radius, _f, _v, _le = lens_part(x[0], x[1], design, settings, work)
