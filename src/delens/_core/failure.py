@@ -151,6 +151,8 @@ def ramp_search(design, tension_reading, both_modes, settings, work, out):
 
     With ``both_modes`` the continuation goes on after the first failure until the other
     condition is met too (both voltages are then reported; the failure is still the first).
+    A ramp that stops short of any failure tries the branch's end inside the actuator from its
+    last state (:func:`delens._core.interior_end.interior_end_from`).
     """
     clear_failure(out)
     out.search = Search.RAMP
