@@ -102,7 +102,10 @@ EXTREMES = {
         "EB",
     ),
     "tiny-volume": (delens.Design(prestretch=4.0, volume=0.005, size=2.76), "converged", "LT"),
-    "over-hemisphere": (delens.Design(prestretch=4.0, volume=3.0, size=2.76), "inaccurate", "LT"),
+    # the branch ends inside the actuator (ds1/dl1 and d2s1/dl1^2 vanishing: _core/interior_end.py)
+    # at phi 0.2415104, where the scipy baseline's continuation stops (0.24151); it was reported
+    # `inaccurate` LT, past that end, before the interior end was solved
+    "over-hemisphere": (delens.Design(prestretch=4.0, volume=3.0, size=2.76), "converged", "EMI"),
     "narrow-actuator": (delens.Design(prestretch=4.0, volume=0.16, size=1.2), "converged", "LT"),
     "wide-actuator": (delens.Design(prestretch=4.0, volume=0.16, size=10.0), "converged", "LT"),
     "neo-hookean": (delens.Design(prestretch=4.0, volume=0.16, size=2.76, jlim=math.inf), "converged", "LT"),
@@ -132,8 +135,9 @@ def test_extreme_designs_end_with_their_expected_status_and_no_silent_nan(name):
 def test_extreme_designs_agree_with_the_scipy_baseline(name):
     """The independent reason for the expected statuses: the scipy baseline solves the same
     design to the same first mode, and both thresholds agree within the default target (the
-    neo-Hookean base case is checked so in test_emi.py); where it finds no failure, delens
-    claims none converged."""
+    neo-Hookean base case is checked so in test_emi.py); where delens ends at the branch's
+    end (EMI), the baseline's continuation stops there (its printed phi, 5 digits); where it
+    finds no failure otherwise, delens claims none converged."""
     from delens.reference.scipy_baseline import failure_limit as baseline
 
     design, status, mode = EXTREMES[name]
@@ -141,6 +145,11 @@ def test_extreme_designs_agree_with_the_scipy_baseline(name):
     independent = baseline(design, rtol=1e-8, find_both=True)
     if status != "converged":
         assert independent.status == "electromechanical_instability", independent
+    elif mode == "EMI":
+        # the baseline follows the branch to its end and stops there on the instability
+        assert independent.status == "electromechanical_instability", independent
+        stopped = float(independent.detail.split("phi = ")[1].split()[0])
+        assert failure.voltage - 1e-5 < stopped < failure.voltage + 1e-5
     else:
         assert independent.status == "converged" and independent.mode == mode, independent
         rtol = delens.Settings().rtol
