@@ -188,7 +188,7 @@ def kernel_cache(source_directory: Path, directory: Path, stamp: str):
 #: kernel name; the optics add theirs (``delens.optics``). A command's first top-level compile
 #: names it.
 COMPILE_ESTIMATES = {
-    "failure_batch": ("the failure search", 50, "from an empty cache"),
+    "failure_batch": ("the failure search", 60, "from an empty cache"),
     "equilibrium_kernel": ("the equilibrium solve", 20, "from an empty cache, 2 s after a sweep"),
 }
 
