@@ -148,7 +148,7 @@ def test_extreme_designs_agree_with_the_scipy_baseline(name):
     elif mode == "EMI":
         # the baseline follows the branch to its end and stops there on the instability
         assert independent.status == "electromechanical_instability", independent
-        stopped = float(independent.detail.split("phi = ")[1].split()[0])
+        stopped = independent.stopped_voltage
         assert failure.voltage - 1e-5 < stopped < failure.voltage + 1e-5
     else:
         assert independent.status == "converged" and independent.mode == mode, independent

@@ -96,7 +96,7 @@ def test_the_scipy_baseline_runs_away_where_the_emi_is_reported():
     emi = delens.failure_limit(off, tension_loss="ignored", settings=FIXED)
     independent = baseline(off, tension_loss="ignored", rtol=1e-8)
     assert independent.status == "electromechanical_instability", independent
-    stopped = float(independent.detail.split("phi = ")[1].split()[0])
+    stopped = independent.stopped_voltage
     assert emi.voltage - 1e-5 < stopped < emi.voltage
 
 

@@ -76,5 +76,5 @@ def test_the_scipy_baseline_stops_just_below_the_frame_end(parameters):
     end = delens.failure_limit(design, tension_loss="ignored")
     independent = baseline(design, tension_loss="ignored", rtol=1e-8)
     assert independent.status == "electromechanical_instability", independent
-    stopped = float(independent.detail.split("phi = ")[1].split()[0])
+    stopped = independent.stopped_voltage
     assert end.voltage - 1e-5 < stopped < end.voltage

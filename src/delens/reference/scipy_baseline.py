@@ -152,7 +152,9 @@ class BaselineFailure:
     the ``R/A`` in the actuator where it occurs, ``rho0_over_a`` the rest value of ``rho/a``,
     ``rho_min_over_a`` the value at the failure voltage. ``lt_voltage``/``eb_voltage`` are the
     thresholds of each mode (NaN when the continuation stopped before reaching it; ``detail``
-    then says why). ``status`` is ``"converged"`` or a named reason.
+    then says why). ``stopped_voltage`` is the ``phi`` where the continuation stopped short
+    (its last solution, or where a root's refinement failed; NaN if it did not stop: it found
+    what it searched for or reached ``phi_max``). ``status`` is ``"converged"`` or a named reason.
     """
 
     mode: str | None
@@ -169,6 +171,7 @@ class BaselineFailure:
     lt_radius: float = math.nan
     eb_radius: float = math.nan
     detail: str = ""
+    stopped_voltage: float = math.nan
 
 
 @dataclass
@@ -711,7 +714,7 @@ def failure_limit(
     def root(g, lo: _Solution, hi: _Solution) -> float:
         return optimize.brentq(lambda p: g(solve_at(p)), lo.phi, hi.phi, xtol=1e-12, rtol=1e-15)
 
-    lt_v = eb_v = nan
+    lt_v = eb_v = stopped = nan
     stop, detail = "converged", ""
     step = PHI_STEP
     prev_lt, prev_eb = g_lt(rest), g_eb(rest)
@@ -735,10 +738,11 @@ def failure_limit(
                     eb_v = root(g_eb, lo, hi)
                 prev_lt, prev_eb = cur_lt, cur_eb
         except _ShotFailure as exc:
-            stop, detail = exc.reason, f"root refinement failed near phi = {exc.where:.6g}"
+            stop, detail, stopped = exc.reason, f"root refinement failed near phi = {exc.where:.6g}", exc.where
             break
         if stop != "converged":
-            detail = f"continuation stopped at phi = {path[-1].phi:.6g} ({stop})"
+            stopped = path[-1].phi
+            detail = f"continuation stopped at phi = {stopped:.6g} ({stop})"
             break
 
     found = [(v, m) for v, m in ((lt_v, "LT"), (eb_v, "EB")) if not math.isnan(v)]
@@ -747,6 +751,7 @@ def failure_limit(
             stop if stop != "converged" else "no_failure_below_phi_max",
             detail or f"no failure up to phi = {phi_max}",
             rho0_over_a=rho0,
+            stopped_voltage=stopped,
         )
     voltage, mode = min(found)
     # A failure found before the continuation stopped is valid; the other threshold may be NaN.
@@ -773,6 +778,7 @@ def failure_limit(
         rho_min_over_rho0=rho_min / rho0,
         lt_voltage=lt_v,
         eb_voltage=eb_v,
+        stopped_voltage=stopped,
         lt_radius=lt_R,
         eb_radius=eb_R,
     )
