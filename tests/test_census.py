@@ -58,3 +58,30 @@ def test_delens_rows_do_not_depend_on_the_number_of_threads():
     one = census.solve_delens(designs, workers=1).drop(columns="delens_seconds")
     two = census.solve_delens(designs, workers=2, bar=True).drop(columns="delens_seconds")
     pd.testing.assert_frame_equal(one, two)
+
+
+def test_an_emi_is_checked_against_the_baselines_stopping_voltage():
+    """A delens EMI agrees with a baseline that stopped on the instability when the stopping
+    voltage (6 digits in the detail) lies within EMI_GAP below it, its rounding allowed for;
+    a stop above the EMI (a baseline solution beyond the claimed maximum of phi) does not."""
+    assert census.baseline_stopped_voltage("continuation stopped at phi = 0.350049 (electromechanical_instability)") == 0.350049
+    assert math.isnan(census.baseline_stopped_voltage("no failure up to phi = 1"))
+    assert math.isnan(census.baseline_stopped_voltage(None))
+    rows = pd.DataFrame(
+        dict(
+            design=[1, 2, 3, 4],
+            delens_status="converged",
+            delens_mode=["EMI", "EMI", "EMI", "LT"],
+            delens_voltage=[0.183957889, 0.35004814, 0.5, 0.5],
+            baseline_status="electromechanical_instability",
+            baseline_detail=[
+                "continuation stopped at phi = 0.183958 (electromechanical_instability)",  # rounds up past the EMI
+                "continuation stopped at phi = 0.350049 (electromechanical_instability)",  # above it by >= 3.6e-7
+                "continuation stopped at phi = 0.49 (electromechanical_instability)",  # 2e-2 below
+                "continuation stopped at phi = 0.5 (electromechanical_instability)",  # not an EMI of delens
+            ],
+        )
+    )
+    emi = census.emi_checks(rows)
+    assert list(emi.design) == [1, 2, 3]
+    assert list(emi.agree) == [True, False, False]

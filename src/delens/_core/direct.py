@@ -48,7 +48,7 @@ from delens._core.branch import least_stiffness, solve_fold
 from delens._core.codes import Condition, Mode, Search, Status
 from delens._core.continuation import locked_at_rest, make_scan, spherical_cap_guess, voltage_scale
 from delens._core.failure import clear_failure, ramp_search
-from delens._core.frame_end import at_frame_end, frame_end, frame_margins, to_frame_end
+from delens._core.frame_end import at_frame_end, checked_frame_end, to_frame_end
 from delens._core.interior_end import to_interior_end
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import jit, jit_separate
@@ -337,15 +337,9 @@ def direct_failure(design, tension_reading, settings, work, out, start, warm_sol
         z[1] = start.pressure
         z[2] = start.frame_stretch
         z[3] = start.voltage
-        accepted, error = frame_end(z, design, settings, work)
+        accepted, error, lens_radius = checked_frame_end(z, tension_reading, design, settings, work)
         if accepted:
-            hoop, field = frame_margins(tension_reading, design, z[2], z[3])
-            accepted = hoop > 0.0 and field > 0.0
-        if accepted:
-            counters[0].lens_shots += 1
-            accepted = shoot_lens(z[0], z[1], design, settings, work, lens_out) == Status.CONVERGED
-        if accepted:
-            _fill_direct(out, Mode.EMI, z, design.size, rest, rest_edge, lens_out[0], error, z[3], design)
+            _fill_direct(out, Mode.EMI, z, design.size, rest, rest_edge, lens_radius, error, z[3], design)
             out.emi_voltage = z[3]
             out.emi_radius = design.size
             return True

@@ -310,6 +310,23 @@ def frame_margins(tension_reading, design, frame_stretch, voltage):
 
 
 @jit
+def checked_frame_end(z, tension_reading, design, settings, work):
+    """``(accepted, error, lens_radius)``: the frame end solved from ``z`` (:func:`frame_end`,
+    ``z`` updated), accepted only with both margins at the frame positive
+    (:func:`frame_margins`) and its lens shot converged (``lens_radius`` its ``r(1)``)."""
+    accepted, error = frame_end(z, design, settings, work)
+    lens_radius = math.nan
+    if accepted:
+        hoop, field = frame_margins(tension_reading, design, z[2], z[3])
+        accepted = hoop > 0.0 and field > 0.0
+    if accepted:
+        work.counters[0].lens_shots += 1
+        code, lens_radius, _f, _v, _e = lens_part(z[0], z[1], design, settings, work)
+        accepted = code == Status.CONVERGED
+    return accepted, error, lens_radius
+
+
+@jit
 def to_frame_end(design, tension_reading, settings, work, out):
     """A record ``out`` (``FAILURE_DTYPE``) that ends converged in mode EMI at a mesh fold taken
     for the frame end (:func:`near_frame_end`; not the neo-Hookean runaway's limit B/b) is moved
@@ -327,14 +344,7 @@ def to_frame_end(design, tension_reading, settings, work, out):
     lens_shots = counters[0].lens_shots
     actuator_shots = counters[0].actuator_shots
     z = np.array([out.apex_stretch, out.pressure, out.frame_stretch, out.voltage])
-    accepted, error = frame_end(z, design, settings, work)
-    if accepted:
-        hoop, field = frame_margins(tension_reading, design, z[2], z[3])
-        accepted = hoop > 0.0 and field > 0.0
-    if accepted:
-        counters[0].lens_shots += 1
-        code, lens_radius, _f, _v, _e = lens_part(z[0], z[1], design, settings, work)
-        accepted = code == Status.CONVERGED
+    accepted, error, lens_radius = checked_frame_end(z, tension_reading, design, settings, work)
     out.newton_iterations += counters[0].newton_iterations - iterations
     out.lens_shots += counters[0].lens_shots - lens_shots
     out.actuator_shots += counters[0].actuator_shots - actuator_shots

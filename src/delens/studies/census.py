@@ -25,6 +25,7 @@ functions here (:func:`draw_designs` with ``jlims``, :func:`design_of`, :func:`m
 from __future__ import annotations
 
 import math
+import re
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -422,6 +423,38 @@ def material_text(row) -> str:
     return f"J_lim {row.jlim:.4g}"
 
 
+#: How far below a delens EMI the baseline's continuation may stop for the two to agree: the
+#: baseline steps towards the instability and stops where its corrector fails, just below it
+#: (issue 25, item 5: 1e-5 in the tests of the frame and interior ends).
+EMI_GAP = 1e-5
+_STOPPED = re.compile(r"continuation stopped at phi = ([0-9.eE+-]+)")
+
+
+def baseline_stopped_voltage(detail) -> float:
+    """The phi where the baseline's continuation stopped, from its ``detail`` text (6
+    significant digits, as the census stores it); NaN if it did not stop short."""
+    match = _STOPPED.search(detail) if isinstance(detail, str) else None
+    return float(match.group(1)) if match else math.nan
+
+
+def emi_checks(checked: pd.DataFrame) -> pd.DataFrame:
+    """The designs delens ends converged at the electromechanical instability whose baseline
+    stopped on it: the stopping voltage ``stopped`` (6 digits), ``gap`` = (EMI - stopped) / EMI
+    and ``agree``: the stopping voltage's rounding interval (half a unit of its 6th digit) meets
+    ``[EMI (1 - EMI_GAP), EMI]`` (the baseline's solutions lie below the maximum of phi)."""
+    emi = checked[
+        (checked.delens_status == "converged")
+        & (checked.delens_mode == "EMI")
+        & (checked.baseline_status == "electromechanical_instability")
+    ].copy()
+    emi["stopped"] = emi.baseline_detail.map(baseline_stopped_voltage)
+    half_unit = 0.5 * 10.0 ** (np.floor(np.log10(emi.stopped.to_numpy(dtype=float))) - 5.0)
+    emi["gap"] = (emi.delens_voltage - emi.stopped) / emi.delens_voltage
+    low, high = emi.stopped - half_unit, emi.stopped + half_unit
+    emi["agree"] = (low <= emi.delens_voltage) & (high >= emi.delens_voltage * (1.0 - EMI_GAP))
+    return emi
+
+
 def census_tables(frame: pd.DataFrame) -> str:
     """Markdown: statuses by region, the baseline comparison, the one-sided designs."""
     lines = []
@@ -460,10 +493,24 @@ def census_tables(frame: pd.DataFrame) -> str:
             + ", ".join(f"{q} {v:.2g}" for q, v in worst.items())
             + f" (asked: same mode within {AGREEMENT:g})"
         )
+    emi = emi_checks(checked)
     one_sided = checked[(checked.delens_status == "converged") != (checked.baseline_status == "converged")]
+    one_sided = one_sided[~one_sided.design.isin(emi.design)]
     mismatched = both[
         (both.delens_mode != both.baseline_mode) | (both[[f"difference_{q}" for q in COMPARED]].max(axis=1) > AGREEMENT)
     ]
+    lines.append("")
+    lines.append(
+        f"delens EMI (converged) where the baseline's continuation stops on the instability: {len(emi)}; "
+        f"stopping voltage within {EMI_GAP:g} below the EMI (relative; to the 6 digits of the baseline's detail): "
+        f"{int(emi.agree.sum())}"
+        + (f", largest gap {emi.gap.abs().max():.2g}" if len(emi) else "")
+    )
+    for row in emi[~emi.agree].itertuples():
+        lines.append(
+            f"- design {row.design} (b/B {row.prestretch:.4g}, v/a^3 {row.volume:.4g}, B/A {row.size:.4g}, {material_text(row)}): "
+            f"delens EMI {row.delens_voltage:.9g}, baseline stopped at {row.stopped:.6g}"
+        )
     lines.append("")
     lines.append(f"Designs where one solver finds a result and the other does not: {len(one_sided)}")
     if len(one_sided):
