@@ -32,14 +32,12 @@ from delens._core.arrays import copy_into
 from delens._core.codes import Condition, Status, Tension
 from delens._core.continuation import make_scan, scan_recorded
 from delens._core.material import jit, jit_separate, membrane_stresses
-from delens._core.newton import actuator_part, iteration_budget, lens_part
+from delens._core.newton import DIFFERENCE_STEP, actuator_part, iteration_budget, lens_columns, lens_part
 from delens._core.records import BorderedSolution
 
 #: Below this residual norm Newton reuses its last Jacobian while each step gains CHORD_GAIN.
 CHORD_NORM = 1e-5
 CHORD_GAIN = 1e-2
-#: Relative forward-difference steps of the Jacobian.
-DELTA = 1e-7
 #: The LT margin where loss of tension is ignored (``Tension.IGNORED``): positive, constant, finite
 #: (its slopes are 0, so no crossing is predicted or found).
 IGNORED_MARGIN = 1e100
@@ -187,27 +185,18 @@ def jacobian(z, condition, tension_reading, bordered, design, settings, work, so
     prestretch = design.prestretch
     prestress = margin_scale(Condition.LOSS_OF_TENSION, design)
     breakdown = design.breakdown_field
-    lens_trial = np.empty(4)
     act_trial = np.empty(3)
     scan_trial = make_scan()
     counters[0].jacobians += 1
-    for column in range(2):
-        delta = DELTA * abs(z[column]) + 1e-12
-        l0 = z[0] + (delta if column == 0 else 0.0)
-        pressure = z[1] + (delta if column == 1 else 0.0)
-        code = shoot_lens(l0, pressure, design, settings, work, lens_trial)
-        counters[0].lens_shots += 1
-        counters[0].jacobian_lens_shots += 1
-        if code != Status.CONVERGED:
-            return code
-        J[0, column] = (lens_trial[0] - lens_out[0]) / (prestretch * delta)
-        J[1, column] = (lens_trial[1] - lens_out[1]) / (prestress * delta)
-        J[2, column] = (lens_trial[2] - lens_out[2]) / (design.cap_volume * delta)
-        J[3, column] = 0.0
+    code = lens_columns(z[0], z[1], lens_out[0], lens_out[1], lens_out[2], prestress, design, settings, work, J)
+    if code != Status.CONVERGED:
+        return code
+    J[3, 0] = 0.0
+    J[3, 1] = 0.0
     base0 = margin(0, tension_reading, design, scan) / prestress
     base1 = margin(1, tension_reading, design, scan) / breakdown
     for column in range(2, 4 if bordered else 3):
-        delta = DELTA * abs(z[column]) + 1e-12
+        delta = DIFFERENCE_STEP * abs(z[column]) + 1e-12
         frame = z[2] + (delta if column == 2 else 0.0)
         voltage = z[3] + (delta if column == 3 else 0.0)
         code = shoot_actuator(frame, voltage, design, settings, work, act_trial, scan_trial, bordered)

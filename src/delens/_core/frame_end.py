@@ -25,7 +25,7 @@ import numpy as np
 from delens._core.codes import Mode, Status, System, Tension
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import jit, jit_inline, locking_status, material_actuator_stresses, membrane_stresses
-from delens._core.newton import _residual, _solve3, iteration_budget, lens_part
+from delens._core.newton import DIFFERENCE_STEP, _residual, _solve3, iteration_budget, lens_columns, lens_part
 from delens._core.rk45 import NODES_C, STAGES, rhs, rk_step, stage_state, step_result
 
 #: The piece integrated in l1 reaches about this fraction of the actuator's width (B - A) from
@@ -213,26 +213,17 @@ def frame_end_newton(z, design, settings, work):
         if counters[0].newton_iterations >= budget:
             return Status.WORK_LIMIT, math.inf
         counters[0].newton_iterations += 1
-        for column in range(3):
-            delta = 1e-7 * abs(x[column]) + 1e-12
-            if column < 2:
-                l0 = x[0] + (delta if column == 0 else 0.0)
-                pressure = x[1] + (delta if column == 1 else 0.0)
-                counters[0].lens_shots += 1
-                code, r_t, f_t, v_t, _e = lens_part(l0, pressure, design, settings, work)
-                if code != Status.CONVERGED:
-                    return code, math.inf
-                jacobian[0, column] = (r_t - lens_radius) / (prestretch * delta)
-                jacobian[1, column] = (f_t - lens_force) / (prestress * delta)
-                jacobian[2, column] = (v_t - volume) / (design.cap_volume * delta)
-            else:
-                counters[0].actuator_shots += 1
-                code, r_t, f_t, _e, _l = frame_end_shot(x[2] + delta, l1_star, length, design, settings, work)
-                if code != Status.CONVERGED:
-                    return code, math.inf
-                jacobian[0, 2] = -(r_t - act_radius) / (prestretch * delta)
-                jacobian[1, 2] = -(f_t - act_force) / (prestress * delta)
-                jacobian[2, 2] = 0.0
+        code = lens_columns(x[0], x[1], lens_radius, lens_force, volume, prestress, design, settings, work, jacobian)
+        if code != Status.CONVERGED:
+            return code, math.inf
+        delta = DIFFERENCE_STEP * abs(x[2]) + 1e-12
+        counters[0].actuator_shots += 1
+        code, r_t, f_t, _e, _l = frame_end_shot(x[2] + delta, l1_star, length, design, settings, work)
+        if code != Status.CONVERGED:
+            return code, math.inf
+        jacobian[0, 2] = -(r_t - act_radius) / (prestretch * delta)
+        jacobian[1, 2] = -(f_t - act_force) / (prestress * delta)
+        jacobian[2, 2] = 0.0
         for i in range(3):
             trial[i] = -residual[i]
         if not _solve3(jacobian, trial, step):

@@ -27,7 +27,7 @@ from delens._core.codes import Mode, Status, System, Tension
 from delens._core.frame_end import FRAME_END_GAP, FRAME_END_GATE, FRAME_PIECE, FRAME_PIECE_MIN_STEPS, _piece
 from delens._core.lens import apex_radius_of_curvature
 from delens._core.material import jit, locking_status, material_actuator_stresses, membrane_stresses
-from delens._core.newton import _residual, iteration_budget, lens_part
+from delens._core.newton import DIFFERENCE_STEP, _residual, iteration_budget, lens_columns, lens_part
 from delens._core.rk45 import MAX_STATE, STAGES, rhs, rk_step
 from delens._core.shots import actuator_shot
 
@@ -251,32 +251,25 @@ def interior_end_newton(x, guess, design, settings, work):
         if counters[0].newton_iterations >= budget:
             return Status.WORK_LIMIT, math.nan, math.inf, math.nan, math.nan
         counters[0].newton_iterations += 1
-        for column in range(4):
-            delta = 1e-7 * abs(x[column]) + 1e-12
-            if column < 2:
-                counters[0].lens_shots += 1
-                l0 = x[0] + (delta if column == 0 else 0.0)
-                pressure = x[1] + (delta if column == 1 else 0.0)
-                code, lens_t[0], lens_t[1], lens_t[2], lens_t[3] = lens_part(l0, pressure, design, settings, work)
-                if code != Status.CONVERGED:
-                    return code, math.nan, math.inf, math.nan, math.nan
-                jacobian[0, column] = (lens_t[0] - lens[0]) / (prestretch * delta)
-                jacobian[1, column] = (lens_t[1] - lens[1]) / (prestress * delta)
-                jacobian[2, column] = (lens_t[2] - lens[2]) / (design.cap_volume * delta)
-                jacobian[3, column] = 0.0
-            else:
-                counters[0].actuator_shots += 1
-                guess_t[0] = guess[0]
-                guess_t[1] = guess[1]
-                voltage = x[2] + (delta if column == 2 else 0.0)
-                radius = x[3] + (delta if column == 3 else 0.0)
-                code = interior_end_shot(voltage, radius, guess_t, length, design, settings, work, act_t)
-                if code != Status.CONVERGED:
-                    return code, math.nan, math.inf, math.nan, math.nan
-                jacobian[0, column] = -(act_t[2] - act[2]) / (prestretch * delta)
-                jacobian[1, column] = -(act_t[3] - act[3]) / (prestress * delta)
-                jacobian[2, column] = 0.0
-                jacobian[3, column] = (act_t[1] - act[1]) / (prestretch * delta)
+        code = lens_columns(x[0], x[1], lens[0], lens[1], lens[2], prestress, design, settings, work, jacobian)
+        if code != Status.CONVERGED:
+            return code, math.nan, math.inf, math.nan, math.nan
+        jacobian[3, 0] = 0.0
+        jacobian[3, 1] = 0.0
+        for column in range(2, 4):
+            delta = DIFFERENCE_STEP * abs(x[column]) + 1e-12
+            counters[0].actuator_shots += 1
+            guess_t[0] = guess[0]
+            guess_t[1] = guess[1]
+            voltage = x[2] + (delta if column == 2 else 0.0)
+            radius = x[3] + (delta if column == 3 else 0.0)
+            code = interior_end_shot(voltage, radius, guess_t, length, design, settings, work, act_t)
+            if code != Status.CONVERGED:
+                return code, math.nan, math.inf, math.nan, math.nan
+            jacobian[0, column] = -(act_t[2] - act[2]) / (prestretch * delta)
+            jacobian[1, column] = -(act_t[3] - act[3]) / (prestress * delta)
+            jacobian[2, column] = 0.0
+            jacobian[3, column] = (act_t[1] - act[1]) / (prestretch * delta)
         for i in range(4):
             trial[i] = -residual[i]
         if not solve_small(4, jacobian, trial, step):

@@ -126,6 +126,32 @@ def actuator_part(frame_stretch, voltage, design, settings, work, nodes):
     return Status.CONVERGED, y[1], s1, error
 
 
+#: The forward-difference step of the shooting Jacobians, relative (plus 1e-12 absolute).
+DIFFERENCE_STEP = 1e-7
+
+
+@jit
+def lens_columns(apex_stretch, pressure, lens_radius, lens_force, volume, prestress, design, settings, work, jacobian):
+    """Columns 0 and 1 (``l0``, ``P``) of the shooting Jacobian's rows 0-2 (radius, force,
+    volume residuals, scaled as :func:`_residual` scales them) by forward differences about the
+    lens shot ``(lens_radius, lens_force, volume)`` at ``(apex_stretch, pressure)``: two lens
+    shots, counted as Jacobian columns. Returns the status of a failed shot, else ``CONVERGED``."""
+    counters = work.counters
+    for column in range(2):
+        delta = DIFFERENCE_STEP * abs(apex_stretch if column == 0 else pressure) + 1e-12
+        l0 = apex_stretch + (delta if column == 0 else 0.0)
+        p = pressure + (delta if column == 1 else 0.0)
+        code, radius_trial, force_trial, volume_trial, _e = lens_part(l0, p, design, settings, work)
+        counters[0].lens_shots += 1
+        counters[0].jacobian_lens_shots += 1
+        if code != Status.CONVERGED:
+            return code
+        jacobian[0, column] = (radius_trial - lens_radius) / (design.prestretch * delta)
+        jacobian[1, column] = (force_trial - lens_force) / (prestress * delta)
+        jacobian[2, column] = (volume_trial - volume) / (design.cap_volume * delta)
+    return Status.CONVERGED
+
+
 @jit
 def _residual(lens_radius, lens_force, volume, actuator_radius, actuator_force, design, prestress, residual):
     residual[0] = (lens_radius - actuator_radius) / design.prestretch
@@ -218,28 +244,18 @@ def newton(x, voltage, design, settings, work):
         counters[0].newton_iterations += 1
         counters[0].jacobians += 1
         # Forward-difference Jacobian; the lens depends on (l0, P), the actuator on l1(B) only.
-        for column in range(3):
-            delta = 1e-7 * abs(x[column]) + 1e-12
-            if column < 2:
-                l0 = x[0] + (delta if column == 0 else 0.0)
-                pressure = x[1] + (delta if column == 1 else 0.0)
-                code, radius_trial, force_trial, volume_trial, _e = lens_part(l0, pressure, design, settings, work)
-                counters[0].lens_shots += 1
-                counters[0].jacobian_lens_shots += 1
-                if code != Status.CONVERGED:
-                    return code
-                jacobian[0, column] = (radius_trial - lens_radius) / (prestretch * delta)
-                jacobian[1, column] = (force_trial - lens_force) / (prestress * delta)
-                jacobian[2, column] = (volume_trial - volume) / (design.cap_volume * delta)
-            else:
-                code, radius_trial, force_trial, _e = actuator_part(x[2] + delta, voltage, design, settings, work, no_nodes)
-                counters[0].actuator_shots += 1
-                counters[0].jacobian_actuator_shots += 1
-                if code != Status.CONVERGED:
-                    return code
-                jacobian[0, 2] = -(radius_trial - actuator_radius) / (prestretch * delta)
-                jacobian[1, 2] = -(force_trial - actuator_force) / (prestress * delta)
-                jacobian[2, 2] = 0.0
+        code = lens_columns(x[0], x[1], lens_radius, lens_force, volume, prestress, design, settings, work, jacobian)
+        if code != Status.CONVERGED:
+            return code
+        delta = DIFFERENCE_STEP * abs(x[2]) + 1e-12
+        code, radius_trial, force_trial, _e = actuator_part(x[2] + delta, voltage, design, settings, work, no_nodes)
+        counters[0].actuator_shots += 1
+        counters[0].jacobian_actuator_shots += 1
+        if code != Status.CONVERGED:
+            return code
+        jacobian[0, 2] = -(radius_trial - actuator_radius) / (prestretch * delta)
+        jacobian[1, 2] = -(force_trial - actuator_force) / (prestress * delta)
+        jacobian[2, 2] = 0.0
         counters[0].determinant = det3(jacobian)
         for i in range(3):
             trial[i] = -residual[i]
