@@ -67,7 +67,7 @@ def test_every_figure_the_readme_quotes_is_in_the_results_file_it_cites():
 
 def test_the_check_fails_on_a_wrong_figure():
     values = _file_values(ROOT / "results" / "census.md")
-    assert _matches("1850", values) and not _matches("1822", values)
+    assert _matches("1871", values) and not _matches("1850", values)
     assert _matches("2e-07", values)
 
 
