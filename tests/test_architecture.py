@@ -244,3 +244,28 @@ def test_importing_delens_compiles_nothing(tmp_path):
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "[]", run.stdout
     assert "compiling" not in run.stderr, run.stderr
+
+
+OPT_LEVEL = "import sys; {first}; import numba; print(int(numba.config.OPT))"
+
+
+@pytest.mark.parametrize(
+    ("first", "environment", "expected"),
+    [
+        ("import delens", {}, 1),  # delens imports numba first: level 1
+        ("import delens", {"NUMBA_OPT": "3"}, 3),  # the process chose: left alone
+        ("import numba, delens", {}, 3),  # numba imported before delens: left alone
+    ],
+)
+def test_the_kernels_compile_at_llvm_level_1_unless_the_process_chose(first, environment, expected):
+    """delens sets numba's ``NUMBA_OPT`` to 1 only where numba is not yet imported and the
+    variable is unset (docs/speed.md: same bits, same speed, a shorter compile)."""
+    import os
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_OPT"} | environment
+    run = subprocess.run(
+        [sys.executable, "-c", OPT_LEVEL.format(first=first)], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert run.returncode == 0, run.stderr
+    assert int(run.stdout.strip()) == expected

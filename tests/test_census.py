@@ -85,3 +85,4 @@ def test_an_emi_is_checked_against_the_baselines_stopping_voltage():
     emi = census.emi_checks(rows)
     assert list(emi.design) == [1, 2, 3]
     assert list(emi.agree) == [True, False, False]
+    assert census.emi_checks(rows[rows.delens_mode == "LT"]).empty  # none to check (the Mooney-Rivlin census)

@@ -447,8 +447,8 @@ def emi_checks(checked: pd.DataFrame) -> pd.DataFrame:
         & (checked.delens_mode == "EMI")
         & (checked.baseline_status == "electromechanical_instability")
     ].copy()
-    emi["stopped"] = emi.baseline_detail.map(baseline_stopped_voltage)
-    half_unit = 0.5 * 10.0 ** (np.floor(np.log10(emi.stopped.to_numpy(dtype=float))) - 5.0)
+    emi["stopped"] = np.array([baseline_stopped_voltage(d) for d in emi.baseline_detail], dtype=np.float64)
+    half_unit = 0.5 * 10.0 ** (np.floor(np.log10(emi.stopped.to_numpy())) - 5.0)
     emi["gap"] = (emi.delens_voltage - emi.stopped) / emi.delens_voltage
     low, high = emi.stopped - half_unit, emi.stopped + half_unit
     emi["agree"] = (low <= emi.delens_voltage) & (high >= emi.delens_voltage * (1.0 - EMI_GAP))
@@ -503,8 +503,7 @@ def census_tables(frame: pd.DataFrame) -> str:
     lines.append(
         f"delens EMI (converged) where the baseline's continuation stops on the instability: {len(emi)}; "
         f"stopping voltage within {EMI_GAP:g} below the EMI (relative; to the 6 digits of the baseline's detail): "
-        f"{int(emi.agree.sum())}"
-        + (f", largest gap {emi.gap.abs().max():.2g}" if len(emi) else "")
+        f"{int(emi.agree.sum())}" + (f", largest gap {emi.gap.abs().max():.2g}" if len(emi) else "")
     )
     for row in emi[~emi.agree].itertuples():
         lines.append(
