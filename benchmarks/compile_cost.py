@@ -38,6 +38,8 @@ from pathlib import Path
 #: What runs in the child: the listener, then the step's code.
 CHILD = r"""
 import json, os, sys, time
+import delens  # first, as a command does: it chooses numba's LLVM level (NUMBA_OPT) and compiles nothing
+import numba
 from numba.core import event
 
 stack, stats = [], {}
@@ -62,7 +64,7 @@ class Timer(event.Listener):
 event.register("numba:compile", Timer())
 start = time.process_time()
 exec(compile(os.environ["COMPILE_COST_CODE"], "<step>", "exec"))
-json.dump({"cpu": time.process_time() - start, "kernels": stats}, open(os.environ["COMPILE_COST_OUT"], "w"))
+json.dump({"cpu": time.process_time() - start, "kernels": stats, "opt": int(numba.config.OPT)}, open(os.environ["COMPILE_COST_OUT"], "w"))
 """
 
 STEPS = {
@@ -103,7 +105,7 @@ def run_step(name: str, cache: Path, scratch: Path, top: int, source: str | None
     ours = {k: v for k, v in kernels.items() if k.startswith("delens.")}
     print(
         f"{name}: process CPU {cpu:.1f} s (user+sys), of which numba compiles {compile_cpu:.1f} s; "
-        f"{len(ours)} delens kernels, {sum(v[0] for v in ours.values())} signatures; wall {wall:.1f} s; "
+        f"{len(ours)} delens kernels, {sum(v[0] for v in ours.values())} signatures; LLVM level {result.get('opt', '?')}; wall {wall:.1f} s; "
         f"load {load_before:.2f} -> {os.getloadavg()[0]:.2f}; exit {done.returncode}"
     )
     for line in done.stderr.splitlines():

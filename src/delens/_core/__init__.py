@@ -37,11 +37,10 @@ except ImportError:  # not POSIX: numba's unlocked cache files
     fcntl = None
 
 #: LLVM's optimisation level for the kernels (numba's ``NUMBA_OPT``, default 3): level 1 where
-#: the process has not chosen one. Measured (docs/speed.md, "The first run"): the same results
-#: bit for bit, the same speed (the grid's designs and the optics columns within the noise of
-#: interleaved runs), and a cold compile of ``delens tables`` 18 % shorter (66.5 -> 54.4 s of
-#: CPU). numba reads the variable once, on its import, for the whole process: set when delens
-#: imports numba first, left alone when numba was imported before or ``NUMBA_OPT`` is set.
+#: the process has not chosen one; the same results bit for bit and the same speed, a shorter
+#: cold compile (measured in docs/speed.md, "LLVM level 1"). numba reads the variable once, on its
+#: import, for the whole process: set when delens imports numba first, left alone when numba was
+#: imported before or ``NUMBA_OPT`` is set.
 OPT_LEVEL = "1"
 if "numba" not in sys.modules:
     os.environ.setdefault("NUMBA_OPT", OPT_LEVEL)
