@@ -236,3 +236,32 @@ def test_a_refined_result_counts_the_work_of_every_level():
     assert refined.lens_shots == sum(int(r[0]["lens_shots"]) for r in levels)
     assert refined.newton_iterations == sum(int(r[0]["newton_iterations"]) for r in levels)
     assert refined.voltage == levels[-1][0]["voltage"]
+
+
+def test_a_finer_level_past_a_reported_fold_raises_its_estimate():
+    """A design whose coarse level ends at the branch's end (EMI) and whose finer levels fail
+    after reaching past it stays ``inaccurate`` at the coarse level, with an estimate of at
+    least DIFFERENCE_FACTOR times the relative gap (census design 1820: EMI 0.1211 at 1x,
+    reach 0.1389 at 16x); a finer level that stops short of it leaves the estimate alone."""
+    from delens._core.codes import Mode
+
+    def solver(reach_by_factor):
+        def solve(factor, rows):
+            n = len(rows)
+            converged = np.full(n, factor == 1)
+            return refine.LevelResult(
+                converged=converged,
+                mode=np.full(n, Mode.EMI if factor == 1 else Mode.NONE),
+                quantities=np.column_stack([np.ones(n), np.full(n, 0.1211 if factor == 1 else np.nan), np.ones(n)]),
+                embedded=np.where(converged, 1.27e-2, np.nan),
+                numerical=~converged,
+                reach=np.full(n, reach_by_factor[factor]),
+            )
+
+        return solve
+
+    past = refine.refine(solver({1: 0.1211, 2: 0.1274, 4: 0.1378, 8: 0.1387}), 1, 1e-6, 8)
+    assert past.factor[0] == 1 and not past.accurate[0]
+    assert past.estimate[0] == pytest.approx(refine.DIFFERENCE_FACTOR * (0.1387 - 0.1211) / 0.1211)
+    short = refine.refine(solver({1: 0.1211, 2: 0.12, 4: 0.119, 8: 0.118}), 1, 1e-6, 8)
+    assert short.factor[0] == 1 and short.estimate[0] == pytest.approx(1.27e-2)

@@ -192,6 +192,9 @@ def refine(
     accurate[rows] = est <= rtol
     failed_before = ~level.converged
     ever_converged = level.converged.copy()
+    # The reported level's mode and phi (its finest converged level), for fold_reach_bound.
+    reported_mode = np.asarray(level.mode).copy()
+    reported_voltage = np.asarray(level.quantities[:, 1], dtype=np.float64).copy()
     previous = level
     earlier = None
     current = 1
@@ -213,6 +216,12 @@ def refine(
         factor[rows[update]] = current
         best[rows[update]] = est[update]
         accurate[rows[update]] = est[update] <= rtol
+        reported_mode[rows[update]] = np.asarray(level.mode)[update]
+        reported_voltage[rows[update]] = np.asarray(level.quantities[:, 1])[update]
+        kept = ~update & (reported_mode[rows] == Mode.EMI)
+        if level.reach is not None and np.any(kept):
+            bound = fold_reach_bound(reported_voltage[rows], level.reach, difference_factor)
+            best[rows[kept]] = np.fmax(best[rows[kept]], bound[kept])
         # A design that failed at two successive levels and never converged stops unless its
         # failure is a numerical one (NUMERICAL_FAILURES) whose search got further than at the
         # coarser level (_progressing); one that converged at a coarser level
@@ -240,6 +249,19 @@ def refine(
         earlier = previous
         previous = level
     return Plan(factor=factor, estimate=best, accurate=accurate, solved_levels=solved, exhausted=exhausted)
+
+
+def fold_reach_bound(fold_voltage, reach, difference_factor: float = DIFFERENCE_FACTOR) -> np.ndarray:
+    """The estimate a reported end of the branch (mode EMI at ``fold_voltage``, a coarser level's)
+    is at least, where a finer level failed after reaching ``reach``: that level's branch goes on
+    past the reported end, so the two levels differ by at least ``(reach - phi) / phi``, counted
+    as a level difference (``difference_factor`` times it); 0 where the finer level stopped
+    short of it or its reach is unknown. Census design 1820 (b/B 6.72, v/a^3 3.65, B/A 1.75,
+    J_lim 1322): EMI at 0.1211 on 1x with an estimate of 1.3e-2, while 4x, 8x, 16x reach 0.1378,
+    0.1387, 0.1389 and fail."""
+    with np.errstate(invalid="ignore"):
+        gap = (np.asarray(reach, dtype=np.float64) - fold_voltage) / fold_voltage
+    return np.where(gap > 0.0, difference_factor * gap, 0.0)
 
 
 def persistent_designs(designs) -> np.ndarray:
