@@ -246,26 +246,38 @@ def test_importing_delens_compiles_nothing(tmp_path):
     assert "compiling" not in run.stderr, run.stderr
 
 
-OPT_LEVEL = "import sys; {first}; import numba; print(int(numba.config.OPT))"
+#: The level numba compiles at: read after a compile (numba re-reads its environment on every
+#: compile, so the level at import alone would not show a later change of NUMBA_OPT).
+OPT_LEVEL = "import sys; {first}; import numba\nnumba.njit(lambda x: x + 1)(1)\nprint(int(numba.config.OPT))"
 
 
 @pytest.mark.parametrize(
-    ("first", "environment", "expected"),
+    ("first", "environment", "config_file", "expected"),
     [
-        ("import delens", {}, 1),  # delens imports numba first: level 1
-        ("import delens", {"NUMBA_OPT": "3"}, 3),  # the process chose: left alone
-        ("import numba, delens", {}, 3),  # numba imported before delens: left alone
+        ("import delens", {}, False, 1),  # delens imports numba first: level 1
+        ("import delens", {"NUMBA_OPT": "3"}, False, 3),  # the process chose: left alone
+        ("import delens", {}, True, 2),  # a .numba_config.yaml chose (opt: 2): left alone
+        ("import numba, delens", {}, False, 3),  # numba imported before delens: left alone
     ],
 )
-def test_the_kernels_compile_at_llvm_level_1_unless_the_process_chose(first, environment, expected):
-    """delens sets numba's ``NUMBA_OPT`` to 1 only where numba is not yet imported and the
-    variable is unset (docs/speed.md: same bits, same speed, a shorter compile)."""
+def test_the_kernels_compile_at_llvm_level_1_unless_the_process_chose(first, environment, config_file, expected, tmp_path):
+    """delens sets numba's ``NUMBA_OPT`` to 1 only where numba is not yet imported and neither
+    the variable nor a ``.numba_config.yaml`` chose a level (docs/speed.md: same bits, a shorter
+    compile); a compile runs before the level is read."""
     import os
     import sys
 
+    if config_file:
+        (tmp_path / ".numba_config.yaml").write_text("opt: '2'\n")
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_OPT"} | environment
+    env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
     run = subprocess.run(
-        [sys.executable, "-c", OPT_LEVEL.format(first=first)], capture_output=True, text=True, env=env, timeout=300
+        [sys.executable, "-c", OPT_LEVEL.format(first=first)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=300,
     )
     assert run.returncode == 0, run.stderr
     assert int(run.stdout.strip()) == expected

@@ -86,3 +86,9 @@ def test_an_emi_is_checked_against_the_baselines_stopping_voltage():
     assert list(emi.design) == [1, 2, 3]
     assert list(emi.agree) == [True, False, False]
     assert census.emi_checks(rows[rows.delens_mode == "LT"]).empty  # none to check (the Mooney-Rivlin census)
+    # Below a power of ten: a stop printed "0.1" may be 0.09999995, just below an EMI of 0.09999996.
+    edge = rows.iloc[:1].assign(delens_voltage=0.09999996, baseline_detail="continuation stopped at phi = 0.1 (x)")
+    assert bool(census.emi_checks(edge).agree.iloc[0])
+    assert not bool(census.emi_checks(edge.assign(delens_voltage=0.0999999)).agree.iloc[0])
+    # A disagreeing EMI stays in the one-sided list of the census tables; an agreeing one leaves it.
+    assert list(census.one_sided_designs(rows, emi).design) == [2, 3, 4]

@@ -37,13 +37,13 @@ except ImportError:  # not POSIX: numba's unlocked cache files
     fcntl = None
 
 #: LLVM's optimisation level for the kernels (numba's ``NUMBA_OPT``, default 3): level 1 where
-#: the process has not chosen one; the same results bit for bit and the same speed, a shorter
-#: cold compile (measured in docs/speed.md, "LLVM level 1"). numba reads the variable once, on its
-#: import, for the whole process: set when delens imports numba first, left alone when numba was
-#: imported before or ``NUMBA_OPT`` is set.
+#: the process has not chosen one (numba not yet imported, no ``NUMBA_OPT`` and no
+#: ``.numba_config.yaml`` in the working directory): the same results bit for bit, a cold compile
+#: 10-13 % shorter, speed within the noise (docs/speed.md, "LLVM level 1"). It is set in the
+#: environment, so the process's other numba code and its child processes compile at level 1 too.
 OPT_LEVEL = "1"
-if "numba" not in sys.modules:
-    os.environ.setdefault("NUMBA_OPT", OPT_LEVEL)
+if "numba" not in sys.modules and "NUMBA_OPT" not in os.environ and not Path(".numba_config.yaml").is_file():
+    os.environ["NUMBA_OPT"] = OPT_LEVEL
 
 import numba  # noqa: E402
 from numba.core import caching, event  # noqa: E402

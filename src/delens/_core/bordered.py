@@ -188,7 +188,7 @@ def jacobian(z, condition, tension_reading, bordered, design, settings, work, so
     act_trial = np.empty(3)
     scan_trial = make_scan()
     counters[0].jacobians += 1
-    code = lens_columns(z[0], z[1], lens_out[0], lens_out[1], lens_out[2], prestress, design, settings, work, J)
+    code = lens_columns(z[0], z[1], lens_out[0], lens_out[1], lens_out[2], prestress, design, settings, work, J, True)
     if code != Status.CONVERGED:
         return code
     J[3, 0] = 0.0

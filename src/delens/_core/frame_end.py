@@ -213,7 +213,7 @@ def frame_end_newton(z, design, settings, work):
         if counters[0].newton_iterations >= budget:
             return Status.WORK_LIMIT, math.inf
         counters[0].newton_iterations += 1
-        code = lens_columns(x[0], x[1], lens_radius, lens_force, volume, prestress, design, settings, work, jacobian)
+        code = lens_columns(x[0], x[1], lens_radius, lens_force, volume, prestress, design, settings, work, jacobian, False)
         if code != Status.CONVERGED:
             return code, math.inf
         delta = DIFFERENCE_STEP * abs(x[2]) + 1e-12

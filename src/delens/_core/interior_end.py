@@ -251,7 +251,7 @@ def interior_end_newton(x, guess, design, settings, work):
         if counters[0].newton_iterations >= budget:
             return Status.WORK_LIMIT, math.nan, math.inf, math.nan, math.nan
         counters[0].newton_iterations += 1
-        code = lens_columns(x[0], x[1], lens[0], lens[1], lens[2], prestress, design, settings, work, jacobian)
+        code = lens_columns(x[0], x[1], lens[0], lens[1], lens[2], prestress, design, settings, work, jacobian, False)
         if code != Status.CONVERGED:
             return code, math.nan, math.inf, math.nan, math.nan
         jacobian[3, 0] = 0.0

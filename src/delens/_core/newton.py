@@ -131,11 +131,13 @@ DIFFERENCE_STEP = 1e-7
 
 
 @jit
-def lens_columns(apex_stretch, pressure, lens_radius, lens_force, volume, prestress, design, settings, work, jacobian):
+def lens_columns(apex_stretch, pressure, lens_radius, lens_force, volume, prestress, design, settings, work, jacobian, counted):
     """Columns 0 and 1 (``l0``, ``P``) of the shooting Jacobian's rows 0-2 (radius, force,
     volume residuals, scaled as :func:`_residual` scales them) by forward differences about the
     lens shot ``(lens_radius, lens_force, volume)`` at ``(apex_stretch, pressure)``: two lens
-    shots, counted as Jacobian columns. Returns the status of a failed shot, else ``CONVERGED``."""
+    shots, and, ``counted``, two ``jacobian_lens_shots`` (the columns of the solves that count
+    their ``jacobians``: the fixed-voltage and bordered Newton). Returns the status of a failed
+    shot, else ``CONVERGED``."""
     counters = work.counters
     for column in range(2):
         delta = DIFFERENCE_STEP * abs(apex_stretch if column == 0 else pressure) + 1e-12
@@ -143,7 +145,8 @@ def lens_columns(apex_stretch, pressure, lens_radius, lens_force, volume, prestr
         p = pressure + (delta if column == 1 else 0.0)
         code, radius_trial, force_trial, volume_trial, _e = lens_part(l0, p, design, settings, work)
         counters[0].lens_shots += 1
-        counters[0].jacobian_lens_shots += 1
+        if counted:
+            counters[0].jacobian_lens_shots += 1
         if code != Status.CONVERGED:
             return code
         jacobian[0, column] = (radius_trial - lens_radius) / (design.prestretch * delta)
@@ -244,7 +247,7 @@ def newton(x, voltage, design, settings, work):
         counters[0].newton_iterations += 1
         counters[0].jacobians += 1
         # Forward-difference Jacobian; the lens depends on (l0, P), the actuator on l1(B) only.
-        code = lens_columns(x[0], x[1], lens_radius, lens_force, volume, prestress, design, settings, work, jacobian)
+        code = lens_columns(x[0], x[1], lens_radius, lens_force, volume, prestress, design, settings, work, jacobian, True)
         if code != Status.CONVERGED:
             return code
         delta = DIFFERENCE_STEP * abs(x[2]) + 1e-12

@@ -153,8 +153,10 @@ class BaselineFailure:
     ``rho_min_over_a`` the value at the failure voltage. ``lt_voltage``/``eb_voltage`` are the
     thresholds of each mode (NaN when the continuation stopped before reaching it; ``detail``
     then says why). ``stopped_voltage`` is the ``phi`` where the continuation stopped short
-    (its last solution, or where a root's refinement failed; NaN if it did not stop: it found
-    what it searched for or reached ``phi_max``). ``status`` is ``"converged"`` or a named reason.
+    (its last solution, or where a root's refinement failed), also when a failure found before
+    it is reported; NaN where it did not stop short (it found what it searched for or reached
+    ``phi_max``) or never started (no rest state, loss of tension at rest). ``status`` is
+    ``"converged"`` or a named reason.
     """
 
     mode: str | None

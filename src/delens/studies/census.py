@@ -423,9 +423,9 @@ def material_text(row) -> str:
     return f"J_lim {row.jlim:.4g}"
 
 
-#: How far below a delens EMI the baseline's continuation may stop for the two to agree: the
-#: baseline steps towards the instability and stops where its corrector fails, just below it
-#: (issue 25, item 5: 1e-5 in the tests of the frame and interior ends).
+#: How far below a delens EMI (relative) the baseline's continuation may stop for the two to
+#: agree: the baseline steps towards the instability and stops where its corrector fails, just
+#: below it (the tests of the frame and interior ends allow 1e-5 absolute, looser at these phi).
 EMI_GAP = 1e-5
 _STOPPED = re.compile(r"continuation stopped at phi = ([0-9.eE+-]+)")
 
@@ -447,12 +447,25 @@ def emi_checks(checked: pd.DataFrame) -> pd.DataFrame:
         & (checked.delens_mode == "EMI")
         & (checked.baseline_status == "electromechanical_instability")
     ].copy()
-    emi["stopped"] = np.array([baseline_stopped_voltage(d) for d in emi.baseline_detail], dtype=np.float64)
-    half_unit = 0.5 * 10.0 ** (np.floor(np.log10(emi.stopped.to_numpy())) - 5.0)
+    stopped = np.array([baseline_stopped_voltage(d) for d in emi.baseline_detail], dtype=np.float64)
+    emi["stopped"] = stopped
+    # Half a unit of the 6th significant digit on each side; below a power of ten (a stop
+    # printed "0.1" may be 0.09999995) the lower side is the decade below's.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        above = 0.5 * 10.0 ** (np.floor(np.log10(stopped)) - 5.0)
+        below = 0.5 * 10.0 ** (np.floor(np.log10(stopped * (1.0 - 1e-9))) - 5.0)
     emi["gap"] = (emi.delens_voltage - emi.stopped) / emi.delens_voltage
-    low, high = emi.stopped - half_unit, emi.stopped + half_unit
+    low, high = stopped - below, stopped + above
     emi["agree"] = (low <= emi.delens_voltage) & (high >= emi.delens_voltage * (1.0 - EMI_GAP))
     return emi
+
+
+def one_sided_designs(checked: pd.DataFrame, emi: pd.DataFrame) -> pd.DataFrame:
+    """The designs where one solver converges and the other does not, less the delens EMI ends
+    that agree with the baseline's stopping voltage (``emi``, :func:`emi_checks`): a disagreeing
+    one stays listed."""
+    one_sided = checked[(checked.delens_status == "converged") != (checked.baseline_status == "converged")]
+    return one_sided[~one_sided.design.isin(emi.design[emi.agree])]
 
 
 def census_tables(frame: pd.DataFrame) -> str:
@@ -494,8 +507,7 @@ def census_tables(frame: pd.DataFrame) -> str:
             + f" (asked: same mode within {AGREEMENT:g})"
         )
     emi = emi_checks(checked)
-    one_sided = checked[(checked.delens_status == "converged") != (checked.baseline_status == "converged")]
-    one_sided = one_sided[~one_sided.design.isin(emi.design)]
+    one_sided = one_sided_designs(checked, emi)
     mismatched = both[
         (both.delens_mode != both.baseline_mode) | (both[[f"difference_{q}" for q in COMPARED]].max(axis=1) > AGREEMENT)
     ]
